@@ -1,0 +1,185 @@
+"""Compiled (numba) kernels: the Fossen equations of motion in product form, and RK4.
+
+These are the hot loop of every environment. The equations are the same as the
+matrix forms in :mod:`rov_gym.kinetics` (tested equal there), written out as
+vector products so that no 6x6 matrix is built per step:
+
+    C(nu) nu = [w x a, v x a + w x b],  a = M11 v + M12 w,  b = M21 v + M22 w.
+
+Vehicle parameters are packed per environment into one row of ``PARAM_SIZE``
+floats (see :func:`rov_gym.kinetics.pack_params`), so randomised plants batch.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+# Layout of a packed parameter row.
+P_MASS, P_WEIGHT, P_BUOYANCY = 0, 1, 2
+P_RG = slice(3, 6)
+P_RB = slice(6, 9)
+P_IO = slice(9, 18)  # inertia about the origin, row-major 3x3
+P_MA = slice(18, 24)  # added-mass magnitudes
+P_DLIN = slice(24, 30)
+P_DQUAD = slice(30, 36)
+P_MINV = slice(36, 72)  # (M_RB + M_A)^-1, row-major 6x6
+PARAM_SIZE = 72
+NAV_STATES = 12  # eta (6) + nu (6)
+
+_JIT = dict(nogil=True, cache=True, fastmath=False, error_model="numpy")
+
+
+@nb.njit(inline="always", **_JIT)
+def _derivative(x, u, prm, vc, alloc, act_a, act_b, act_c, act_d, order, dx, tau):
+    """Write ``d/dt [eta, nu, actuator states]`` into ``dx`` and the applied wrench into ``tau``."""
+    n_thr = u.shape[0]
+    phi, theta, psi = x[3], x[4], x[5]
+    uu, vv, ww, p, q, r = x[6], x[7], x[8], x[9], x[10], x[11]
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, st = np.cos(theta), np.sin(theta)
+    cp, sp = np.cos(psi), np.sin(psi)
+    # R = Rz Ry Rx (body -> NED)
+    r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
+    r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
+    r20, r21, r22 = -st, ct * sf, ct * cf
+    # eta_dot = J(eta) nu
+    dx[0] = r00 * uu + r01 * vv + r02 * ww
+    dx[1] = r10 * uu + r11 * vv + r12 * ww
+    dx[2] = r20 * uu + r21 * vv + r22 * ww
+    tt = st / ct
+    dx[3] = p + (sf * q + cf * r) * tt
+    dx[4] = cf * q - sf * r
+    dx[5] = (sf * q + cf * r) / ct
+
+    # actuators: per-thruster linear SISO dynamics (order 0 = pass-through), then allocation
+    for i in range(6):
+        tau[i] = 0.0
+    for j in range(n_thr):
+        y = act_d * u[j]
+        base = NAV_STATES + j * order
+        for a in range(order):
+            y += act_c[a] * x[base + a]
+            acc = act_b[a] * u[j]
+            for b in range(order):
+                acc += act_a[a, b] * x[base + b]
+            dx[base + a] = acc
+        for i in range(6):
+            tau[i] += alloc[i, j] * y
+
+    m = prm[0]
+    # current in body frame, relative velocity
+    vcn, vce, vcd = vc[0], vc[1], vc[2]
+    cbx = r00 * vcn + r10 * vce + r20 * vcd
+    cby = r01 * vcn + r11 * vce + r21 * vcd
+    cbz = r02 * vcn + r12 * vce + r22 * vcd
+    ur, vr, wr = uu - cbx, vv - cby, ww - cbz
+    gx, gy, gz = prm[3], prm[4], prm[5]
+    # C_RB(nu) nu, a = m (v + w x r_g), b = m r_g x v + I_o w
+    ax = m * (uu + (q * gz - r * gy))
+    ay = m * (vv + (r * gx - p * gz))
+    az = m * (ww + (p * gy - q * gx))
+    bx = m * (gy * ww - gz * vv) + prm[9] * p + prm[10] * q + prm[11] * r
+    by = m * (gz * uu - gx * ww) + prm[12] * p + prm[13] * q + prm[14] * r
+    bz = m * (gx * vv - gy * uu) + prm[15] * p + prm[16] * q + prm[17] * r
+    crb0 = q * az - r * ay
+    crb1 = r * ax - p * az
+    crb2 = p * ay - q * ax
+    crb3 = (vv * az - ww * ay) + (q * bz - r * by)
+    crb4 = (ww * ax - uu * az) + (r * bx - p * bz)
+    crb5 = (uu * ay - vv * ax) + (p * by - q * bx)
+    # C_A(nu_r) nu_r with diagonal M_A
+    aax, aay, aaz = prm[18] * ur, prm[19] * vr, prm[20] * wr
+    bax, bay, baz = prm[21] * p, prm[22] * q, prm[23] * r
+    ca0 = q * aaz - r * aay
+    ca1 = r * aax - p * aaz
+    ca2 = p * aay - q * aax
+    ca3 = (vr * aaz - wr * aay) + (q * baz - r * bay)
+    ca4 = (wr * aax - ur * aaz) + (r * bax - p * baz)
+    ca5 = (ur * aay - vr * aax) + (p * bay - q * bax)
+    # D(nu_r) nu_r
+    d0 = (prm[24] + prm[30] * abs(ur)) * ur
+    d1 = (prm[25] + prm[31] * abs(vr)) * vr
+    d2 = (prm[26] + prm[32] * abs(wr)) * wr
+    d3 = (prm[27] + prm[33] * abs(p)) * p
+    d4 = (prm[28] + prm[34] * abs(q)) * q
+    d5 = (prm[29] + prm[35] * abs(r)) * r
+    # g(eta), Fossen gvect
+    W, B = prm[1], prm[2]
+    bxb, byb, bzb = prm[6], prm[7], prm[8]
+    wb = W - B
+    g0 = wb * st
+    g1 = -wb * ct * sf
+    g2 = -wb * ct * cf
+    g3 = -(gy * W - byb * B) * ct * cf + (gz * W - bzb * B) * ct * sf
+    g4 = (gz * W - bzb * B) * st + (gx * W - bxb * B) * ct * cf
+    g5 = -(gx * W - bxb * B) * ct * sf - (gy * W - byb * B) * st
+    # M_A [nu_c_dot; 0] with nu_c_dot = -w x v_c^b (current constant in NED)
+    mc0 = prm[18] * -(q * cbz - r * cby)
+    mc1 = prm[19] * -(r * cbx - p * cbz)
+    mc2 = prm[20] * -(p * cby - q * cbx)
+    f0 = tau[0] - crb0 - ca0 - d0 - g0 + mc0
+    f1 = tau[1] - crb1 - ca1 - d1 - g1 + mc1
+    f2 = tau[2] - crb2 - ca2 - d2 - g2 + mc2
+    f3 = tau[3] - crb3 - ca3 - d3 - g3
+    f4 = tau[4] - crb4 - ca4 - d4 - g4
+    f5 = tau[5] - crb5 - ca5 - d5 - g5
+    for i in range(6):
+        o = 36 + 6 * i
+        dx[6 + i] = (prm[o] * f0 + prm[o + 1] * f1 + prm[o + 2] * f2
+                     + prm[o + 3] * f3 + prm[o + 4] * f4 + prm[o + 5] * f5)
+
+
+@nb.njit(inline="always", **_JIT)
+def _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
+             k1, k2, k3, k4, tmp, tau):
+    ns = state.shape[1]
+    x = state[i]
+    ui, prm, vc = u[i], params[i], current[i]
+    h = dt / n_sub
+    for _ in range(n_sub):
+        _derivative(x, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k1, tau)
+        for j in range(ns):
+            tmp[j] = x[j] + 0.5 * h * k1[j]
+        _derivative(tmp, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k2, tau)
+        for j in range(ns):
+            tmp[j] = x[j] + 0.5 * h * k2[j]
+        _derivative(tmp, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k3, tau)
+        for j in range(ns):
+            tmp[j] = x[j] + h * k3[j]
+        _derivative(tmp, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k4, tau)
+        for j in range(ns):
+            x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+
+
+@nb.njit(**_JIT)
+def rk4_step_serial(state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub):
+    """Advance every row of ``state`` (in place) by ``dt`` with ``n_sub`` RK4 sub-steps, input held."""
+    ns = state.shape[1]
+    k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
+    tmp, tau = np.empty(ns), np.empty(6)
+    for i in range(state.shape[0]):
+        _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
+                 k1, k2, k3, k4, tmp, tau)
+
+
+@nb.njit(parallel=True, **_JIT)
+def rk4_step_parallel(state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub):
+    """As :func:`rk4_step_serial`, rows split in chunks across threads."""
+    n, ns = state.shape
+    n_chunks = min(n, 64)
+    for c in nb.prange(n_chunks):
+        k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
+        tmp, tau = np.empty(ns), np.empty(6)
+        for i in range(c * n // n_chunks, (c + 1) * n // n_chunks):
+            _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
+                     k1, k2, k3, k4, tmp, tau)
+
+
+@nb.njit(**_JIT)
+def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, out):
+    """``out[i] = d/dt state[i]`` for every row (used by :func:`rov_gym.kinetics.state_derivative`)."""
+    tau = np.empty(6)
+    for i in range(state.shape[0]):
+        _derivative(state[i], u[i], params[i], current[i], alloc, act_a, act_b, act_c, act_d, order,
+                    out[i], tau)
