@@ -1,0 +1,353 @@
+"""Tracking and control metrics on recorded time series (SPEC §6).
+
+Pure NumPy (plus ``scipy.stats.t`` for confidence intervals); no simulation code.
+
+Conventions
+-----------
+* ``t``: sample times, shape ``(T,)``, strictly increasing, shared by all episodes of a batch.
+* ``e``: per-DOF tracking error ``eta_d - eta``, shape ``(T, 6)`` or batched ``(n_episodes, T, 6)``.
+  The time axis is always ``-2``. **Angle errors (phi, theta, psi) must already be wrapped to the
+  smallest signed angle by the caller** (e.g. with :func:`rov_gym.kinematics.ssa`); these functions
+  treat every column as a plain real number and do not wrap anything.
+* ``tau``: applied wrench, shape ``(T, 6)`` or ``(n_episodes, T, 6)``; time axis ``-2``.
+* ``saturated``: boolean saturation flag per sample, shape ``(T,)`` or ``(n_episodes, T)``; time axis ``-1``.
+
+Per-episode outputs have the batch shape ``(...)`` with a trailing DOF axis ``(..., 6)`` where stated.
+The DOF count is not hard-coded: any trailing size ``D`` works and is returned as ``(..., D)``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+__all__ = [
+    "window_label",
+    "rmse",
+    "convergence_times",
+    "control_effort",
+    "control_effort_per_dof",
+    "chattering",
+    "chattering_total",
+    "saturated_fraction",
+    "max_abs",
+    "summarize",
+    "paired_difference_ci",
+    "compute_episode_metrics",
+]
+
+
+# --------------------------------------------------------------------------------------------------
+# validation helpers
+# --------------------------------------------------------------------------------------------------
+def _series(x: np.ndarray, name: str) -> np.ndarray:
+    """Return ``x`` as a float array of shape ``(..., T, D)`` with ``T >= 1``."""
+    arr = np.asarray(x, dtype=float)
+    if arr.ndim < 2:
+        raise ValueError(f"'{name}' must have shape (T, D) or (n_episodes, T, D); got shape {arr.shape}")
+    if arr.shape[-2] == 0:
+        raise ValueError(f"'{name}' has no time samples (shape {arr.shape})")
+    return arr
+
+
+def _times(t: np.ndarray, n_samples: int, name_series: str) -> np.ndarray:
+    """Return ``t`` as a 1-D strictly increasing float array matching ``n_samples``."""
+    tt = np.asarray(t, dtype=float)
+    if tt.ndim != 1:
+        raise ValueError(f"'t' must be 1-D with shape (T,); got shape {tt.shape}")
+    if tt.shape[0] != n_samples:
+        raise ValueError(f"'t' has {tt.shape[0]} samples but '{name_series}' has {n_samples} along its time axis")
+    if not np.all(np.isfinite(tt)):
+        raise ValueError("'t' must be finite")
+    if tt.shape[0] > 1 and not np.all(np.diff(tt) > 0.0):
+        raise ValueError("'t' must be strictly increasing")
+    return tt
+
+
+def window_label(t_start: float) -> str:
+    """Explicit label of the window ``t >= t_start``.
+
+    ``window_label(5) == "t>=5.0s"``, ``window_label(0.25) == "t>=0.25s"`` (shortest exact repr, no rounding).
+    """
+    return f"t>={float(t_start)!r}s"
+
+
+# --------------------------------------------------------------------------------------------------
+# tracking accuracy
+# --------------------------------------------------------------------------------------------------
+def rmse(e: np.ndarray, t: np.ndarray | None = None, t_start: float = 0.0) -> np.ndarray:
+    """Per-DOF root-mean-square error ``sqrt(mean(e**2))`` over the samples with ``t >= t_start``.
+
+    Parameters
+    ----------
+    e:
+        Error, ``(T, D)`` or ``(n_episodes, T, D)``; angle columns already wrapped (smallest signed angle).
+    t:
+        Sample times ``(T,)``. May be omitted only when ``t_start == 0`` (whole run).
+    t_start:
+        Start of the window (inclusive). ``0.0`` with ``t`` omitted means the whole run; with ``t``
+        given the window is ``t >= t_start`` (so a run starting at ``t < 0`` is clipped).
+
+    Returns
+    -------
+    Array ``(..., D)`` (``(D,)`` for a single episode). The mean is an unweighted sample mean, so
+    uniform sampling is assumed for it to equal the time average.
+
+    Raises
+    ------
+    ValueError
+        If ``t`` is missing while ``t_start != 0``, or the window ``t >= t_start`` holds no sample
+        (message names ``'t_start'``).
+    """
+    ee = _series(e, "e")
+    if t is None:
+        if t_start != 0.0:
+            raise ValueError(f"'t' is required when t_start != 0 (got t_start={t_start})")
+        window = ee
+    else:
+        tt = _times(t, ee.shape[-2], "e")
+        mask = tt >= t_start
+        if not np.any(mask):
+            raise ValueError(f"empty window: no sample with t >= t_start={t_start} (t spans [{tt[0]}, {tt[-1]}])")
+        window = ee[..., mask, :]
+    return np.sqrt(np.mean(window**2, axis=-2))
+
+
+def convergence_times(
+    e: np.ndarray, t: np.ndarray, rel_band: float = 0.02, abs_band: float = 1e-3
+) -> tuple[np.ndarray, np.ndarray]:
+    """First entry into, and settling in, the band ``|e| <= max(rel_band * |e(0)|, abs_band)``.
+
+    The band is computed per episode and per DOF from that episode's own initial error ``e[..., 0, :]``.
+
+    Returns
+    -------
+    first_entry, settling:
+        Two arrays ``(..., D)``.
+
+        * ``first_entry``: time of the first sample inside the band; ``NaN`` if the error is never inside.
+        * ``settling`` ("last exit" time): time of the first sample from which the error stays inside
+          the band until the end of the record, i.e. the sample right after the last exit. ``NaN`` if
+          the last sample is outside the band (never settled within the record). If the error is
+          inside from the first sample on, it equals ``t[0]``.
+
+        Time resolution is one sample: the true crossing lies in ``(t[k-1], t[k]]``.
+        Non-finite errors count as outside the band.
+    """
+    ee = _series(e, "e")
+    tt = _times(t, ee.shape[-2], "e")
+    if rel_band < 0.0 or abs_band < 0.0:
+        raise ValueError(f"'rel_band' and 'abs_band' must be >= 0 (got {rel_band}, {abs_band})")
+    band = np.maximum(rel_band * np.abs(ee[..., :1, :]), abs_band)  # (..., 1, D)
+    inside = np.abs(ee) <= band  # NaN -> False
+    n = ee.shape[-2]
+
+    ever = inside.any(axis=-2)
+    first_idx = np.argmax(inside, axis=-2)
+    first_entry = np.where(ever, tt[first_idx], np.nan)
+
+    # number of trailing inside samples: the run of True at the end of the record
+    outside_rev = ~inside[..., ::-1, :]
+    any_out = outside_rev.any(axis=-2)
+    trailing = np.where(any_out, np.argmax(outside_rev, axis=-2), n)
+    settle_idx = np.clip(n - trailing, 0, n - 1)
+    settling = np.where(trailing > 0, tt[settle_idx], np.nan)
+    return first_entry, settling
+
+
+# --------------------------------------------------------------------------------------------------
+# control effort and smoothness
+# --------------------------------------------------------------------------------------------------
+def control_effort_per_dof(tau: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Per-DOF effort ``∫ tau_j(t)**2 dt`` with a zero-order hold (left-rectangle rule).
+
+    ``sum_{k=0}^{T-2} tau[k, j]**2 * (t[k+1] - t[k])``: each sample is held over the interval that
+    it starts, so the last sample (which starts no interval) does not contribute. A single-sample
+    record has zero effort. Returns ``(..., D)``.
+    """
+    tu = _series(tau, "tau")
+    tt = _times(t, tu.shape[-2], "tau")
+    dt = np.diff(tt)  # (T-1,)
+    return np.einsum("...kd,k->...d", tu[..., :-1, :] ** 2, dt)
+
+
+def control_effort(tau: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Total effort ``∫ ||tau(t)||_2**2 dt`` per episode (ZOH, see :func:`control_effort_per_dof`); ``(...)``."""
+    return control_effort_per_dof(tau, t).sum(axis=-1)
+
+
+def chattering(tau: np.ndarray) -> np.ndarray:
+    """Per-DOF total variation ``sum_k |tau[k+1, j] - tau[k, j]|``; returns ``(..., D)``.
+
+    Depends only on the sample sequence (not on ``dt``); compare methods at the same control rate.
+    """
+    tu = _series(tau, "tau")
+    return np.abs(np.diff(tu, axis=-2)).sum(axis=-2)
+
+
+def chattering_total(tau: np.ndarray) -> np.ndarray:
+    """Total variation summed over DOFs, ``sum_j chattering(tau)[..., j]``; returns ``(...)``."""
+    return chattering(tau).sum(axis=-1)
+
+
+def saturated_fraction(saturated: np.ndarray) -> np.ndarray:
+    """Fraction of samples flagged saturated, over the last (time) axis: ``(T,) -> ()``, ``(n, T) -> (n,)``."""
+    s = np.asarray(saturated)
+    if s.ndim < 1 or s.shape[-1] == 0:
+        raise ValueError(f"'saturated' must have shape (T,) or (n_episodes, T) with T >= 1; got {s.shape}")
+    return np.mean(s.astype(bool), axis=-1)
+
+
+def max_abs(tau: np.ndarray) -> np.ndarray:
+    """Per-DOF peak magnitude ``max_k |tau[k, j]|``; returns ``(..., D)``."""
+    tu = _series(tau, "tau")
+    return np.max(np.abs(tu), axis=-2)
+
+
+# --------------------------------------------------------------------------------------------------
+# statistics over episodes / seeds
+# --------------------------------------------------------------------------------------------------
+def summarize(values: np.ndarray, axis: int = 0, cvar_level: float = 0.9) -> dict[str, np.ndarray]:
+    """Summary over episodes along ``axis`` (larger values are taken as worse).
+
+    Returns a dict of arrays (the shape of ``values`` with ``axis`` removed):
+
+    * ``"mean"``;
+    * ``"std"``: sample standard deviation, ``ddof=1`` when ``n > 1``, else ``0``;
+    * ``"worst"``: the maximum;
+    * ``"cvar90"``: the 90 % CVaR, mean of the ``k = max(1, ceil(n * (1 - cvar_level)))`` largest
+      values (the worst 10 %, at least one sample); the key is ``f"cvar{round(100 * cvar_level)}"``;
+    * ``"n"``: the number of episodes.
+
+    NaNs (e.g. never-settled convergence times) propagate into every statistic of that entry;
+    handle them before calling if another policy is wanted.
+    """
+    v = np.moveaxis(np.asarray(values, dtype=float), axis, 0)
+    n = v.shape[0]
+    if n == 0:
+        raise ValueError("'values' is empty along the summary axis")
+    if not 0.0 <= cvar_level < 1.0:
+        raise ValueError(f"'cvar_level' must be in [0, 1) (got {cvar_level})")
+    k = max(1, math.ceil(round(n * (1.0 - cvar_level), 9)))
+    mean = v.mean(axis=0)
+    std = v.std(axis=0, ddof=1) if n > 1 else np.zeros_like(mean)
+    # sort ascending; NaN sorts last, so give the tail NaN if any entry is NaN
+    tail = np.sort(v, axis=0)[n - k :]
+    cvar = tail.mean(axis=0)
+    cvar = np.where(np.isnan(v).any(axis=0), np.nan, cvar)
+    return {
+        "mean": np.asarray(mean),
+        "std": np.asarray(std),
+        "worst": np.asarray(v.max(axis=0)),
+        f"cvar{round(100 * cvar_level)}": np.asarray(cvar),
+        "n": np.asarray(n),
+    }
+
+
+def paired_difference_ci(a: np.ndarray, b: np.ndarray, confidence: float = 0.95) -> dict[str, Any]:
+    """Paired mean difference ``b - a`` over episodes (axis 0) with a Student-t confidence interval.
+
+    ``a[i]`` and ``b[i]`` must come from the same episode (same seed / initial condition). Extra
+    trailing axes (e.g. DOF) are handled elementwise.
+
+    Returns ``dict(mean, low, high, n, relative)`` where ``mean = mean(b - a)``,
+    ``[low, high] = mean ∓ t_{(1+confidence)/2, n-1} * std(b - a, ddof=1) / sqrt(n)`` and
+    ``relative = (mean(b) - mean(a)) / mean(a)`` (``inf``/``NaN`` where ``mean(a) == 0``).
+
+    Raises
+    ------
+    ValueError
+        If shapes differ, fewer than two pairs are given, or ``confidence`` is not in ``(0, 1)``.
+    """
+    aa = np.asarray(a, dtype=float)
+    bb = np.asarray(b, dtype=float)
+    if aa.shape != bb.shape:
+        raise ValueError(f"'a' and 'b' must have the same shape (got {aa.shape} and {bb.shape})")
+    if aa.ndim == 0 or aa.shape[0] < 2:
+        raise ValueError(f"need at least 2 paired episodes along axis 0 of 'a'/'b' (got shape {aa.shape})")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"'confidence' must be in (0, 1) (got {confidence})")
+    n = aa.shape[0]
+    d = bb - aa
+    mean = d.mean(axis=0)
+    se = d.std(axis=0, ddof=1) / math.sqrt(n)
+    half = stats.t.ppf(0.5 * (1.0 + confidence), df=n - 1) * se
+    mean_a = aa.mean(axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        relative = (bb.mean(axis=0) - mean_a) / mean_a
+    return {
+        "mean": np.asarray(mean),
+        "low": np.asarray(mean - half),
+        "high": np.asarray(mean + half),
+        "n": n,
+        "relative": np.asarray(relative),
+    }
+
+
+# --------------------------------------------------------------------------------------------------
+# convenience
+# --------------------------------------------------------------------------------------------------
+def compute_episode_metrics(
+    t: np.ndarray,
+    e: np.ndarray,
+    tau: np.ndarray,
+    saturated: np.ndarray | None = None,
+    t_windows: Mapping[str, float] | None = None,
+    rel_band: float = 0.02,
+    abs_band: float = 1e-3,
+) -> dict[str, Any]:
+    """All SPEC §6 metrics for one episode (``e``, ``tau``: ``(T, 6)``) or a batch (``(n, T, 6)``).
+
+    Parameters
+    ----------
+    t_windows:
+        Mapping ``label -> t_start`` of RMSE windows. Use explicit labels (see :func:`window_label`,
+        e.g. ``{"t>=0.0s": 0.0, "t>=20.0s": 20.0}``). Default: the whole run, ``{"t>=0.0s": 0.0}``.
+    saturated:
+        Optional saturation flags; when ``None`` the ``"saturated_fraction"`` key is omitted.
+
+    Returns
+    -------
+    dict with keys
+
+    * ``"rmse[<label>]"`` for each window: ``(..., 6)``;
+    * ``"windows"``: the ``label -> t_start`` mapping used;
+    * ``"convergence"``: ``{"first_entry": (..., 6), "settling": (..., 6), "rel_band": float, "abs_band": float}``;
+    * ``"control_effort"``: ``(...)``, ``"control_effort_per_dof"``: ``(..., 6)``;
+    * ``"chattering"``: ``(..., 6)``, ``"chattering_total"``: ``(...)``;
+    * ``"max_abs_tau"``: ``(..., 6)``;
+    * ``"saturated_fraction"``: ``(...)`` (if ``saturated`` is given).
+    """
+    ee = _series(e, "e")
+    tu = _series(tau, "tau")
+    tt = _times(t, ee.shape[-2], "e")
+    if tu.shape[:-1] != ee.shape[:-1]:
+        raise ValueError(f"'tau' batch/time shape {tu.shape[:-1]} does not match 'e' {ee.shape[:-1]}")
+    windows = dict(t_windows) if t_windows is not None else {window_label(0.0): 0.0}
+
+    out: dict[str, Any] = {}
+    for label, t_start in windows.items():
+        out[f"rmse[{label}]"] = rmse(ee, tt, t_start)
+    out["windows"] = {label: float(ts) for label, ts in windows.items()}
+    first_entry, settling = convergence_times(ee, tt, rel_band=rel_band, abs_band=abs_band)
+    out["convergence"] = {
+        "first_entry": first_entry,
+        "settling": settling,
+        "rel_band": float(rel_band),
+        "abs_band": float(abs_band),
+    }
+    out["control_effort_per_dof"] = control_effort_per_dof(tu, tt)
+    out["control_effort"] = out["control_effort_per_dof"].sum(axis=-1)
+    out["chattering"] = chattering(tu)
+    out["chattering_total"] = out["chattering"].sum(axis=-1)
+    out["max_abs_tau"] = max_abs(tu)
+    if saturated is not None:
+        sat = np.asarray(saturated)
+        if sat.shape != ee.shape[:-1]:
+            raise ValueError(f"'saturated' shape {sat.shape} does not match 'e' batch/time shape {ee.shape[:-1]}")
+        out["saturated_fraction"] = saturated_fraction(sat)
+    return out

@@ -1,0 +1,242 @@
+"""The batched simulator behind both the single and the vector environment.
+
+One :class:`BatchSimulator` advances N vehicles in one compiled call. The single
+environment is the N = 1 case of the same code, so "N single envs with the same
+seeds" and "one vector env" are equal by construction up to floating-point
+evaluation order, and tested to be.
+
+Randomness: every random draw of environment ``i`` comes from its own generator
+``rngs[i]`` in a fixed order at reset (plant, current, initial pose, first noise
+block), and the sensor noise thereafter from the same generator, one block of
+:data:`NOISE_BLOCK` steps at a time; so a run does not depend on how
+environments are batched.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from rov_gym import _kernels
+from rov_gym.actuators import Actuator, make_actuator
+from rov_gym.kinematics import ssa
+from rov_gym.kinetics import pack_params
+from rov_gym.params import VehicleParams, load_vehicle
+from rov_gym.scenarios import Scenario
+from rov_gym.spaces import OBS_DIM
+from rov_gym.trajectories import Trajectory, make_trajectory
+
+NOISE_BLOCK = 256
+#: Below this many environments the serial kernel is faster than the threaded one.
+PARALLEL_THRESHOLD = 64
+
+
+def _as_batch(value: np.ndarray | Sequence[float] | None, n: int, name: str) -> np.ndarray | None:
+    if value is None:
+        return None
+    arr = np.asarray(value, dtype=float)
+    if arr.shape == (6,):
+        arr = np.broadcast_to(arr, (n, 6))
+    if arr.shape != (n, 6) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be 6 finite values or an array of shape ({n}, 6), got shape {arr.shape}")
+    return arr
+
+
+class BatchSimulator:
+    """N BlueROV2s on one scenario: state, actuator, reference, disturbances, reward.
+
+    Args:
+        scenario: The scenario (see :mod:`rov_gym.scenarios`).
+        num_envs: Number of vehicles N.
+        trajectory: Optional trajectory object overriding ``scenario.trajectory``.
+        vehicle: Optional :class:`VehicleParams` overriding ``scenario.vehicle``.
+    """
+
+    def __init__(self, scenario: Scenario, num_envs: int, *, trajectory: Trajectory | None = None,
+                 vehicle: VehicleParams | None = None) -> None:
+        if int(num_envs) != num_envs or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs}")
+        self.scenario = scenario
+        self.n = int(num_envs)
+        self.vehicle = vehicle if vehicle is not None else load_vehicle(scenario.vehicle)
+        self.actuator: Actuator = make_actuator(
+            scenario.actuator, **({"wrench_limit": scenario.wrench_limit} if scenario.actuator == "ideal" else {}))
+        self.trajectory = trajectory if trajectory is not None else make_trajectory(
+            scenario.trajectory, **scenario.trajectory_kwargs)
+        self.dt = float(scenario.dt)
+        self.n_steps = scenario.n_steps
+        self.action_scale = self.actuator.wrench_limits
+        # The reference depends on time only, and time is step * dt: tabulate it once.
+        ref = self.trajectory.evaluate(np.arange(self.n_steps + 1) * self.dt)
+        self.reference_table = np.ascontiguousarray(np.concatenate(ref, axis=-1))  # (n_steps+1, 18)
+        if not np.all(np.isfinite(self.reference_table)):
+            raise ValueError("the trajectory returned non-finite values within the scenario's duration")
+        rnd = scenario.randomization
+        self._randomized = rnd is not None
+        self._noise = rnd is not None and rnd.has_noise
+        self._noise_std = rnd.noise_std if self._noise else None
+        self._varying_current = rnd is not None and rnd.current_speed_max > 0
+        n, n_act = self.n, self.actuator.n_states
+        self.state = np.zeros((n, _kernels.NAV_STATES + n_act))
+        self.params = np.ascontiguousarray(np.broadcast_to(pack_params(self.vehicle), (n, _kernels.PARAM_SIZE)))
+        self.step_count = np.zeros(n, dtype=np.int64)
+        self.u = np.zeros((n, self.actuator.n_actuators))
+        self.tau_request = np.zeros((n, 6))
+        self.tau_applied = np.zeros((n, 6))
+        self.current_base = np.broadcast_to(np.asarray(scenario.current_ned, dtype=float), (n, 3)).copy()
+        self.current_params = np.zeros((n, 4))  # mean speed, heading, phase of speed, phase of heading
+        self.noise_block = np.zeros((n, NOISE_BLOCK, 12)) if self._noise else None
+        self._act = (np.ascontiguousarray(self.actuator.allocation), np.ascontiguousarray(self.actuator.A),
+                     np.ascontiguousarray(self.actuator.B), np.ascontiguousarray(self.actuator.C),
+                     float(self.actuator.D), self.actuator.order)
+        self._kernel = _kernels.rk4_step_parallel if n >= PARALLEL_THRESHOLD else _kernels.rk4_step_serial
+        self.plant: list[VehicleParams | None] = [None] * n
+
+    # ------------------------------------------------------------------ reset
+    def reset_envs(self, idx: np.ndarray, rngs: Sequence[np.random.Generator], eta0: np.ndarray | None = None,
+                   nu0: np.ndarray | None = None) -> None:
+        """Reset the environments ``idx`` (integer indices), drawing from ``rngs[i]`` for each ``i`` in ``idx``."""
+        sc, rnd = self.scenario, self.scenario.randomization
+        eta0 = _as_batch(eta0, self.n, "eta0")
+        nu0 = _as_batch(nu0, self.n, "nu0")
+        base_eta = np.asarray(sc.eta0, dtype=float)
+        base_nu = np.asarray(sc.nu0, dtype=float)
+        for i in np.asarray(idx, dtype=np.int64):
+            rng = rngs[i]
+            eta_i = base_eta.copy() if eta0 is None else eta0[i].copy()
+            if rnd is not None:
+                plant = self._draw_plant(rng, rnd)
+                self.params[i] = pack_params(plant)
+                self.plant[i] = plant
+                speed, heading, ph1, ph2 = (rng.uniform(0.0, rnd.current_speed_max), rng.uniform(-np.pi, np.pi),
+                                            rng.uniform(-np.pi, np.pi), rng.uniform(-np.pi, np.pi))
+                self.current_params[i] = (speed, heading, ph1, ph2)
+                offset = np.concatenate([rng.uniform(-1, 1, 3) * rnd.initial_position,
+                                         rng.uniform(-1, 1, 3) * rnd.initial_attitude])
+                if eta0 is None:
+                    eta_i += offset
+                if self._noise:
+                    self.noise_block[i] = rng.standard_normal((NOISE_BLOCK, 12))
+            self.state[i, :6] = eta_i
+            self.state[i, 6:12] = base_nu if nu0 is None else nu0[i]
+        # Actuators start at rest, producing no thrust.
+        self.state[idx, _kernels.NAV_STATES:] = 0.0
+        self.u[idx] = 0.0
+        self.tau_request[idx] = 0.0
+        self.tau_applied[idx] = 0.0
+        self.step_count[idx] = 0
+
+    def _draw_plant(self, rng: np.random.Generator, rnd: object) -> VehicleParams:
+        v = self.vehicle
+        lin = v.linear_damping * (1 + rng.uniform(-1, 1, 6) * rnd.damping_rel)
+        quad = v.quadratic_damping * (1 + rng.uniform(-1, 1, 6) * rnd.damping_rel)
+        added = v.added_mass * (1 + rng.uniform(-1, 1, 6) * rnd.added_mass_rel)
+        mass_factor = 1 + rng.uniform(-1, 1) * rnd.mass_rel
+        wb_shift = rng.uniform(-1, 1) * rnd.weight_minus_buoyancy
+        # Mass scales weight and inertia with it; the W - B shift goes to the buoyancy.
+        return v.replace(mass=v.mass * mass_factor, weight=v.weight * mass_factor, inertia=v.inertia * mass_factor,
+                         buoyancy=v.buoyancy * mass_factor - wb_shift, linear_damping=lin, quadratic_damping=quad,
+                         added_mass=added)
+
+    # ------------------------------------------------------------------ step
+    def current(self, t: np.ndarray) -> np.ndarray:
+        """Current in NED (N, 3) at times ``t`` (N,)."""
+        if not self._varying_current:
+            return self.current_base
+        rnd = self.scenario.randomization
+        speed, heading, ph1, ph2 = self.current_params.T
+        w = 2 * np.pi / rnd.current_period
+        s = speed * (1 + rnd.current_variation * np.sin(w * t + ph1))
+        h = heading + rnd.current_turn * np.sin(0.5 * w * t + ph2)
+        out = self.current_base.copy()
+        out[:, 0] += s * np.cos(h)
+        out[:, 1] += s * np.sin(h)
+        return out
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Advance all environments by one control period with normalised actions ``(N, 6)``.
+
+        Returns ``(diverged, pitch_singular)`` boolean arrays; diverged environments keep
+        their pre-step state so that nothing non-finite leaves the simulator.
+        """
+        action = np.asarray(action, dtype=float)
+        if action.shape != (self.n, 6):
+            if self.n == 1 and action.shape == (6,):
+                action = action[None]
+            else:
+                raise ValueError(f"action must have shape ({self.n}, 6), got {action.shape}")
+        if not np.all(np.isfinite(action)):
+            raise ValueError("action must be finite (got NaN or inf)")
+        np.multiply(np.clip(action, -1.0, 1.0), self.action_scale, out=self.tau_request)
+        u, self.saturated = self.actuator.command(self.tau_request)
+        self.u = np.ascontiguousarray(u)
+        before = self.state.copy()
+        t = self.step_count * self.dt
+        cur = np.ascontiguousarray(self.current(t + 0.5 * self.dt))
+        self._kernel(self.state, self.u, self.params, cur, *self._act, self.dt, self.scenario.substeps)
+        self.step_count += 1
+        self.tau_applied = self.actuator.output(self.state[:, _kernels.NAV_STATES:], self.u)
+        return self._check(before)
+
+    def _check(self, before: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        sc = self.scenario
+        x = self.state
+        finite = np.isfinite(x).all(axis=1)
+        pos_err = x[:, :3] - self.reference_table[np.minimum(self.step_count, self.n_steps), :3]
+        with np.errstate(invalid="ignore"):
+            too_far = (np.abs(pos_err) > sc.max_position_error).any(axis=1)
+            too_fast = (np.abs(x[:, 6:12]) > sc.max_speed).any(axis=1)
+            pitch = np.abs(x[:, 4]) > sc.max_pitch
+        diverged = ~finite | too_far | too_fast | pitch
+        if diverged.any():
+            x[diverged] = before[diverged]
+            self.tau_applied[diverged] = 0.0
+        return diverged, pitch & finite
+
+    # ------------------------------------------------------------------ outputs
+    def reference(self) -> np.ndarray:
+        """``[eta_d, eta_d_dot, eta_d_ddot]`` (N, 18) at each environment's current time."""
+        return self.reference_table[np.minimum(self.step_count, self.n_steps)]
+
+    @property
+    def time(self) -> np.ndarray:
+        return self.step_count * self.dt
+
+    def observe(self, idx: np.ndarray | slice = slice(None)) -> np.ndarray:
+        """Observations (len(idx), 31) of the layout in :mod:`rov_gym.spaces`."""
+        obs = np.empty((self.n, OBS_DIM))[idx]
+        nav = self.state[idx, :12]
+        if self._noise:
+            k = self.step_count[idx] % NOISE_BLOCK
+            rows = np.arange(self.n)[idx]
+            nav = nav + self._noise_std * self.noise_block[rows, k]
+        obs[:, :12] = nav
+        obs[:, 12:30] = self.reference_table[np.minimum(self.step_count[idx], self.n_steps)]
+        obs[:, 30] = self.step_count[idx] * self.dt
+        return obs
+
+    def refill_noise(self, rngs: Sequence[np.random.Generator]) -> None:
+        """Draw the next noise block of every environment whose step count crossed a block boundary."""
+        if not self._noise:
+            return
+        for i in np.flatnonzero((self.step_count % NOISE_BLOCK == 0) & (self.step_count > 0)):
+            self.noise_block[i] = rngs[i].standard_normal((NOISE_BLOCK, 12))
+
+    def tracking_error(self) -> np.ndarray:
+        """True error ``eta - eta_d`` (N, 6), angles as smallest signed angles."""
+        e = self.state[:, :6] - self.reference_table[np.minimum(self.step_count, self.n_steps), :6]
+        e[:, 3:] = ssa(e[:, 3:])
+        return e
+
+    def reward(self, action: np.ndarray, diverged: np.ndarray) -> np.ndarray:
+        w = self.scenario.reward
+        e = self.tracking_error()
+        a = np.clip(np.asarray(action, dtype=float).reshape(self.n, 6), -1, 1)
+        r = -(w.w_position * np.einsum("ij,ij->i", e[:, :3], e[:, :3])
+              + w.w_attitude * np.einsum("ij,ij->i", e[:, 3:], e[:, 3:])
+              + w.w_effort * np.einsum("ij,ij->i", a, a))
+        return np.where(diverged, r - w.divergence_penalty, r)
+
+    def truncated(self) -> np.ndarray:
+        return self.step_count >= self.n_steps
