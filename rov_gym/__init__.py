@@ -1,0 +1,47 @@
+"""ROVTrack: a 6-DOF BlueROV2 simulator and the ``ROVTrack-v0`` Gymnasium environment.
+
+Importing the package registers ``ROVTrack-v0`` (idempotently)::
+
+    import gymnasium as gym
+    import rov_gym  # noqa: F401
+
+    env = gym.make("ROVTrack-v0", scenario="paper-example-2")
+    venv = gym.make_vec("ROVTrack-v0", num_envs=1024, vectorization_mode="vector_entry_point")
+"""
+
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version
+
+import gymnasium as gym
+
+from rov_gym.env import ROVTrackEnv
+from rov_gym.params import VehicleParams, available_vehicles, load_vehicle
+from rov_gym.scenarios import SCENARIOS, Randomization, RewardConfig, Scenario, available_scenarios, get_scenario
+from rov_gym.spaces import DOF_NAMES, OBS_DIM, OBS_SLICES, WRENCH_NAMES, split_observation
+from rov_gym.vector_env import ROVTrackVectorEnv
+
+try:
+    __version__ = version("rovtrack")
+except PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = "0.0.0+unknown"
+
+ENV_ID = "ROVTrack-v0"
+
+
+def register_envs() -> None:
+    """Register ``ROVTrack-v0`` with Gymnasium unless it is already registered."""
+    if ENV_ID not in gym.registry:
+        # No max_episode_steps: the scenario's duration truncates, and make_vec passes the
+        # spec kwargs through to the vector entry point unchanged.
+        gym.register(ENV_ID, entry_point="rov_gym.env:ROVTrackEnv",
+                     vector_entry_point="rov_gym.vector_env:ROVTrackVectorEnv")
+
+
+register_envs()
+
+__all__ = [
+    "DOF_NAMES", "ENV_ID", "OBS_DIM", "OBS_SLICES", "SCENARIOS", "WRENCH_NAMES", "ROVTrackEnv", "ROVTrackVectorEnv",
+    "Randomization", "RewardConfig", "Scenario", "VehicleParams", "__version__", "available_scenarios",
+    "available_vehicles", "get_scenario", "load_vehicle", "register_envs", "split_observation",
+]

@@ -183,3 +183,128 @@ def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_
     for i in range(state.shape[0]):
         _derivative(state[i], u[i], params[i], current[i], alloc, act_a, act_b, act_c, act_d, order,
                     out[i], tau)
+
+
+@nb.njit(**_JIT)
+def _control_one(i, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a, act_b, act_c,
+                 act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std, noise_block,
+                 tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs, k1, k2, k3, k4, tmp, tau, before):
+    ns = state.shape[1]
+    n_act = u.shape[1]
+    n_ref = ref_table.shape[0] - 1
+    # normalised action -> requested wrench -> saturated actuator commands
+    effort = 0.0
+    for j in range(6):
+        a = min(max(action[i, j], -1.0), 1.0)
+        effort += a * a
+        tau_req[i, j] = a * scale[j]
+    sat = False
+    for k in range(n_act):
+        c = 0.0
+        for j in range(6):
+            c += tau_req[i, j] * pinv_t[j, k]
+        if c > u_max[k]:
+            c = u_max[k]
+            sat = True
+        elif c < u_min[k]:
+            c = u_min[k]
+            sat = True
+        u[i, k] = c
+    saturated[i] = sat
+    for j in range(ns):
+        before[j] = state[i, j]
+    _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
+             k1, k2, k3, k4, tmp, tau)
+    step_count[i] += 1
+    # applied wrench y = D u + C x_act, allocated
+    for j in range(6):
+        tau_app[i, j] = 0.0
+    for k in range(n_act):
+        y = act_d * u[i, k]
+        base = NAV_STATES + k * order
+        for a in range(order):
+            y += act_c[a] * state[i, base + a]
+        for j in range(6):
+            tau_app[i, j] += alloc[j, k] * y
+    # divergence: non-finite, too far, too fast, near the pitch singularity
+    row = min(step_count[i], n_ref)
+    finite = True
+    for j in range(ns):
+        if not np.isfinite(state[i, j]):
+            finite = False
+    bad = not finite
+    if finite:
+        for j in range(3):
+            if abs(state[i, j] - ref_table[row, j]) > limits[0]:
+                bad = True
+        for j in range(6, 12):
+            if abs(state[i, j]) > limits[1]:
+                bad = True
+    pitch = finite and abs(state[i, 4]) > limits[2]
+    bad = bad or pitch
+    diverged[i] = bad
+    pitch_flag[i] = pitch
+    if bad:
+        for j in range(ns):
+            state[i, j] = before[j]
+        for j in range(6):
+            tau_app[i, j] = 0.0
+    # reward on the true tracking error, angles as smallest signed angles
+    ep, ea = 0.0, 0.0
+    for j in range(3):
+        d = state[i, j] - ref_table[row, j]
+        ep += d * d
+    for j in range(3, 6):
+        d = state[i, j] - ref_table[row, j]
+        d = (d + np.pi) % (2.0 * np.pi) - np.pi
+        ea += d * d
+    rew = -(weights[0] * ep + weights[1] * ea + weights[2] * effort)
+    if bad:
+        rew -= weights[3]
+    reward[i] = rew
+    # observation: measured navigation state (+ noise), reference, time
+    kn = step_count[i] % noise_block.shape[1]
+    for j in range(12):
+        if noise_std.shape[0]:
+            obs[i, j] = state[i, j] + noise_std[j] * noise_block[i, kn, j]
+        else:
+            obs[i, j] = state[i, j]
+    for j in range(18):
+        obs[i, 12 + j] = ref_table[row, j]
+    obs[i, 30] = step_count[i] * dt
+
+
+@nb.njit(**_JIT)
+def control_step_serial(active, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a, act_b, act_c,
+                        act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std, noise_block,
+                        tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs):
+    """One control period for every environment with ``active[i]``: action -> wrench -> thrusters -> RK4 -> checks, reward, obs."""
+    ns = state.shape[1]
+    k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
+    tmp, tau, before = np.empty(ns), np.empty(6), np.empty(ns)
+    for i in range(state.shape[0]):
+        if not active[i]:
+            continue
+        _control_one(i, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a, act_b,
+                     act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std,
+                     noise_block, tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs,
+                     k1, k2, k3, k4, tmp, tau, before)
+
+
+@nb.njit(parallel=True, **_JIT)
+def control_step_parallel(active, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a, act_b,
+                          act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std,
+                          noise_block, tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs):
+    """As :func:`control_step_serial`, environments split in chunks across threads."""
+    n, ns = state.shape
+    n_chunks = min(n, 64)
+    for c in nb.prange(n_chunks):
+        k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
+        tmp, tau, before = np.empty(ns), np.empty(6), np.empty(ns)
+        for i in range(c * n // n_chunks, (c + 1) * n // n_chunks):
+            if not active[i]:
+                continue
+            _control_one(i, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a, act_b,
+                         act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std,
+                         noise_block, tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs,
+                         k1, k2, k3, k4, tmp, tau, before)

@@ -79,18 +79,31 @@ class BatchSimulator:
         self._varying_current = rnd is not None and rnd.current_speed_max > 0
         n, n_act = self.n, self.actuator.n_states
         self.state = np.zeros((n, _kernels.NAV_STATES + n_act))
-        self.params = np.ascontiguousarray(np.broadcast_to(pack_params(self.vehicle), (n, _kernels.PARAM_SIZE)))
+        self.params = np.tile(pack_params(self.vehicle), (n, 1))
         self.step_count = np.zeros(n, dtype=np.int64)
         self.u = np.zeros((n, self.actuator.n_actuators))
         self.tau_request = np.zeros((n, 6))
         self.tau_applied = np.zeros((n, 6))
+        self.saturated = np.zeros(n, dtype=bool)
         self.current_base = np.broadcast_to(np.asarray(scenario.current_ned, dtype=float), (n, 3)).copy()
         self.current_params = np.zeros((n, 4))  # mean speed, heading, phase of speed, phase of heading
         self.noise_block = np.zeros((n, NOISE_BLOCK, 12)) if self._noise else None
         self._act = (np.ascontiguousarray(self.actuator.allocation), np.ascontiguousarray(self.actuator.A),
                      np.ascontiguousarray(self.actuator.B), np.ascontiguousarray(self.actuator.C),
                      float(self.actuator.D), self.actuator.order)
-        self._kernel = _kernels.rk4_step_parallel if n >= PARALLEL_THRESHOLD else _kernels.rk4_step_serial
+        parallel = n >= PARALLEL_THRESHOLD
+        self._step_kernel = _kernels.control_step_parallel if parallel else _kernels.control_step_serial
+        self.diverged = np.zeros(n, dtype=bool)
+        self._all_active = np.ones(n, dtype=bool)
+        self.pitch_singular = np.zeros(n, dtype=bool)
+        self.last_reward = np.zeros(n)
+        self.last_obs = np.zeros((n, OBS_DIM))
+        self._limits = np.array([scenario.max_position_error, scenario.max_speed, scenario.max_pitch])
+        w = scenario.reward
+        self._weights = np.array([w.w_position, w.w_attitude, w.w_effort, w.divergence_penalty])
+        # The kernel takes the noise as arrays; empty ones mean "no noise".
+        self._noise_std_k = np.ascontiguousarray(self._noise_std) if self._noise else np.zeros(0)
+        self._noise_block_k = self.noise_block if self._noise else np.zeros((n, 1, 12))
         self.plant: list[VehicleParams | None] = [None] * n
 
     # ------------------------------------------------------------------ reset
@@ -125,6 +138,7 @@ class BatchSimulator:
         self.u[idx] = 0.0
         self.tau_request[idx] = 0.0
         self.tau_applied[idx] = 0.0
+        self.saturated[idx] = False
         self.step_count[idx] = 0
 
     def _draw_plant(self, rng: np.random.Generator, rnd: object) -> VehicleParams:
@@ -154,8 +168,16 @@ class BatchSimulator:
         out[:, 1] += s * np.sin(h)
         return out
 
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def step(self, action: np.ndarray, rngs: Sequence[np.random.Generator] | None = None,
+             active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Advance all environments by one control period with normalised actions ``(N, 6)``.
+
+        One compiled call does the whole period: clip, allocate and saturate, RK4, applied
+        wrench, divergence checks, reward (:attr:`last_reward`) and the next observation
+        (:attr:`last_obs`). ``rngs`` (one generator per environment) supply the next block of
+        sensor noise when a block runs out; required only for scenarios with noise.
+        ``active`` (bool ``(N,)``, default all): environments to advance; the others are
+        left untouched (their outputs keep the previous values).
 
         Returns ``(diverged, pitch_singular)`` boolean arrays; diverged environments keep
         their pre-step state so that nothing non-finite leaves the simulator.
@@ -166,33 +188,23 @@ class BatchSimulator:
                 action = action[None]
             else:
                 raise ValueError(f"action must have shape ({self.n}, 6), got {action.shape}")
-        if not np.all(np.isfinite(action)):
+        if not np.isfinite(action).all():
             raise ValueError("action must be finite (got NaN or inf)")
-        np.multiply(np.clip(action, -1.0, 1.0), self.action_scale, out=self.tau_request)
-        u, self.saturated = self.actuator.command(self.tau_request)
-        self.u = np.ascontiguousarray(u)
-        before = self.state.copy()
-        t = self.step_count * self.dt
-        cur = np.ascontiguousarray(self.current(t + 0.5 * self.dt))
-        self._kernel(self.state, self.u, self.params, cur, *self._act, self.dt, self.scenario.substeps)
-        self.step_count += 1
-        self.tau_applied = self.actuator.output(self.state[:, _kernels.NAV_STATES:], self.u)
-        return self._check(before)
-
-    def _check(self, before: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        sc = self.scenario
-        x = self.state
-        finite = np.isfinite(x).all(axis=1)
-        pos_err = x[:, :3] - self.reference_table[np.minimum(self.step_count, self.n_steps), :3]
-        with np.errstate(invalid="ignore"):
-            too_far = (np.abs(pos_err) > sc.max_position_error).any(axis=1)
-            too_fast = (np.abs(x[:, 6:12]) > sc.max_speed).any(axis=1)
-            pitch = np.abs(x[:, 4]) > sc.max_pitch
-        diverged = ~finite | too_far | too_fast | pitch
-        if diverged.any():
-            x[diverged] = before[diverged]
-            self.tau_applied[diverged] = 0.0
-        return diverged, pitch & finite
+        if active is None:
+            active = self._all_active
+        if self._noise:
+            # The observation after this step starts a new noise block: draw it now.
+            for i in np.flatnonzero(((self.step_count + 1) % NOISE_BLOCK == 0) & active):
+                if rngs is None:
+                    raise ValueError("rngs are required to draw sensor noise in this scenario")
+                self.noise_block[i] = rngs[i].standard_normal((NOISE_BLOCK, 12))
+        cur = self.current(self.step_count * self.dt + 0.5 * self.dt) if self._varying_current else self.current_base
+        self._step_kernel(active, action, self.action_scale, self.actuator.pseudo_inverse_T, self.actuator.u_min,
+                          self.actuator.u_max, self.state, self.u, self.params, cur, *self._act, self.dt,
+                          self.scenario.substeps, self.step_count, self.reference_table, self._limits,
+                          self._weights, self._noise_std_k, self._noise_block_k, self.tau_request, self.tau_applied,
+                          self.saturated, self.diverged, self.pitch_singular, self.last_reward, self.last_obs)
+        return self.diverged, self.pitch_singular
 
     # ------------------------------------------------------------------ outputs
     def reference(self) -> np.ndarray:
@@ -216,27 +228,11 @@ class BatchSimulator:
         obs[:, 30] = self.step_count[idx] * self.dt
         return obs
 
-    def refill_noise(self, rngs: Sequence[np.random.Generator]) -> None:
-        """Draw the next noise block of every environment whose step count crossed a block boundary."""
-        if not self._noise:
-            return
-        for i in np.flatnonzero((self.step_count % NOISE_BLOCK == 0) & (self.step_count > 0)):
-            self.noise_block[i] = rngs[i].standard_normal((NOISE_BLOCK, 12))
-
     def tracking_error(self) -> np.ndarray:
         """True error ``eta - eta_d`` (N, 6), angles as smallest signed angles."""
         e = self.state[:, :6] - self.reference_table[np.minimum(self.step_count, self.n_steps), :6]
         e[:, 3:] = ssa(e[:, 3:])
         return e
-
-    def reward(self, action: np.ndarray, diverged: np.ndarray) -> np.ndarray:
-        w = self.scenario.reward
-        e = self.tracking_error()
-        a = np.clip(np.asarray(action, dtype=float).reshape(self.n, 6), -1, 1)
-        r = -(w.w_position * np.einsum("ij,ij->i", e[:, :3], e[:, :3])
-              + w.w_attitude * np.einsum("ij,ij->i", e[:, 3:], e[:, 3:])
-              + w.w_effort * np.einsum("ij,ij->i", a, a))
-        return np.where(diverged, r - w.divergence_penalty, r)
 
     def truncated(self) -> np.ndarray:
         return self.step_count >= self.n_steps

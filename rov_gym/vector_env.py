@@ -1,0 +1,209 @@
+"""Native batched ``ROVTrack-v0``: N vehicles advanced by one compiled call per step.
+
+Reached by ``gym.make_vec("ROVTrack-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+or directly as :class:`ROVTrackVectorEnv`. It is exactly N :class:`~rov_gym.env.ROVTrackEnv`
+(same simulator code): environment ``i`` reset with seed ``seed + i`` gives the episode a
+single env gives with that seed (tested to 1e-9).
+
+Autoreset follows Gymnasium 1.x and is declared in ``metadata["autoreset_mode"]``:
+
+* ``NEXT_STEP`` (default): the step after an episode ends resets that environment,
+  ignores its action and returns its first observation with reward 0.
+* ``SAME_STEP``: a finished environment is reset in the same step; its last observation
+  and info are in ``info["final_obs"]`` / ``info["final_info"]`` (with ``_final_obs`` masks).
+* ``DISABLED``: nothing resets by itself; call ``reset(options={"reset_mask": mask})``.
+
+``info`` holds the per-step data of :class:`~rov_gym.env.ROVTrackEnv` as arrays with a leading
+``num_envs`` axis (and Gymnasium's ``_key`` masks).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import VectorEnv
+from gymnasium.vector.utils import batch_space
+from gymnasium.vector.vector_env import AutoresetMode
+
+from rov_gym.env import (
+    RESET_OPTIONS,
+    ScenarioAttributes,
+    action_space,
+    build_simulator,
+    check_reset_options,
+    observation_space,
+)
+from rov_gym.params import VehicleParams
+from rov_gym.scenarios import Scenario
+from rov_gym.trajectories import Trajectory
+
+INFO_KEYS = ("t", "eta", "nu", "eta_d", "tau_request", "tau_applied", "saturated", "diverged", "pitch_singular")
+
+
+def as_autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
+    """``AutoresetMode`` from the enum, its value (``"SameStep"``) or a snake-case name (``"same_step"``)."""
+    if isinstance(mode, AutoresetMode):
+        return mode
+    key = str(mode).replace("_", "").replace("-", "").lower()
+    for m in AutoresetMode:
+        if key in (m.name.replace("_", "").lower(), m.value.lower()):
+            return m
+    raise ValueError(f"autoreset_mode must be one of {[m.name.lower() for m in AutoresetMode]}, got {mode!r}")
+
+
+class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
+    """N BlueROV2s on one scenario, stepped together.
+
+    Args:
+        num_envs: Number of environments N.
+        scenario, trajectory, vehicle, **overrides: As :class:`~rov_gym.env.ROVTrackEnv`.
+        autoreset_mode: ``"next_step"`` (default), ``"same_step"`` or ``"disabled"``.
+        render_mode: Only ``None`` (render single environments instead).
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, scenario: str | Scenario = "paper-example-2", *,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, render_mode: str | None = None,
+                 trajectory: Trajectory | None = None, vehicle: str | VehicleParams | None = None,
+                 **overrides: Any) -> None:
+        if render_mode is not None:
+            raise ValueError("ROVTrackVectorEnv does not render; render_mode must be None "
+                             "(use ROVTrackEnv(render_mode=...) for frames)")
+        self.sim = build_simulator(scenario, num_envs, trajectory, vehicle, overrides)
+        self.num_envs = self.sim.n
+        self.autoreset_mode = as_autoreset_mode(autoreset_mode)
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
+        self.render_mode = None
+        self.single_observation_space = observation_space()
+        self.single_action_space = action_space()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._rngs: list[np.random.Generator] | None = None
+        self._needs_reset = np.zeros(self.num_envs, dtype=bool)
+
+    # ------------------------------------------------------------------ reset
+    def _seed(self, seed: int | Sequence[int | None] | None) -> None:
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed must be an int or a sequence of {n} seeds, got {len(seeds)} seeds")
+        if self._rngs is None or seed is not None:
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset all environments, or those of ``options["reset_mask"]``.
+
+        ``seed``: an int (environment ``i`` gets ``seed + i``) or one seed per environment.
+        ``options``: ``eta0`` / ``nu0`` (6 values, or ``(N, 6)``) and ``reset_mask`` (bool ``(N,)``).
+        """
+        options = check_reset_options(options, (*RESET_OPTIONS, "reset_mask"))
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(self.num_envs, dtype=bool)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
+                raise ValueError(f"reset_mask must be a bool array of shape ({self.num_envs},), "
+                                 f"got {mask.dtype} {mask.shape}")
+        if seed is not None and not mask.all():
+            # Re-seed only the masked environments.
+            self._seed_masked(seed, mask)
+        else:
+            self._seed(seed)
+        idx = np.flatnonzero(mask)
+        self.sim.reset_envs(idx, self._rngs, eta0=options.get("eta0"), nu0=options.get("nu0"))
+        self._needs_reset[idx] = False
+        self.sim.diverged[idx] = False
+        self.sim.pitch_singular[idx] = False
+        self.sim.last_reward[idx] = 0.0
+        self.sim.last_obs[idx] = self.sim.observe(idx)
+        return self.sim.last_obs.copy(), self._infos()
+
+    def _seed_masked(self, seed: int | Sequence[int | None], mask: np.ndarray) -> None:
+        if self._rngs is None:
+            self._seed(None)
+        seeds = [int(seed) + i for i in range(self.num_envs)] if isinstance(seed, (int, np.integer)) else list(seed)
+        for i in np.flatnonzero(mask):
+            self._rngs[i] = seeding.np_random(seeds[i])[0]
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if self._rngs is None:
+            raise RuntimeError("call reset() before step()")
+        sim = self.sim
+        actions = np.asarray(actions, dtype=float)
+        if actions.shape != (self.num_envs, 6):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 6), got {actions.shape}")
+        restart = self._needs_reset
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP and restart.any():
+            # Environments that finished last step are reset instead of stepped.
+            sim.step(actions, self._rngs, active=~restart)
+        else:
+            sim.step(actions, self._rngs)
+        terminated = sim.diverged.copy()
+        truncated = (sim.step_count >= sim.n_steps) & ~terminated
+        reward = sim.last_reward.copy()
+        done = terminated | truncated
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            if restart.any():
+                idx = np.flatnonzero(restart)
+                sim.reset_envs(idx, self._rngs)
+                sim.last_obs[idx] = sim.observe(idx)
+                reward[idx] = 0.0
+                terminated[idx] = truncated[idx] = False
+                sim.diverged[idx] = sim.pitch_singular[idx] = False
+                done[idx] = False
+            infos = self._infos()
+            self._needs_reset = done
+            return sim.last_obs.copy(), reward, terminated, truncated, infos
+        infos = self._infos()
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
+            idx = np.flatnonzero(done)
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in idx:
+                final_obs[i] = sim.last_obs[i].copy()
+            infos["final_obs"] = final_obs
+            infos["_final_obs"] = done.copy()
+            infos["final_info"] = {k: v for k, v in infos.items() if not k.startswith(("final", "_final"))}
+            infos["_final_info"] = done.copy()
+            sim.reset_envs(idx, self._rngs)
+            sim.last_obs[idx] = sim.observe(idx)
+            infos = {**self._infos(), "final_obs": infos["final_obs"], "_final_obs": infos["_final_obs"],
+                     "final_info": infos["final_info"], "_final_info": infos["_final_info"]}
+        elif self.autoreset_mode == AutoresetMode.DISABLED:
+            self._needs_reset = done
+        return sim.last_obs.copy(), reward, terminated, truncated, infos
+
+    def _infos(self) -> dict[str, Any]:
+        sim = self.sim
+        ones = np.ones(self.num_envs, dtype=bool)
+        row = np.minimum(sim.step_count, sim.n_steps)
+        values = {
+            "t": sim.step_count * sim.dt,
+            "eta": sim.state[:, :6].copy(),
+            "nu": sim.state[:, 6:12].copy(),
+            "eta_d": sim.reference_table[row, :6],
+            "tau_request": sim.tau_request.copy(),
+            "tau_applied": sim.tau_applied.copy(),
+            "saturated": sim.saturated.copy(),
+            "diverged": sim.diverged.copy(),
+            "pitch_singular": sim.pitch_singular.copy(),
+        }
+        infos: dict[str, Any] = {}
+        for k, v in values.items():
+            infos[k] = v
+            infos["_" + k] = ones
+        return infos
+
+    def close_extras(self, **kwargs: Any) -> None:
+        pass
