@@ -94,12 +94,19 @@ class Actuator:
 
     @property
     def wrench_limits(self) -> np.ndarray:
-        """Largest |wrench| reachable in each DOF alone (the natural action scale), ``(6,)``."""
+        """Largest |wrench| reachable in each DOF alone through this allocation, ``(6,)`` (the action scale).
+
+        For thrusters: the pseudo-inverse maps a pure wrench ``s e_i`` to commands ``s P[:, i]``;
+        the largest ``s`` keeping every command within the weaker side of its limits (so that
+        ``+a`` and ``-a`` are both reachable) is ``min_j ulim_j / |P[j, i]|``.
+        """
         if self.name == "ideal":
             return self.u_max.copy()
-        # Symmetric reading with the weaker side, so that +a and -a are both reachable.
         ulim = np.minimum(np.abs(self.u_min), np.abs(self.u_max))
-        return np.abs(self.allocation) @ ulim
+        P = np.abs(self.pseudo_inverse)
+        with np.errstate(divide="ignore"):
+            reach = np.where(P > 1e-12, ulim[:, None] / P, np.inf)
+        return reach.min(axis=0)
 
     def command(self, tau_request: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Thruster commands ``(N, n)`` for requested wrenches ``(N, 6)``, saturated; and the saturation flags ``(N,)``."""

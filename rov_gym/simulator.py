@@ -49,7 +49,7 @@ class BatchSimulator:
     Args:
         scenario: The scenario (see :mod:`rov_gym.scenarios`).
         num_envs: Number of vehicles N.
-        trajectory: Optional trajectory object overriding ``scenario.trajectory``.
+        trajectory: Optional trajectory (object or pose callable) overriding ``scenario.trajectory``.
         vehicle: Optional :class:`VehicleParams` overriding ``scenario.vehicle``.
     """
 
@@ -62,7 +62,7 @@ class BatchSimulator:
         self.vehicle = vehicle if vehicle is not None else load_vehicle(scenario.vehicle)
         self.actuator: Actuator = make_actuator(
             scenario.actuator, **({"wrench_limit": scenario.wrench_limit} if scenario.actuator == "ideal" else {}))
-        self.trajectory = trajectory if trajectory is not None else make_trajectory(
+        self.trajectory = make_trajectory(trajectory) if trajectory is not None else make_trajectory(
             scenario.trajectory, **scenario.trajectory_kwargs)
         self.dt = float(scenario.dt)
         self.n_steps = scenario.n_steps
