@@ -63,7 +63,7 @@ def main() -> None:
     print(f"rovtrack {rov_gym.__version__}, Python {platform.python_version()}, numpy {np.__version__}, "
           f"{os.cpu_count()} CPUs; scenario {args.scenario}, actuator {args.actuator}, dt {args.dt} s, RK4")
     single = time_single(kw, args.seconds)
-    print(f"\n| configuration | env-steps/s | ratio |\n|---|---:|---:|")
+    print("\n| configuration | env-steps/s | ratio |\n|---|---:|---:|")
     print(f"| single ROVTrackEnv.step | {single:,.0f} | 1.0 (baseline) |")
     for n in args.sizes:
         sync = gym.vector.SyncVectorEnv([lambda: ROVTrackEnv(**kw) for _ in range(n)])

@@ -275,10 +275,13 @@ def _control_one(i, action, scale, pinv_t, u_min, u_max, state, u, params, curre
 
 
 @nb.njit(**_JIT)
-def control_step_serial(active, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a, act_b, act_c,
-                        act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std, noise_block,
+def control_step_serial(active, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a, act_b,
+                        act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std, noise_block,
                         tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs):
-    """One control period for every environment with ``active[i]``: action -> wrench -> thrusters -> RK4 -> checks, reward, obs."""
+    """One control period for every environment with ``active[i]``.
+
+    Action -> wrench -> thrusters -> RK4 -> divergence checks, reward and observation.
+    """
     ns = state.shape[1]
     k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
     tmp, tau, before = np.empty(ns), np.empty(6), np.empty(ns)

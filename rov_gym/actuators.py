@@ -109,7 +109,7 @@ class Actuator:
         return reach.min(axis=0)
 
     def command(self, tau_request: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Thruster commands ``(N, n)`` for requested wrenches ``(N, 6)``, saturated; and the saturation flags ``(N,)``."""
+        """Saturated thruster commands ``(N, n)`` for requested wrenches ``(N, 6)``, and saturation flags ``(N,)``."""
         if self.name == "ideal":
             u = tau_request
         else:

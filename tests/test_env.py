@@ -96,7 +96,7 @@ def test_truncated_at_duration():
 def test_divergence_terminates_with_flag_and_finite_state():
     env = ROVTrackEnv("paper-example-1", max_speed=0.5)
     env.reset(seed=0)
-    for k in range(5000):
+    for _ in range(5000):
         obs, r, term, trunc, info = env.step(np.ones(6))
         if term:
             break
