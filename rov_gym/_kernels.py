@@ -153,30 +153,6 @@ def _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, or
 
 
 @nb.njit(**_JIT)
-def rk4_step_serial(state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub):
-    """Advance every row of ``state`` (in place) by ``dt`` with ``n_sub`` RK4 sub-steps, input held."""
-    ns = state.shape[1]
-    k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
-    tmp, tau = np.empty(ns), np.empty(6)
-    for i in range(state.shape[0]):
-        _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
-                 k1, k2, k3, k4, tmp, tau)
-
-
-@nb.njit(parallel=True, **_JIT)
-def rk4_step_parallel(state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub):
-    """As :func:`rk4_step_serial`, rows split in chunks across threads."""
-    n, ns = state.shape
-    n_chunks = min(n, 64)
-    for c in nb.prange(n_chunks):
-        k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
-        tmp, tau = np.empty(ns), np.empty(6)
-        for i in range(c * n // n_chunks, (c + 1) * n // n_chunks):
-            _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
-                     k1, k2, k3, k4, tmp, tau)
-
-
-@nb.njit(**_JIT)
 def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, out):
     """``out[i] = d/dt state[i]`` for every row (used by :func:`rov_gym.kinetics.state_derivative`)."""
     tau = np.empty(6)
@@ -275,6 +251,21 @@ def _control_one(i, action, scale, pinv_t, u_min, u_max, state, u, params, curre
 
 
 @nb.njit(**_JIT)
+def _control_range(lo, hi, active, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a,
+                   act_b, act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std,
+                   noise_block, tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs):
+    ns = state.shape[1]
+    k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
+    tmp, tau, before = np.empty(ns), np.empty(6), np.empty(ns)
+    for i in range(lo, hi):
+        if active[i]:
+            _control_one(i, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a, act_b,
+                         act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std,
+                         noise_block, tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs,
+                         k1, k2, k3, k4, tmp, tau, before)
+
+
+@nb.njit(**_JIT)
 def control_step_serial(active, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a, act_b,
                         act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std, noise_block,
                         tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs):
@@ -282,16 +273,9 @@ def control_step_serial(active, action, scale, pinv_t, u_min, u_max, state, u, p
 
     Action -> wrench -> thrusters -> RK4 -> divergence checks, reward and observation.
     """
-    ns = state.shape[1]
-    k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
-    tmp, tau, before = np.empty(ns), np.empty(6), np.empty(ns)
-    for i in range(state.shape[0]):
-        if not active[i]:
-            continue
-        _control_one(i, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a, act_b,
-                     act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std,
-                     noise_block, tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs,
-                     k1, k2, k3, k4, tmp, tau, before)
+    _control_range(0, state.shape[0], active, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc,
+                   act_a, act_b, act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std,
+                   noise_block, tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs)
 
 
 @nb.njit(parallel=True, **_JIT)
@@ -299,15 +283,10 @@ def control_step_parallel(active, action, scale, pinv_t, u_min, u_max, state, u,
                           act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std,
                           noise_block, tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs):
     """As :func:`control_step_serial`, environments split in chunks across threads."""
-    n, ns = state.shape
+    n = state.shape[0]
     n_chunks = min(n, 64)
     for c in nb.prange(n_chunks):
-        k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
-        tmp, tau, before = np.empty(ns), np.empty(6), np.empty(ns)
-        for i in range(c * n // n_chunks, (c + 1) * n // n_chunks):
-            if not active[i]:
-                continue
-            _control_one(i, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a, act_b,
-                         act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std,
-                         noise_block, tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs,
-                         k1, k2, k3, k4, tmp, tau, before)
+        _control_range(c * n // n_chunks, (c + 1) * n // n_chunks, active, action, scale, pinv_t, u_min, u_max,
+                       state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub, step_count,
+                       ref_table, limits, weights, noise_std, noise_block, tau_req, tau_app, saturated, diverged,
+                       pitch_flag, reward, obs)
