@@ -30,15 +30,52 @@ NAV_STATES = 12  # eta (6) + nu (6)
 _JIT = dict(nogil=True, cache=True, fastmath=False, error_model="numpy")
 
 
+#: Above this angle increment the RK4 stages evaluate sin/cos directly instead of by angle addition.
+TRIG_SHIFT_MAX = 0.1
+
+
 @nb.njit(inline="always", **_JIT)
-def _derivative(x, u, prm, vc, alloc, act_a, act_b, act_c, act_d, order, dx, tau):
-    """Write ``d/dt [eta, nu, actuator states]`` into ``dx`` and the applied wrench into ``tau``."""
+def _trig_exact(x, trig):
+    """``trig = [cos phi, sin phi, cos theta, sin theta, cos psi, sin psi]`` of the state ``x``."""
+    for k in range(3):
+        trig[2 * k] = np.cos(x[3 + k])
+        trig[2 * k + 1] = np.sin(x[3 + k])
+
+
+@nb.njit(inline="always", **_JIT)
+def _trig_shift(x0, trig0, x, trig):
+    """sin/cos of the angles of ``x`` from those of ``x0`` by the addition theorem.
+
+    Inside one RK4 step the angles move by ``|d| <= TRIG_SHIFT_MAX`` rad; the Taylor series of
+    ``sin d`` and ``cos d`` below are then exact to double precision (truncation below 1e-18),
+    and three sin/cos pairs per stage become a few multiplications. Larger increments fall back
+    to the library functions.
+    """
+    for k in range(3):
+        d = x[3 + k] - x0[3 + k]
+        if abs(d) > TRIG_SHIFT_MAX:
+            trig[2 * k] = np.cos(x[3 + k])
+            trig[2 * k + 1] = np.sin(x[3 + k])
+        else:
+            d2 = d * d
+            sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0))))
+            cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0 * (1.0 - d2 / 90.0))))
+            c0, s0 = trig0[2 * k], trig0[2 * k + 1]
+            trig[2 * k] = c0 * cd - s0 * sd
+            trig[2 * k + 1] = s0 * cd + c0 * sd
+
+
+@nb.njit(inline="always", **_JIT)
+def _derivative(x, trig, u, prm, vc, alloc, act_a, act_b, act_c, act_d, order, dx, tau):
+    """Write ``d/dt [eta, nu, actuator states]`` into ``dx`` and the applied wrench into ``tau``.
+
+    ``trig`` holds the cosines and sines of the Euler angles of ``x`` (see :func:`_trig_exact`).
+    """
     n_thr = u.shape[0]
-    phi, theta, psi = x[3], x[4], x[5]
     uu, vv, ww, p, q, r = x[6], x[7], x[8], x[9], x[10], x[11]
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
-    cp, sp = np.cos(psi), np.sin(psi)
+    cf, sf = trig[0], trig[1]
+    ct, st = trig[2], trig[3]
+    cp, sp = trig[4], trig[5]
     # R = Rz Ry Rx (body -> NED)
     r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
     r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
@@ -132,22 +169,26 @@ def _derivative(x, u, prm, vc, alloc, act_a, act_b, act_c, act_d, order, dx, tau
 
 @nb.njit(inline="always", **_JIT)
 def _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
-             k1, k2, k3, k4, tmp, tau):
+             k1, k2, k3, k4, tmp, tau, trig0, trig):
     ns = state.shape[1]
     x = state[i]
     ui, prm, vc = u[i], params[i], current[i]
     h = dt / n_sub
     for _ in range(n_sub):
-        _derivative(x, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k1, tau)
+        _trig_exact(x, trig0)
+        _derivative(x, trig0, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k1, tau)
         for j in range(ns):
             tmp[j] = x[j] + 0.5 * h * k1[j]
-        _derivative(tmp, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k2, tau)
+        _trig_shift(x, trig0, tmp, trig)
+        _derivative(tmp, trig, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k2, tau)
         for j in range(ns):
             tmp[j] = x[j] + 0.5 * h * k2[j]
-        _derivative(tmp, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k3, tau)
+        _trig_shift(x, trig0, tmp, trig)
+        _derivative(tmp, trig, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k3, tau)
         for j in range(ns):
             tmp[j] = x[j] + h * k3[j]
-        _derivative(tmp, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k4, tau)
+        _trig_shift(x, trig0, tmp, trig)
+        _derivative(tmp, trig, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k4, tau)
         for j in range(ns):
             x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 
@@ -155,114 +196,107 @@ def _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, or
 @nb.njit(**_JIT)
 def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, out):
     """``out[i] = d/dt state[i]`` for every row (used by :func:`rov_gym.kinetics.state_derivative`)."""
-    tau = np.empty(6)
+    tau, trig = np.empty(6), np.empty(6)
     for i in range(state.shape[0]):
-        _derivative(state[i], u[i], params[i], current[i], alloc, act_a, act_b, act_c, act_d, order,
+        _trig_exact(state[i], trig)
+        _derivative(state[i], trig, u[i], params[i], current[i], alloc, act_a, act_b, act_c, act_d, order,
                     out[i], tau)
-
-
-@nb.njit(**_JIT)
-def _control_one(i, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a, act_b, act_c,
-                 act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std, noise_block,
-                 tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs, k1, k2, k3, k4, tmp, tau, before):
-    ns = state.shape[1]
-    n_act = u.shape[1]
-    n_ref = ref_table.shape[0] - 1
-    # normalised action -> requested wrench -> saturated actuator commands
-    effort = 0.0
-    for j in range(6):
-        a = min(max(action[i, j], -1.0), 1.0)
-        effort += a * a
-        tau_req[i, j] = a * scale[j]
-    sat = False
-    for k in range(n_act):
-        c = 0.0
-        for j in range(6):
-            c += tau_req[i, j] * pinv_t[j, k]
-        if c > u_max[k]:
-            c = u_max[k]
-            sat = True
-        elif c < u_min[k]:
-            c = u_min[k]
-            sat = True
-        u[i, k] = c
-    saturated[i] = sat
-    for j in range(ns):
-        before[j] = state[i, j]
-    _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
-             k1, k2, k3, k4, tmp, tau)
-    step_count[i] += 1
-    # applied wrench y = D u + C x_act, allocated
-    for j in range(6):
-        tau_app[i, j] = 0.0
-    for k in range(n_act):
-        y = act_d * u[i, k]
-        base = NAV_STATES + k * order
-        for a in range(order):
-            y += act_c[a] * state[i, base + a]
-        for j in range(6):
-            tau_app[i, j] += alloc[j, k] * y
-    # divergence: non-finite, too far, too fast, near the pitch singularity
-    row = min(step_count[i], n_ref)
-    finite = True
-    for j in range(ns):
-        if not np.isfinite(state[i, j]):
-            finite = False
-    bad = not finite
-    if finite:
-        for j in range(3):
-            if abs(state[i, j] - ref_table[row, j]) > limits[0]:
-                bad = True
-        for j in range(6, 12):
-            if abs(state[i, j]) > limits[1]:
-                bad = True
-    pitch = finite and abs(state[i, 4]) > limits[2]
-    bad = bad or pitch
-    diverged[i] = bad
-    pitch_flag[i] = pitch
-    if bad:
-        for j in range(ns):
-            state[i, j] = before[j]
-        for j in range(6):
-            tau_app[i, j] = 0.0
-    # reward on the true tracking error, angles as smallest signed angles
-    ep, ea = 0.0, 0.0
-    for j in range(3):
-        d = state[i, j] - ref_table[row, j]
-        ep += d * d
-    for j in range(3, 6):
-        d = state[i, j] - ref_table[row, j]
-        d = (d + np.pi) % (2.0 * np.pi) - np.pi
-        ea += d * d
-    rew = -(weights[0] * ep + weights[1] * ea + weights[2] * effort)
-    if bad:
-        rew -= weights[3]
-    reward[i] = rew
-    # observation: measured navigation state (+ noise), reference, time
-    kn = step_count[i] % noise_block.shape[1]
-    for j in range(12):
-        if noise_std.shape[0]:
-            obs[i, j] = state[i, j] + noise_std[j] * noise_block[i, kn, j]
-        else:
-            obs[i, j] = state[i, j]
-    for j in range(18):
-        obs[i, 12 + j] = ref_table[row, j]
-    obs[i, 30] = step_count[i] * dt
 
 
 @nb.njit(**_JIT)
 def _control_range(lo, hi, active, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a,
                    act_b, act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std,
                    noise_block, tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs):
+    """Advance environments ``lo..hi-1`` with ``active[i]`` by one control period (see ``control_step_serial``)."""
     ns = state.shape[1]
     k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
     tmp, tau, before = np.empty(ns), np.empty(6), np.empty(ns)
+    trig0, trig = np.empty(6), np.empty(6)
     for i in range(lo, hi):
-        if active[i]:
-            _control_one(i, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a, act_b,
-                         act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std,
-                         noise_block, tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs,
-                         k1, k2, k3, k4, tmp, tau, before)
+        if not active[i]:
+            continue
+        n_act = u.shape[1]
+        n_ref = ref_table.shape[0] - 1
+        # normalised action -> requested wrench -> saturated actuator commands
+        effort = 0.0
+        for j in range(6):
+            a = min(max(action[i, j], -1.0), 1.0)
+            effort += a * a
+            tau_req[i, j] = a * scale[j]
+        sat = False
+        for k in range(n_act):
+            c = 0.0
+            for j in range(6):
+                c += tau_req[i, j] * pinv_t[j, k]
+            if c > u_max[k]:
+                c = u_max[k]
+                sat = True
+            elif c < u_min[k]:
+                c = u_min[k]
+                sat = True
+            u[i, k] = c
+        saturated[i] = sat
+        for j in range(ns):
+            before[j] = state[i, j]
+        _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
+                 k1, k2, k3, k4, tmp, tau, trig0, trig)
+        step_count[i] += 1
+        # applied wrench y = D u + C x_act, allocated
+        for j in range(6):
+            tau_app[i, j] = 0.0
+        for k in range(n_act):
+            y = act_d * u[i, k]
+            base = NAV_STATES + k * order
+            for a in range(order):
+                y += act_c[a] * state[i, base + a]
+            for j in range(6):
+                tau_app[i, j] += alloc[j, k] * y
+        # divergence: non-finite, too far, too fast, near the pitch singularity
+        row = min(step_count[i], n_ref)
+        finite = True
+        for j in range(ns):
+            if not np.isfinite(state[i, j]):
+                finite = False
+        bad = not finite
+        if finite:
+            for j in range(3):
+                if abs(state[i, j] - ref_table[row, j]) > limits[0]:
+                    bad = True
+            for j in range(6, 12):
+                if abs(state[i, j]) > limits[1]:
+                    bad = True
+        pitch = finite and abs(state[i, 4]) > limits[2]
+        bad = bad or pitch
+        diverged[i] = bad
+        pitch_flag[i] = pitch
+        if bad:
+            for j in range(ns):
+                state[i, j] = before[j]
+            for j in range(6):
+                tau_app[i, j] = 0.0
+        # reward on the true tracking error, angles as smallest signed angles
+        ep, ea = 0.0, 0.0
+        for j in range(3):
+            d = state[i, j] - ref_table[row, j]
+            ep += d * d
+        for j in range(3, 6):
+            d = state[i, j] - ref_table[row, j]
+            d = (d + np.pi) % (2.0 * np.pi) - np.pi
+            ea += d * d
+        rew = -(weights[0] * ep + weights[1] * ea + weights[2] * effort)
+        if bad:
+            rew -= weights[3]
+        reward[i] = rew
+        # observation: measured navigation state (+ noise), reference, time
+        kn = step_count[i] % noise_block.shape[1]
+        for j in range(12):
+            if noise_std.shape[0]:
+                obs[i, j] = state[i, j] + noise_std[j] * noise_block[i, kn, j]
+            else:
+                obs[i, j] = state[i, j]
+        for j in range(18):
+            obs[i, 12 + j] = ref_table[row, j]
+        obs[i, 30] = step_count[i] * dt
 
 
 @nb.njit(**_JIT)

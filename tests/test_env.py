@@ -185,3 +185,31 @@ def test_user_trajectory_object():
     env = ROVTrackEnv("paper-example-2", trajectory=Setpoint(target=(2, 0, 1, 0, 0, 0)))
     obs, _ = env.reset(seed=0)
     np.testing.assert_allclose(split_observation(obs)["eta_d"], [2, 0, 1, 0, 0, 0])
+
+
+@pytest.mark.parametrize("rate", [0.5, 60.0])  # 60 rad/s x 1 ms puts the stage increment past TRIG_SHIFT_MAX
+def test_step_is_rk4_of_the_textbook_model(rate):
+    """One env step == RK4 of the matrix-form equations, zero-order hold (ideal actuator, with current)."""
+    from rov_gym.dynamics import state_derivative_reference
+
+    kw = {"wrench_limit": (200, 200, 200, 50, 50, 50), "current_ned": (0.2, -0.1, 0.05), "max_speed": 100.0}
+    env = ROVTrackEnv("paper-example-1", substeps=3, **kw)
+    eta0 = np.array([0.3, -0.2, 1.0, 0.4, -0.3, 2.5])
+    nu0 = np.array([0.5, -0.3, 0.2, rate, -0.7 * rate, 0.4 * rate])
+    env.reset(seed=0, options={"eta0": eta0, "nu0": nu0})
+    a = np.array([0.3, -0.2, 0.1, 0.05, -0.1, 0.2])
+    _, _, _, _, info = env.step(a)
+    tau = a * env.action_scale
+    x, h = np.concatenate([eta0, nu0]), env.dt / 3
+
+    def f(s):
+        return np.concatenate(state_derivative_reference(s[:6], s[6:], tau, params=env.vehicle,
+                                                         current_ned=np.array(kw["current_ned"])))
+
+    for _ in range(3):
+        k1 = f(x)
+        k2 = f(x + h / 2 * k1)
+        k3 = f(x + h / 2 * k2)
+        k4 = f(x + h * k3)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    np.testing.assert_allclose(np.concatenate([info["eta"], info["nu"]]), x, rtol=1e-12, atol=1e-12)
