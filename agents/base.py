@@ -1,0 +1,273 @@
+"""The policy protocol shared by every agent, and what the model-based controllers have in common.
+
+Every agent answers Stable-Baselines3's call
+``predict(observation, state=None, episode_start=None, deterministic=True) -> (action, state)``
+(``stable_baselines3.common.type_aliases.PolicyPredictor``), so that
+``stable_baselines3.common.evaluation.evaluate_policy`` and our own evaluation score the
+classical controllers and learned policies with the same calls.
+
+* ``observation``: one ``(31,)`` observation or a batch ``(n_envs, 31)`` (layout in
+  :mod:`rov_gym.spaces`).
+* ``action``: ``float32`` in ``[-1, 1]``, shape ``(6,)`` or ``(n_envs, 6)``; the requested wrench is
+  ``clip(action, -1, 1) * action_scale`` (as ``ROVTrack-v0`` applies it). A wrench beyond the
+  actuator's reach is clipped here, per DOF.
+* ``state``: returned unchanged (``None``): the controllers are stateful only through what they
+  integrate (M4's fuzzy weights), which they keep per environment and reset where
+  ``episode_start`` is true.
+
+Each ``predict`` (or :meth:`Controller.compute_wrench`) call is one control period: M4 advances its
+adaptation by ``dt`` per call.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from typing import Any, Self
+
+import numpy as np
+
+from agents.nominal import NominalModel
+from rov_gym.kinematics import eta_dot, jacobian_dot_nu, ssa
+from rov_gym.params import VehicleParams, as_vehicle
+from rov_gym.spaces import OBS_DIM, split_observation
+
+#: Switching functions offered for the discontinuous term of the sliding-mode controllers.
+SWITCHING_FUNCTIONS = ("sign", "boundary_layer")
+
+#: Environment attributes a controller reads in :meth:`Controller.from_env`.
+ENV_ATTRIBUTES = ("vehicle", "dt", "tc", "action_scale")
+
+
+def sig(x: np.ndarray, power: float | np.ndarray) -> np.ndarray:
+    """``sig(x)^a = |x|^a sign(x)``, elementwise."""
+    return np.abs(x) ** power * np.sign(x)
+
+
+def switching_function(s: np.ndarray, kind: str = "sign", width: float | np.ndarray = 0.01) -> np.ndarray:
+    """The discontinuous term: ``sign(s)``, or ``sat(s / width)`` inside a boundary layer of ``width``."""
+    if kind == "sign":
+        return np.sign(s)
+    if kind == "boundary_layer":
+        return np.clip(s / width, -1.0, 1.0)
+    raise ValueError(f"switching must be one of {SWITCHING_FUNCTIONS}, got {kind!r}")
+
+
+def check_switching(kind: str, width: float | np.ndarray) -> tuple[str, np.ndarray]:
+    """Validate a switching choice: ``kind`` in :data:`SWITCHING_FUNCTIONS`, ``boundary_width > 0`` (per DOF)."""
+    if kind not in SWITCHING_FUNCTIONS:
+        raise ValueError(f"switching must be one of {SWITCHING_FUNCTIONS}, got {kind!r}")
+    return kind, as_gain(width, "boundary_width")
+
+
+def as_gain(value: float | np.ndarray, name: str, *, minimum: float = 0.0, strict: bool = True,
+            maximum: float | None = None, strict_maximum: bool = True) -> np.ndarray:
+    """A scalar or per-DOF gain as a read-only ``(6,)`` array, checked against its allowed range.
+
+    Raises:
+        ValueError: naming ``name`` and the allowed range when a value is outside it or not finite.
+    """
+    try:
+        arr = np.array(np.broadcast_to(np.asarray(value, dtype=float), (6,)))
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{name} must be a number or 6 per-DOF values, got {value!r}") from exc
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    low_ok = arr > minimum if strict else arr >= minimum
+    high_ok = np.ones(6, dtype=bool) if maximum is None else (arr < maximum if strict_maximum else arr <= maximum)
+    if not (np.all(low_ok) and np.all(high_ok)):
+        lo = f"{name} > {minimum:g}" if strict else f"{name} >= {minimum:g}"
+        hi = "" if maximum is None else (f" and < {maximum:g}" if strict_maximum else f" and <= {maximum:g}")
+        raise ValueError(f"{name} must satisfy {lo}{hi}, got {value!r}")
+    arr.setflags(write=False)
+    return arr
+
+
+def _positive_scalar(value: float, name: str) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    return v
+
+
+def _read_env_attribute(env: Any, name: str) -> Any:
+    """``name`` from a Gymnasium env (through wrappers), a native vector env, or an SB3 ``VecEnv``."""
+    base = getattr(env, "unwrapped", env)
+    for candidate in (base, env):
+        try:
+            return getattr(candidate, name)
+        except AttributeError:
+            pass
+    if hasattr(env, "get_attr"):  # SB3 VecEnv (DummyVecEnv, SubprocVecEnv, VecNormalize...), gymnasium vector envs
+        values = env.get_attr(name)
+        if len(values) == 0:
+            raise ValueError(f"environment {type(env).__name__} returned no value for attribute {name!r}")
+        return values[0]
+    if hasattr(env, "get_wrapper_attr"):
+        return env.get_wrapper_attr(name)
+    raise AttributeError(name)
+
+
+def env_parameters(env: Any) -> dict[str, Any]:
+    """What a controller needs from an environment: ``vehicle``, ``dt``, ``tc``, ``action_scale``.
+
+    Read from ``getattr(env, "unwrapped", env)`` (a ``ROVTrack-v0`` env, wrapped or not, or the
+    native vector env) and, for a Stable-Baselines3 ``VecEnv``, from ``env.get_attr(name)[0]``.
+
+    Raises:
+        ValueError: naming the attribute the environment does not expose.
+    """
+    out: dict[str, Any] = {}
+    for name in ENV_ATTRIBUTES:
+        try:
+            out[name] = _read_env_attribute(env, name)
+        except AttributeError as exc:
+            raise ValueError(
+                f"environment {type(env).__name__} has no attribute {name!r}; controllers read "
+                f"{list(ENV_ATTRIBUTES)} from a ROVTrack-v0 environment (or pass them to the constructor)"
+            ) from exc
+    return out
+
+
+class Controller(ABC):
+    """Base class of the model-based controllers: nominal model, tracking errors, ``predict``.
+
+    Args:
+        vehicle: Vehicle parameters (or a bundled name) of the nominal model; default ``"bluerov2"``.
+        dt: Control period (s): the step of any integration inside the controller (M4's weights).
+        tc: The predefined time ``Tc`` (s) of the predefined-time controllers (M3, M4); M1 and M2
+            keep it only for reference.
+        action_scale: Wrench per unit action ``(6,)`` (N, N·m), as the environment's
+            ``action_scale``; needed by :meth:`predict`, not by :meth:`compute_wrench`.
+        include_restoring: Nominal model with ``g(eta)`` (a variant beyond the paper; default off).
+
+    Use :meth:`from_env` to take ``vehicle``, ``dt``, ``tc`` and ``action_scale`` from an environment.
+    """
+
+    #: Short name (``"M1"`` ... ``"M4"``).
+    name: str = "controller"
+
+    def __init__(self, vehicle: VehicleParams | str | None = None, *, dt: float = 1e-3, tc: float = 5.0,
+                 action_scale: np.ndarray | None = None, include_restoring: bool = False) -> None:
+        self.vehicle = as_vehicle(vehicle)
+        self.nominal = NominalModel(self.vehicle, include_restoring=include_restoring)
+        self.dt = _positive_scalar(dt, "dt")
+        self.tc = _positive_scalar(tc, "tc")
+        self.action_scale = None if action_scale is None else as_gain(action_scale, "action_scale")
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_env(cls, env: Any, **params: Any) -> Self:
+        """A controller configured from an environment (see :func:`env_parameters`); ``params`` override."""
+        return cls(**{**env_parameters(env), **params})
+
+    def config(self) -> dict[str, Any]:
+        """The constructor arguments that reproduce this controller (JSON-friendly)."""
+        out: dict[str, Any] = {"vehicle": self.vehicle.name, "dt": self.dt, "tc": self.tc,
+                               "include_restoring": self.nominal.include_restoring}
+        if self.action_scale is not None:
+            out["action_scale"] = self.action_scale.tolist()
+        return out
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name}, vehicle={self.vehicle.name!r}, dt={self.dt:g}, tc={self.tc:g})"
+
+    # ------------------------------------------------------------------ errors
+    @staticmethod
+    def as_batch(observation: np.ndarray) -> np.ndarray:
+        """A ``(31,)`` or ``(n, 31)`` observation as a float64 ``(n, 31)`` array (validated)."""
+        obs = np.asarray(observation, dtype=float)
+        if obs.ndim == 1:
+            obs = obs[None]
+        if obs.ndim != 2 or obs.shape[1] != OBS_DIM:
+            raise ValueError(f"observation must have shape ({OBS_DIM},) or (n_envs, {OBS_DIM}), got "
+                             f"{np.shape(observation)}")
+        return obs
+
+    def tracking_errors(self, observation: np.ndarray) -> dict[str, np.ndarray]:
+        """Parts of a batch of observations and the errors every controller uses.
+
+        ``e1 = eta - eta_d`` (angles as smallest signed angles, :func:`rov_gym.kinematics.ssa`),
+        ``e1_dot = J(eta) nu - eta_d_dot``, and ``jdot_nu = J_dot(eta, nu) nu`` (analytic). All ``(n, 6)``.
+        """
+        parts = split_observation(self.as_batch(observation))
+        eta, nu = parts["eta"], parts["nu"]
+        e1 = eta - parts["eta_d"]
+        e1[:, 3:] = ssa(e1[:, 3:])
+        parts["e1"] = e1
+        parts["e1_dot"] = eta_dot(eta, nu) - parts["eta_d_dot"]
+        parts["jdot_nu"] = jacobian_dot_nu(eta, nu)
+        return parts
+
+    # ------------------------------------------------------------------ control
+    @abstractmethod
+    def compute_wrench(self, observation: np.ndarray) -> np.ndarray:
+        """Requested body wrench ``tau`` ``(n, 6)`` (N, N·m) for observations ``(31,)`` or ``(n, 31)``.
+
+        One call is one control period (M4 advances its adaptation by ``dt``).
+        """
+
+    def control_terms(self, observation: np.ndarray) -> dict[str, np.ndarray]:
+        """The intermediate quantities of the control law (``s``, ``tau``, ...), without changing any state."""
+        raise NotImplementedError
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Reset the integrated state of the environments where ``mask`` is true (all if ``None``).
+
+        The base controllers integrate nothing: nothing to reset.
+        """
+        return None
+
+    def _prepare_batch(self, n_envs: int) -> None:
+        """Hook: make room for ``n_envs`` environments (M4 allocates its weights); nothing in the base."""
+        return None
+
+    def wrench_to_action(self, tau: np.ndarray) -> np.ndarray:
+        """``clip(tau / action_scale, -1, 1)`` as ``float32``."""
+        if self.action_scale is None:
+            raise ValueError(f"{type(self).__name__} has no action_scale: build it with from_env(env) or pass "
+                             "action_scale=env.action_scale to map wrenches to normalised actions")
+        return np.clip(np.asarray(tau, dtype=float) / self.action_scale, -1.0, 1.0).astype(np.float32)
+
+    def predict(self, observation: np.ndarray | Mapping[str, np.ndarray], state: Any = None,
+                episode_start: np.ndarray | None = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """SB3's policy call: normalised actions for one or a batch of observations.
+
+        Args:
+            observation: ``(31,)`` or ``(n_envs, 31)``.
+            state: Passed through unchanged (no recurrent state).
+            episode_start: ``(n_envs,)`` booleans; the integrated state of the flagged environments
+                is reset before the action is computed.
+            deterministic: Ignored (the controllers are deterministic).
+
+        Returns:
+            ``(action, state)``: ``float32`` actions in ``[-1, 1]``, shape ``(6,)`` or ``(n_envs, 6)``.
+        """
+        del deterministic
+        if isinstance(observation, Mapping):
+            raise ValueError("dict observations are not supported: ROVTrack-v0 observations are flat (31,) arrays")
+        single = np.ndim(observation) == 1
+        obs = self.as_batch(observation)
+        n = obs.shape[0]
+        self._prepare_batch(n)
+        if episode_start is not None:
+            mask = np.asarray(episode_start, dtype=bool).reshape(-1)
+            if mask.shape != (n,):
+                raise ValueError(f"episode_start must have {n} entries (one per observation), got shape "
+                                 f"{np.shape(episode_start)}")
+            if mask.any():
+                self.reset(mask)
+        action = self.wrench_to_action(self.compute_wrench(obs))
+        return (action[0] if single else action), state
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        """``predict(observation)[0]``."""
+        return self.predict(observation)[0]
+
+
+def warn_reallocation(name: str, old: int, new: int) -> None:
+    """Warn that adaptive state was discarded because the batch size changed."""
+    warnings.warn(f"{name}: batch size changed from {old} to {new} environments; the adaptive state was "
+                  "re-initialised for the new batch", RuntimeWarning, stacklevel=3)
