@@ -30,7 +30,7 @@ from typing import Any, Self
 import numpy as np
 
 from agents.nominal import NominalModel
-from rov_gym.kinematics import eta_dot, jacobian_dot_nu, ssa
+from rov_gym.kinematics import kinematic_terms, ssa
 from rov_gym.params import VehicleParams, as_vehicle
 from rov_gym.spaces import OBS_DIM, split_observation
 
@@ -197,8 +197,8 @@ class Controller(ABC):
         e1 = eta - parts["eta_d"]
         e1[:, 3:] = ssa(e1[:, 3:])
         parts["e1"] = e1
-        parts["e1_dot"] = eta_dot(eta, nu) - parts["eta_d_dot"]
-        parts["jdot_nu"] = jacobian_dot_nu(eta, nu)
+        eta_rate, parts["jdot_nu"] = kinematic_terms(eta, nu)
+        parts["e1_dot"] = eta_rate - parts["eta_d_dot"]
         return parts
 
     # ------------------------------------------------------------------ control

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from rov_gym.kinematics import solve_jacobian
-from rov_gym.kinetics import coriolis_matrix, restoring_forces
+from rov_gym.kinetics import coriolis_force, coriolis_matrix, restoring_forces
 from rov_gym.params import VehicleParams, as_vehicle
 
 
@@ -58,8 +58,7 @@ class NominalModel:
 
     def coriolis_force(self, nu: np.ndarray) -> np.ndarray:
         """``C_o(nu) nu``; ``(..., 6) -> (..., 6)``."""
-        nu = np.asarray(nu, dtype=float)
-        return np.einsum("...ij,...j->...i", self.coriolis_matrix(nu), nu)
+        return coriolis_force(self.mass_matrix, nu)
 
     def damping_force(self, nu: np.ndarray) -> np.ndarray:
         """``D_o(nu) nu = (D_lin + D_quad * |nu|) * nu``; ``(..., 6) -> (..., 6)``."""

@@ -324,3 +324,86 @@ def control_step_parallel(active, action, scale, pinv_t, u_min, u_max, state, u,
                        state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub, step_count,
                        ref_table, limits, weights, noise_std, noise_block, tau_req, tau_app, saturated, diverged,
                        pitch_flag, reward, obs)
+
+
+# ---------------------------------------------------------------------------------------------
+# Kinematics and Coriolis forces for the controllers (public wrappers in rov_gym.kinematics and
+# rov_gym.kinetics): the same formulas as the matrix forms there, one row at a time.
+
+
+@nb.njit(**_JIT)
+def kinematic_terms(eta, nu, eta_dot_out, jdot_nu_out):
+    """Rows of ``J(eta) nu`` and the analytic ``J_dot(eta, nu) nu`` (SPEC.md §2)."""
+    for i in range(eta.shape[0]):
+        cf, sf = np.cos(eta[i, 3]), np.sin(eta[i, 3])
+        ct, st = np.cos(eta[i, 4]), np.sin(eta[i, 4])
+        cp, sp = np.cos(eta[i, 5]), np.sin(eta[i, 5])
+        tt = st / ct
+        r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
+        r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
+        r20, r21, r22 = -st, ct * sf, ct * cf
+        u, v, w, p, q, r = nu[i, 0], nu[i, 1], nu[i, 2], nu[i, 3], nu[i, 4], nu[i, 5]
+        eta_dot_out[i, 0] = r00 * u + r01 * v + r02 * w
+        eta_dot_out[i, 1] = r10 * u + r11 * v + r12 * w
+        eta_dot_out[i, 2] = r20 * u + r21 * v + r22 * w
+        dphi = p + (sf * q + cf * r) * tt
+        dtheta = cf * q - sf * r
+        eta_dot_out[i, 3] = dphi
+        eta_dot_out[i, 4] = dtheta
+        eta_dot_out[i, 5] = (sf * q + cf * r) / ct
+        # R_dot v = R S(omega) v = R (omega x v)
+        ox, oy, oz = q * w - r * v, r * u - p * w, p * v - q * u
+        jdot_nu_out[i, 0] = r00 * ox + r01 * oy + r02 * oz
+        jdot_nu_out[i, 1] = r10 * ox + r11 * oy + r12 * oz
+        jdot_nu_out[i, 2] = r20 * ox + r21 * oy + r22 * oz
+        c2 = ct * ct
+        jdot_nu_out[i, 3] = (dphi * cf * tt + dtheta * sf / c2) * q + (-dphi * sf * tt + dtheta * cf / c2) * r
+        jdot_nu_out[i, 4] = -dphi * sf * q - dphi * cf * r
+        jdot_nu_out[i, 5] = ((dphi * cf + dtheta * sf * tt) * q + (-dphi * sf + dtheta * cf * tt) * r) / ct
+
+
+@nb.njit(**_JIT)
+def solve_jacobian_rows(eta, x, out):
+    """Rows of ``J(eta)^{-1} x``: ``R^T`` for the linear part; ``T y = x`` solved by its structure.
+
+    ``T = [[1, a, b], [0, cf, -sf], [0, sf/ct, cf/ct]]``: the lower 2x2 block (determinant
+    ``1/ct``) by Cramer's rule, then back-substitution in the first row.
+    """
+    for i in range(eta.shape[0]):
+        cf, sf = np.cos(eta[i, 3]), np.sin(eta[i, 3])
+        ct, st = np.cos(eta[i, 4]), np.sin(eta[i, 4])
+        cp, sp = np.cos(eta[i, 5]), np.sin(eta[i, 5])
+        r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
+        r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
+        r20, r21, r22 = -st, ct * sf, ct * cf
+        x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
+        out[i, 0] = r00 * x0 + r10 * x1 + r20 * x2
+        out[i, 1] = r01 * x0 + r11 * x1 + r21 * x2
+        out[i, 2] = r02 * x0 + r12 * x1 + r22 * x2
+        a3, a4, a5 = x[i, 3], x[i, 4], x[i, 5]
+        y1 = ct * (a4 * cf / ct + sf * a5)
+        y2 = ct * (cf * a5 - sf / ct * a4)
+        tt = st / ct
+        out[i, 3] = a3 - sf * tt * y1 - cf * tt * y2
+        out[i, 4] = y1
+        out[i, 5] = y2
+
+
+@nb.njit(**_JIT)
+def coriolis_force_rows(mass_matrix, nu, out):
+    """Rows of ``C(nu) nu = [w x a, v x a + w x b]``, ``a = M11 v + M12 w``, ``b = M21 v + M22 w``."""
+    M = mass_matrix
+    for i in range(nu.shape[0]):
+        a = np.zeros(3)
+        b = np.zeros(3)
+        for k in range(3):
+            for j in range(6):
+                a[k] += M[k, j] * nu[i, j]
+                b[k] += M[3 + k, j] * nu[i, j]
+        u, v, w, p, q, r = nu[i, 0], nu[i, 1], nu[i, 2], nu[i, 3], nu[i, 4], nu[i, 5]
+        out[i, 0] = q * a[2] - r * a[1]
+        out[i, 1] = r * a[0] - p * a[2]
+        out[i, 2] = p * a[1] - q * a[0]
+        out[i, 3] = (v * a[2] - w * a[1]) + (q * b[2] - r * b[1])
+        out[i, 4] = (w * a[0] - u * a[2]) + (r * b[0] - p * b[2])
+        out[i, 5] = (u * a[1] - v * a[0]) + (p * b[1] - q * b[0])

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from rov_gym import _kernels
+
 #: |cos(theta)| below this is treated as the Euler-angle singularity (theta = ±pi/2).
 SINGULAR_COS_THETA = 1e-6
 
@@ -51,7 +53,7 @@ def rotation_matrix(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.n
 
 
 def _check_cos_theta(ct: np.ndarray) -> None:
-    if np.any(np.abs(ct) < SINGULAR_COS_THETA):
+    if (np.abs(ct) < SINGULAR_COS_THETA).any():
         raise KinematicSingularityError(
             "Euler-angle transformation T(theta) is singular: theta is within "
             f"acos({SINGULAR_COS_THETA}) of ±pi/2"
@@ -84,44 +86,43 @@ def jacobian(eta: np.ndarray) -> np.ndarray:
     return J
 
 
+def _rows(*arrays: np.ndarray) -> tuple[tuple[int, ...], list[np.ndarray]]:
+    """Broadcast ``(..., 6)`` arrays to one leading shape and flatten them to C-contiguous rows."""
+    arrs = [np.asarray(a, dtype=float) for a in arrays]
+    for a in arrs:
+        if a.shape[-1:] != (6,):
+            raise ValueError(f"expected arrays of shape (..., 6), got {a.shape}")
+    shape = arrs[0].shape
+    if all(a.shape == shape for a in arrs):  # the common case, without broadcasting's overhead
+        return shape, [np.ascontiguousarray(a.reshape(-1, 6)) for a in arrs]
+    shape = np.broadcast_shapes(*(a.shape for a in arrs))
+    n = int(np.prod(shape[:-1], dtype=np.int64))
+    return shape, [np.ascontiguousarray(np.broadcast_to(a, shape).reshape(n, 6)) for a in arrs]
+
+
+def kinematic_terms(eta: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(J(eta) nu, J_dot(eta, nu) nu)`` in one compiled pass (what every controller needs); batched."""
+    shape, (e, v) = _rows(eta, nu)
+    _check_cos_theta(np.cos(e[:, 4]))
+    out1, out2 = np.empty_like(e), np.empty_like(e)
+    _kernels.kinematic_terms(e, v, out1, out2)
+    return out1.reshape(shape), out2.reshape(shape)
+
+
 def eta_dot(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """``eta_dot = J(eta) nu``; batched."""
-    return np.einsum("...ij,...j->...i", jacobian(eta), np.asarray(nu, dtype=float))
+    return kinematic_terms(eta, nu)[0]
 
 
 def jacobian_dot_nu(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
-    """Analytic ``J_dot(eta, nu) nu`` (SPEC.md §2): ``R_dot = R S(omega)`` and ``T_dot`` by rows."""
-    eta = np.asarray(eta, dtype=float)
-    nu = np.asarray(nu, dtype=float)
-    phi, theta = eta[..., 3], eta[..., 4]
-    v, omega = nu[..., :3], nu[..., 3:]
-    R = rotation_matrix(phi, theta, eta[..., 5])
-    T = attitude_transformation(phi, theta)
-    euler_rate = np.einsum("...ij,...j->...i", T, omega)
-    dphi, dtheta = euler_rate[..., 0], euler_rate[..., 1]
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, tt = np.cos(theta), np.tan(theta)
-    c2 = ct * ct
-    Tdot = np.zeros(phi.shape + (3, 3))
-    Tdot[..., 0, 1] = dphi * cf * tt + dtheta * sf / c2
-    Tdot[..., 0, 2] = -dphi * sf * tt + dtheta * cf / c2
-    Tdot[..., 1, 1] = -dphi * sf
-    Tdot[..., 1, 2] = -dphi * cf
-    Tdot[..., 2, 1] = (dphi * cf + dtheta * sf * tt) / ct
-    Tdot[..., 2, 2] = (-dphi * sf + dtheta * cf * tt) / ct
-    out = np.empty(eta.shape)
-    out[..., :3] = np.einsum("...ij,...j->...i", R, np.cross(omega, v))  # R S(omega) v
-    out[..., 3:] = np.einsum("...ij,...j->...i", Tdot, omega)
-    return out
+    """Analytic ``J_dot(eta, nu) nu`` (SPEC.md §2): ``R_dot = R S(omega)`` and ``T_dot`` by rows; batched."""
+    return kinematic_terms(eta, nu)[1]
 
 
 def solve_jacobian(eta: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``J(eta)^{-1} x`` without inverting ``T`` by hand: ``R^T`` for the linear part, a solve for ``T``."""
-    eta = np.asarray(eta, dtype=float)
-    x = np.asarray(x, dtype=float)
-    R = rotation_matrix(eta[..., 3], eta[..., 4], eta[..., 5])
-    T = attitude_transformation(eta[..., 3], eta[..., 4])
-    out = np.empty(np.broadcast_shapes(eta.shape, x.shape))
-    out[..., :3] = np.einsum("...ji,...j->...i", R, x[..., :3])
-    out[..., 3:] = np.linalg.solve(T, x[..., 3:, None])[..., 0]
-    return out
+    """``J(eta)^{-1} x`` without inverting ``T``: ``R^T`` for the linear part, a structured solve for ``T``."""
+    shape, (e, v) = _rows(eta, x)
+    _check_cos_theta(np.cos(e[:, 4]))
+    out = np.empty_like(e)
+    _kernels.solve_jacobian_rows(e, v, out)
+    return out.reshape(shape)

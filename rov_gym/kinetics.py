@@ -35,6 +35,20 @@ def coriolis_matrix(mass_matrix: np.ndarray, nu: np.ndarray) -> np.ndarray:
     return C
 
 
+def coriolis_force(mass_matrix: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """``C(nu) nu`` for a symmetric 6x6 mass matrix, in product form (compiled); ``(..., 6) -> (..., 6)``.
+
+    Equal to ``coriolis_matrix(mass_matrix, nu) @ nu`` (tested), without building the matrix.
+    """
+    nu = np.asarray(nu, dtype=float)
+    if nu.shape[-1:] != (6,):
+        raise ValueError(f"nu must have shape (..., 6), got {nu.shape}")
+    rows = np.ascontiguousarray(nu.reshape(-1, 6))
+    out = np.empty_like(rows)
+    _kernels.coriolis_force_rows(np.ascontiguousarray(mass_matrix, dtype=float), rows, out)
+    return out.reshape(nu.shape)
+
+
 def rigid_body_coriolis(params: VehicleParams, nu: np.ndarray) -> np.ndarray:
     """``C_RB(nu)`` from ``M_RB``."""
     return coriolis_matrix(params.rigid_body_mass_matrix, nu)

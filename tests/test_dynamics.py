@@ -158,3 +158,25 @@ def test_bad_vehicle_parameters_name_the_parameter():
         v.replace(inertia=np.array([0.16, 0.0, 0.16]))
     with pytest.raises(ValueError, match="unknown vehicle 'nope'; valid names"):
         load_vehicle("nope")
+
+
+@pytest.mark.parametrize("name", VEHICLES)
+def test_compiled_coriolis_force_equals_matrix_form(name, rng):
+    from rov_gym.kinetics import coriolis_force, coriolis_matrix
+
+    v = load_vehicle(name)
+    _, nu = random_states(rng, 30)
+    for M in (v.rigid_body_mass_matrix, v.added_mass_matrix, np.diag(np.diag(v.mass_matrix))):
+        np.testing.assert_allclose(coriolis_force(M, nu), np.einsum("nij,nj->ni", coriolis_matrix(M, nu), nu),
+                                   rtol=1e-12, atol=1e-12)
+
+
+def test_compiled_eta_dot_equals_jacobian_matrix(rng):
+    from rov_gym.dynamics import jacobian
+    from rov_gym.kinematics import eta_dot
+
+    eta, nu = random_states(rng, 40)
+    np.testing.assert_allclose(eta_dot(eta, nu), np.einsum("nij,nj->ni", jacobian(eta), nu), rtol=1e-12, atol=1e-12)
+    assert eta_dot(eta[0], nu[0]).shape == (6,)
+    with pytest.raises(KinematicSingularityError):
+        solve_jacobian(np.array([0, 0, 0, 0, -np.pi / 2, 0]), np.ones(6))
