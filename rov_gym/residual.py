@@ -48,9 +48,13 @@ Reward
 ------
 ``reward_scale * sum_k r_k`` over the ``hold`` inner steps, ``r_k`` being ``ROVTrack-v0``'s reward
 ``-(|e_p|^2 + |e_att|^2 + w_effort |a_k|^2)`` (true state, ``a_k`` the *total* normalised action) and
-its divergence penalty; ``- effort_weight * sum_k |tau_applied,k / action_scale|^2`` is added when
-``effort_weight > 0``. Episodes end (``terminated`` on divergence, ``truncated`` at the duration)
-inside the hold; the inner steps after the end are not summed.
+its divergence penalty; ``- effort_weight * sum_k ||tau_applied,k||^2`` (N^2 and N^2 m^2, the applied
+wrench whose integral is the control-effort metric) is added when ``effort_weight > 0``: a price on effort
+(``2e-4`` makes 10 % of M4's effort on ``field`` cost about as much as 10 % of its squared error); and
+``- l1_weight * sum_k (|p_k - p_d,k| + |ssa(Theta_k - Theta_d,k)|)`` when ``l1_weight > 0``: the squared error is
+dominated by the first seconds of an episode (a ~3 m initial error on ``field``), and the L1 term keeps a
+learning signal for the centimetre errors that follow. Episodes end (``terminated`` on divergence,
+``truncated`` at the duration) inside the hold; the inner steps after the end are not summed.
 
 Classes
 -------
@@ -104,7 +108,8 @@ class ResidualConfig:
             (``env.action_scale``): a scalar or 6 values in ``(0, 2]``.
         hold: Control steps per RL step (the residual is held over them), >= 1.
         reward_scale: Multiplies the summed inner rewards.
-        effort_weight: Optional extra penalty on the applied wrench (see the module docstring).
+        effort_weight: Price (1/N^2) on the applied wrench ``||tau_applied||^2`` per control step (module docstring).
+        l1_weight: Weight of an extra ``-(|e_p| + |e_att|)`` term per control step (true state; module docstring).
         pos_scale, att_scale, lin_vel_scale, ang_vel_scale, ref_lin_vel_scale, ref_ang_vel_scale,
         ref_lin_acc_scale, ref_ang_acc_scale: Scales ``s`` of the symlog features.
         obs_clip: Features are clipped to ``[-obs_clip, obs_clip]``.
@@ -114,6 +119,7 @@ class ResidualConfig:
     hold: int = 5
     reward_scale: float = 1.0
     effort_weight: float = 0.0
+    l1_weight: float = 0.0
     pos_scale: float = 0.05
     att_scale: float = 0.02
     lin_vel_scale: float = 0.05
@@ -137,8 +143,8 @@ class ResidualConfig:
             if f.name in ("authority", "hold"):
                 continue
             v = float(getattr(self, f.name))
-            if not np.isfinite(v) or v < 0 or (v == 0 and f.name not in ("effort_weight",)):
-                raise ValueError(f"{f.name} must be finite and > 0 (effort_weight >= 0), got {v!r}")
+            if not np.isfinite(v) or v < 0 or (v == 0 and f.name not in ("effort_weight", "l1_weight")):
+                raise ValueError(f"{f.name} must be finite and > 0 (effort_weight, l1_weight >= 0), got {v!r}")
 
     @property
     def authority_vector(self) -> np.ndarray:
@@ -221,9 +227,10 @@ def residual_features(observation: np.ndarray, base_action: np.ndarray, prev_res
 
 
 def combine_actions(base_action: np.ndarray, residual: np.ndarray, authority: np.ndarray) -> np.ndarray:
-    """``clip(base + authority * clip(residual, -1, 1), -1, 1)`` in float64 (exactly ``base`` for a zero residual)."""
+    """``clip(base + authority * clip(residual, -1, 1), -1, 1)``, computed in float64 and returned as ``float32``
+    (the dtype of the action space and of the agents' actions): exactly ``base`` for a zero residual."""
     res = np.clip(np.asarray(residual, dtype=float), -1.0, 1.0)
-    return np.clip(np.asarray(base_action, dtype=float) + authority * res, -1.0, 1.0)
+    return np.clip(np.asarray(base_action, dtype=float) + authority * res, -1.0, 1.0).astype(np.float32)
 
 
 def feature_space(config: ResidualConfig) -> spaces.Box:
@@ -245,6 +252,12 @@ def _resolve_base(base: Any, env: Any) -> Any:
         return made
     raise TypeError("base must be an object with predict(observation, state, episode_start, deterministic) "
                     f"or a callable env -> such an object, got {type(base).__name__}")
+
+
+def _l1_error(eta: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
+    """``|p - p_d| + |ssa(Theta - Theta_d)|`` per environment, ``(n,)``."""
+    e = eta - eta_d
+    return np.linalg.norm(e[:, :3], axis=1) + np.linalg.norm(ssa(e[:, 3:]), axis=1)
 
 
 class _EpisodeStats:
@@ -361,6 +374,19 @@ class ResidualEnv(gym.Env):
         return float(self.inner.dt)
 
     @property
+    def vehicle(self) -> Any:
+        return self.inner.vehicle
+
+    @property
+    def tc(self) -> float:
+        return float(self.inner.tc)
+
+    @property
+    def action_scale(self) -> np.ndarray:
+        """The inner environment's wrench per unit action (the residual's authority is a fraction of it)."""
+        return np.asarray(self.inner.action_scale, dtype=float).copy()
+
+    @property
     def raw_observation(self) -> np.ndarray:
         """The inner environment's last (31,) observation."""
         return self._raw.copy()
@@ -405,7 +431,9 @@ class ResidualEnv(gym.Env):
             self._raw = np.asarray(raw, dtype=float)
             total += float(r)
             if cfg.effort_weight > 0:
-                total -= cfg.effort_weight * float(np.sum((info["tau_applied"] / self._scale) ** 2))
+                total -= cfg.effort_weight * float(np.sum(info["tau_applied"] ** 2))
+            if cfg.l1_weight > 0:
+                total -= cfg.l1_weight * float(_l1_error(info["eta"][None], info["eta_d"][None])[0])
             self._stats.add(one, info["eta"][None], info["eta_d"][None], info["tau_applied"][None],
                             np.array([info["saturated"]]))
             if terminated or truncated:
@@ -551,7 +579,9 @@ class ResidualVecEnv(_SB3VecEnv):  # type: ignore[misc,valid-type]
             self._raw = np.asarray(raw, dtype=float)
             inner = r
             if cfg.effort_weight > 0:
-                inner = inner - cfg.effort_weight * np.sum((info["tau_applied"] / self._scale) ** 2, axis=1)
+                inner = inner - cfg.effort_weight * np.sum(info["tau_applied"] ** 2, axis=1)
+            if cfg.l1_weight > 0:
+                inner = inner - cfg.l1_weight * _l1_error(info["eta"], info["eta_d"])
             total += np.where(alive, inner, 0.0)
             self._stats.add(alive, info["eta"], info["eta_d"], info["tau_applied"], info["saturated"])
             ended = alive & (term | trunc)

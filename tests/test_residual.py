@@ -1,0 +1,184 @@
+"""Residual RL environment and the ``M4 + residual`` drop-in policy."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from agents import make_policy  # noqa: E402
+from agents.residual import NumpyActor, ResidualPolicy  # noqa: E402
+from rov_gym.residual import (  # noqa: E402
+    FEATURE_DIM,
+    FEATURE_NAMES,
+    ResidualConfig,
+    ResidualEnv,
+    ResidualVecEnv,
+    combine_actions,
+    residual_features,
+)
+from rov_gym.scenarios import get_scenario  # noqa: E402
+from rov_gym.vector_env import ROVTrackVectorEnv  # noqa: E402
+
+SHORT = {"duration": 1.0}  # 100 control steps of the field scenario
+SEEDS = list(get_scenario("field").eval_seeds[:3])
+
+
+def m4(env):
+    return make_policy("M4", env)
+
+
+def random_actor(seed: int = 0, scale: float = 0.3) -> NumpyActor:
+    rng = np.random.default_rng(seed)
+    return NumpyActor([(rng.normal(0, scale, (16, FEATURE_DIM)), rng.normal(0, 0.1, 16)),
+                       (rng.normal(0, scale, (6, 16)), rng.normal(0, 0.1, 6))], "relu", "tanh")
+
+
+def test_feature_layout_and_body_frame():
+    assert len(FEATURE_NAMES) == FEATURE_DIM == 39
+    obs = np.zeros(31)
+    obs[0] = 0.05  # 5 cm north of the reference
+    obs[5] = np.pi / 2  # heading east: north is to port, i.e. body -y
+    f = residual_features(obs, np.zeros(6), np.zeros(6), ResidualConfig())
+    assert f.dtype == np.float32 and f.shape == (39,)
+    assert f[0] == pytest.approx(0.0, abs=1e-6)
+    assert f[1] == pytest.approx(-np.log(2.0), rel=1e-5)  # symlog at one scale (0.05 m)
+    assert np.allclose(f[24:27], [0, 0, 1])  # gravity along body z when level
+    big = obs.copy()
+    big[2] = 1e9
+    assert np.all(np.abs(residual_features(big, np.zeros(6), np.zeros(6))) <= 10)
+
+
+def test_combine_zero_residual_is_exact():
+    base = np.random.default_rng(1).uniform(-1, 1, (5, 6)).astype(np.float32)
+    out = combine_actions(base, np.zeros((5, 6)), np.full(6, 0.3))
+    assert out.dtype == np.float32 and np.array_equal(out, base)
+
+
+def test_config_validation_and_round_trip():
+    cfg = ResidualConfig(authority=(0.1, 0.2, 0.3, 0.1, 0.1, 0.1), hold=3)
+    assert ResidualConfig.from_dict(cfg.as_dict()) == cfg
+    with pytest.raises(ValueError, match="authority"):
+        ResidualConfig(authority=0.0)
+    with pytest.raises(ValueError, match="hold"):
+        ResidualConfig(hold=0)
+    with pytest.raises(ValueError, match="unknown"):
+        ResidualConfig.from_dict({"nope": 1})
+
+
+def test_sb3_and_gymnasium_check_env():
+    from gymnasium.utils.env_checker import check_env as gym_check_env
+    from stable_baselines3.common.env_checker import check_env
+
+    env = ResidualEnv(base=m4, scenario="field", **SHORT)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)  # SB3's checker warns about any deviation
+        check_env(env)
+    gym_check_env(ResidualEnv(base=m4, scenario="field", **SHORT), skip_render_check=True)
+
+
+def test_zero_residual_policy_reproduces_m4_exactly():
+    n = len(SEEDS)
+    env_a = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
+    env_b = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
+    base, policy = m4(env_a), ResidualPolicy.zero(env_b)
+    obs_a, _ = env_a.reset(seed=SEEDS)
+    obs_b, _ = env_b.reset(seed=SEEDS)
+    start = np.ones(n, dtype=bool)
+    for _ in range(env_a.n_steps):
+        a, _ = base.predict(obs_a, episode_start=start)
+        b, _ = policy.predict(obs_b, episode_start=start)
+        assert b.dtype == a.dtype and np.array_equal(a, b)
+        start = np.zeros(n, dtype=bool)
+        obs_a, *_ = env_a.step(a)
+        obs_b, *_ = env_b.step(b)
+    # single observations, episode start inferred from t = 0
+    single = ResidualPolicy.zero(env_a)
+    base1 = m4(env_a)
+    obs, _ = env_a.reset(seed=SEEDS)
+    for _ in range(20):
+        a, _ = base1.predict(obs[0], episode_start=np.array([_ == 0]))
+        b, _ = single.predict(obs[0])
+        assert np.array_equal(a, b)
+        obs, *_ = env_a.step(np.tile(a, (n, 1)))
+
+
+def test_zero_residual_env_runs_m4():
+    """The residual env with r = 0 runs exactly M4's episode (single and vector)."""
+    n = len(SEEDS)
+    ref = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
+    base = m4(ref)
+    obs, _ = ref.reset(seed=SEEDS)
+    start = np.ones(n, dtype=bool)
+    rewards, final = np.zeros(n), None
+    for _ in range(ref.n_steps):
+        a, _ = base.predict(obs, episode_start=start)
+        start[:] = False
+        obs, r, *_ = ref.step(a)
+        rewards += r
+    final = obs
+    venv = ResidualVecEnv(n, base=m4, seeds=SEEDS, scenario="field", **SHORT)
+    venv.reset()
+    total = np.zeros(n)
+    hold = venv.config.hold
+    for _ in range(ref.n_steps // hold):
+        _, r, done, infos = venv.step(np.zeros((n, 6), dtype=np.float32))
+        total += r
+    assert done.all()
+    assert np.allclose(total, rewards, rtol=1e-5)  # float32 rewards
+    assert np.array_equal(np.stack([i["terminal_observation"][:6] for i in infos]),
+                          residual_features(final, np.zeros((n, 6)), np.zeros((n, 6)))[:, :6])
+    for info, s in zip(infos, SEEDS, strict=True):
+        assert info["TimeLimit.truncated"] and info["episode_seed"] == s
+        assert info["episode_metrics"]["steps"] == ref.n_steps
+    env = ResidualEnv(base=m4, scenario="field", **SHORT)
+    env.reset(seed=SEEDS[0])
+    tot, done = 0.0, False
+    while not done:
+        _, r, term, trunc, info = env.step(np.zeros(6, dtype=np.float32))
+        tot += r
+        done = term or trunc
+    assert tot == pytest.approx(rewards[0], rel=1e-9)
+    assert info["episode_metrics"]["steps"] == ref.n_steps
+
+
+def test_vector_env_seed_list_restarts_and_autoresets():
+    venv = ResidualVecEnv(2, base=m4, seeds=[5, 6, 7, 8], scenario="field", duration=0.1)  # 10 steps = 2 RL steps
+    o1 = venv.reset()
+    assert venv.episode_seeds == [5, 6]
+    for _ in range(2):
+        o, r, d, infos = venv.step(np.zeros((2, 6), dtype=np.float32))
+    assert d.all() and venv.episode_seeds == [7, 8]
+    assert np.all(o[:, 33:39] == 0)  # previous residual reset
+    o2 = venv.reset()
+    assert venv.episode_seeds == [5, 6] and np.array_equal(o1, o2)
+
+
+def test_residual_policy_matches_residual_env():
+    """The drop-in policy on raw observations follows the training env step for step (nonzero residual)."""
+    n = len(SEEDS)
+    actor = random_actor()
+    cfg = ResidualConfig(authority=0.3, hold=5)
+    venv = ResidualVecEnv(n, base=m4, config=cfg, seeds=SEEDS, scenario="field", **SHORT)
+    feats = venv.reset()
+    raw_env = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
+    policy = ResidualPolicy(m4(raw_env), actor, cfg)
+    obs, _ = raw_env.reset(seed=SEEDS)
+    start = np.ones(n, dtype=bool)
+    for _ in range(raw_env.n_steps // cfg.hold - 1):
+        feats, *_ = venv.step(actor(feats).astype(np.float32))
+        for _k in range(cfg.hold):
+            a, _ = policy.predict(obs, episode_start=start)
+            start[:] = False
+            obs, *_ = raw_env.step(a)
+        assert np.array_equal(obs, venv.raw_observations)
+
+
+def test_residual_policy_from_env_wrappers():
+    env = ResidualEnv(base=m4, scenario="field", **SHORT)
+    assert env.dt == pytest.approx(0.01)
+    policy = ResidualPolicy.zero(env)
+    assert policy.dt == pytest.approx(0.01)

@@ -1,0 +1,102 @@
+"""``python -m train``: short runs of SAC, TD3 and PPO, save/reload, resume, and no silent overwrite."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+torch = pytest.importorskip("torch")
+
+from agents.residual import NumpyActor, ResidualPolicy  # noqa: E402
+from rov_gym.residual import FEATURE_DIM, ResidualConfig  # noqa: E402
+from train.__main__ import build_parser, main, run  # noqa: E402
+from train.algos import ALGORITHMS, build_model, hyperparameters  # noqa: E402
+from train.envs import make_train_env  # noqa: E402
+
+TINY = {
+    "sac": ['net_arch={"pi": [16], "qf": [16]}', "learning_starts=100", "batch_size=64", "buffer_size=5000"],
+    "td3": ['net_arch={"pi": [16], "qf": [16]}', "learning_starts=100", "batch_size=64", "buffer_size=5000"],
+    "ppo": ['net_arch={"pi": [16], "vf": [16]}', "n_steps=50", "batch_size=100", "n_epochs=2"],
+}
+
+
+def cli(algo: str, out, steps: int, *extra: str) -> list[str]:
+    args = ["--algo", algo, "--steps", str(steps), "--out", str(out), "--n-envs", "4", "--train-duration", "1",
+            "--eval-duration", "1", "--eval-freq", "400", "--n-eval", "2", "--checkpoint-freq", "400",
+            "--no-progress", "--verbose", "0", *extra]
+    for hp in TINY[algo]:
+        args += ["--hp", hp]
+    return args
+
+
+def features(n: int = 32) -> np.ndarray:
+    return np.random.default_rng(0).uniform(-3, 3, (n, FEATURE_DIM)).astype(np.float32)
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_fresh_model_outputs_exactly_zero_residual(algo):
+    env = make_train_env(2, ResidualConfig(), train_duration=0.5)
+    hp = hyperparameters(algo, {k: json.loads(v) if v[0] in "{[" else v
+                                for k, v in (h.split("=", 1) for h in TINY[algo][:1])}, n_envs=2)
+    model = build_model(algo, env, hp, seed=0)
+    action, _ = model.predict(features(), deterministic=True)
+    assert np.array_equal(action, np.zeros_like(action))
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_short_training_saves_and_reloads(algo, tmp_path):
+    out = tmp_path / algo
+    args = build_parser().parse_args(cli(algo, out, 1200))
+    config, model = run(args, cli(algo, out, 1200))
+    assert config["num_timesteps"] >= 1200 and model.num_timesteps == config["num_timesteps"]
+    for name in ("config.json", "model.zip", "learning_curve.png", "eval_metrics.csv", "policy_final.json",
+                 "policy_final.npz", "best/best_model.zip"):
+        assert (out / name).exists(), name
+    assert list((out / "checkpoints").glob("model_*_steps.zip"))
+    assert list((out / "logs" / "run_1").glob("events.out.tfevents.*")) and (out / "logs/run_1/progress.csv").exists()
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["seed"] == 0 and saved["segments"][0]["wall_time_s"] > 0 and "torch" in saved["versions"]
+    obs = features()
+    a, _ = model.predict(obs, deterministic=True)
+    reloaded = ALGORITHMS[algo].load(out / "model.zip", device="cpu")
+    b, _ = reloaded.predict(obs, deterministic=True)
+    assert np.array_equal(a, b)
+    assert np.abs(a).max() > 0  # it learned something non-zero
+    # the exported torch-free actor gives the same residual
+    policy = ResidualPolicy.load(out / "policy_final.json", env=None)
+    assert isinstance(policy.actor, NumpyActor)
+    assert np.allclose(policy.actor(obs), a, atol=1e-5)
+    meta = json.loads((out / "policy_final.json").read_text())
+    assert meta["algo"] == algo and meta["steps"] == config["num_timesteps"] and "training_command" in meta
+
+
+def test_resume_continues_step_count(tmp_path):
+    out = tmp_path / "run"
+    main(cli("sac", out, 800))
+    first = json.loads((out / "config.json").read_text())
+    main(cli("sac", out, 1600, "--resume"))
+    cfg = json.loads((out / "config.json").read_text())
+    assert len(cfg["segments"]) == 2
+    assert cfg["segments"][1]["start_timesteps"] == first["num_timesteps"]
+    assert cfg["num_timesteps"] >= 1600
+    model = ALGORITHMS["sac"].load(out / "model.zip", device="cpu")
+    assert model.num_timesteps == cfg["num_timesteps"]
+    assert (out / "logs" / "run_2" / "progress.csv").exists()
+    steps = [int(float(r.split(",")[0])) for r in (out / "eval_metrics.csv").read_text().splitlines()[1:]]
+    assert steps == sorted(steps) and steps[0] == 0 and steps[-1] > first["num_timesteps"]
+
+
+def test_output_dir_not_overwritten(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "keep.txt").write_text("x")
+    with pytest.raises(SystemExit, match="exists"):
+        main(cli("sac", out, 400))
+    assert (out / "keep.txt").exists()
+    with pytest.raises(SystemExit, match="config.json"):
+        main(cli("sac", tmp_path / "missing", 400, "--resume"))
+    main(cli("ppo", out, 200, "--overwrite", "--eval-freq", "0", "--checkpoint-freq", "0"))
+    assert not (out / "keep.txt").exists() and (out / "model.zip").exists()

@@ -1,0 +1,281 @@
+"""``python -m train`` / ``rovtrack-train``: train a residual policy on top of M4 (SB3 SAC, TD3 or PPO).
+
+Example (the shipped policy's command is recorded in ``agents/pretrained/*.json``)::
+
+    python -m train --algo sac --steps 200000 --out runs/sac --seed 0 --n-envs 16
+
+``--steps`` is the *total* number of RL steps (transitions) of the run: ``--resume`` continues the step
+count (``reset_num_timesteps=False``) from the newest of the final model and the checkpoints, up to
+``--steps``. An existing output directory is never overwritten unless ``--overwrite`` is given.
+
+Output directory::
+
+    config.json            full configuration: algo, hyper-parameters, residual config, seeds, steps, wall time,
+                           command lines of every segment, library versions
+    model.zip              final SB3 model (+ replay_buffer.pkl for SAC/TD3, to resume)
+    best/best_model.zip    best model by evaluation return (EvalCallback)
+    checkpoints/           CheckpointCallback snapshots (+ replay buffers)
+    eval_metrics.csv       one row per evaluation: steps, wall time, return, position RMSE, effort...
+    eval/evaluations.npz   EvalCallback's record
+    logs/run_<k>/          SB3 CSV (progress.csv) and TensorBoard logs of each segment
+    learning_curve.png     evaluation RMSE / return / effort against steps
+    policy_final.{json,npz}, policy_best.{json,npz}
+                           exported actors, loadable with agents.residual.ResidualPolicy.load(path, env)
+
+No ``VecNormalize`` is used: the learner's features have fixed scales (rov_gym.residual), saved in config.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import shlex
+import shutil
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from rov_gym.residual import ResidualConfig
+from rov_gym.scenarios import get_scenario
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m train", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--algo", choices=("sac", "td3", "ppo"), default="sac")
+    p.add_argument("--steps", type=int, required=True, help="total RL steps (transitions) of the run")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out (step count continues)")
+    p.add_argument("--overwrite", action="store_true", help="delete an existing --out first")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n-envs", type=int, default=16)
+    p.add_argument("--scenario", default="field")
+    p.add_argument("--train-duration", type=float, default=20.0,
+                   help="training episode length (s); evaluation always runs the full scenario (default 20)")
+    p.add_argument("--eval-duration", type=float, default=None,
+                   help="evaluation episode length (s); default the scenario's full duration")
+    p.add_argument("--authority", type=float, nargs="+", default=None,
+                   help="residual authority, fraction of the wrench range (1 or 6 values; default 0.3)")
+    p.add_argument("--hold", type=int, default=None, help="control steps per RL step (default 5)")
+    p.add_argument("--reward-scale", type=float, default=None, help="multiplies the summed rewards (default 0.1)")
+    p.add_argument("--effort-weight", type=float, default=None,
+                   help="price on ||tau_applied||^2 per control step, 1/N^2 (default 5e-5)")
+    p.add_argument("--l1-weight", type=float, default=None, help="weight of the L1 tracking term (default 1.0)")
+    p.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE",
+                   help="hyper-parameter override (VALUE parsed as JSON), repeatable; see train.algos.DEFAULTS")
+    p.add_argument("--eval-freq", type=int, default=20_000, help="RL steps between evaluations (0: none)")
+    p.add_argument("--n-eval", type=int, default=20, help="held-out episodes per evaluation (first eval seeds)")
+    p.add_argument("--checkpoint-freq", type=int, default=50_000, help="RL steps between checkpoints")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--verbose", type=int, default=1)
+    return p
+
+
+#: Defaults of the residual configuration used by ``train`` (ResidualConfig's own defaults where not listed).
+TRAIN_RESIDUAL_DEFAULTS = {"authority": 0.3, "hold": 5, "reward_scale": 0.1, "effort_weight": 5e-5, "l1_weight": 1.0}
+
+
+def versions() -> dict[str, str]:
+    import gymnasium
+    import numpy
+    import stable_baselines3
+    import torch
+
+    import rov_gym
+
+    return {"python": platform.python_version(), "platform": platform.platform(), "numpy": numpy.__version__,
+            "torch": torch.__version__, "stable_baselines3": stable_baselines3.__version__,
+            "gymnasium": gymnasium.__version__, "rovtrack": rov_gym.__version__}
+
+
+def _parse_hp(items: list[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise SystemExit(f"--hp expects KEY=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        try:
+            out[k] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k] = v
+    return out
+
+
+def _latest(out: Path, config: dict[str, Any]) -> tuple[int, Path, Path | None]:
+    """The newest saved model: ``(num_timesteps, model_path, replay_buffer_path_or_None)``."""
+    cands: list[tuple[int, Path, Path | None]] = []
+    if (out / "model.zip").exists():
+        rb = out / "replay_buffer.pkl"
+        cands.append((int(config.get("num_timesteps", 0)), out / "model.zip", rb if rb.exists() else None))
+    for f in (out / "checkpoints").glob("model_*_steps.zip"):
+        m = re.fullmatch(r"model_(\d+)_steps\.zip", f.name)
+        if m:
+            n = int(m.group(1))
+            rb = out / "checkpoints" / f"model_replay_buffer_{n}_steps.pkl"
+            cands.append((n, f, rb if rb.exists() else None))
+    if not cands:
+        raise SystemExit(f"--resume: no model.zip or checkpoint in {out}")
+    return max(cands, key=lambda c: (c[0], c[1].name == "model.zip"))
+
+
+def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[str, Any], Any]:
+    """Train as the command line says; returns ``(saved configuration, trained model)``."""
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.logger import configure
+
+    from train.algos import ALGORITHMS, OFF_POLICY, build_model, hyperparameters
+    from train.callbacks import EpisodeMetricsCallback, ResidualEvalCallback
+    from train.envs import make_eval_env, make_train_env
+    from train.export import export_actor
+    from train.plot import plot_learning_curve
+
+    torch.set_num_threads(max(1, args.threads))
+    out = Path(args.out)
+    command = "python -m train " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    exists = out.exists() and any(out.iterdir())
+    if exists and not args.resume:
+        if not args.overwrite:
+            raise SystemExit(f"output directory {out} exists and is not empty: pass --resume to continue it or "
+                             "--overwrite to replace it")
+        shutil.rmtree(out)
+    if args.resume and not (out / "config.json").exists():
+        raise SystemExit(f"--resume: {out / 'config.json'} not found")
+    out.mkdir(parents=True, exist_ok=True)
+
+    if args.resume:
+        config = json.loads((out / "config.json").read_text())
+        # a segment still marked running was killed before it could save: its steps live in checkpoints only
+        config["segments"] = [s for s in config["segments"] if not s.get("running")]
+        if config["algo"] != args.algo and "--algo" in (argv or sys.argv):
+            raise SystemExit(f"--resume: the run in {out} uses --algo {config['algo']}, not {args.algo}")
+        algo = config["algo"]
+        residual = ResidualConfig.from_dict(config["residual"])
+        hp = config["hyperparameters"]
+    else:
+        algo = args.algo
+        res_kwargs = dict(TRAIN_RESIDUAL_DEFAULTS)
+        if args.authority is not None:
+            res_kwargs["authority"] = args.authority[0] if len(args.authority) == 1 else tuple(args.authority)
+        for key in ("hold", "reward_scale", "effort_weight", "l1_weight"):
+            v = getattr(args, key)
+            if v is not None:
+                res_kwargs[key] = v
+        residual = ResidualConfig(**res_kwargs)
+        hp = hyperparameters(algo, _parse_hp(args.hp), n_envs=args.n_envs)
+        sc = get_scenario(args.scenario)
+        config = {
+            "algo": algo, "hyperparameters": hp, "residual": residual.as_dict(), "base": "M4", "base_kwargs": {},
+            "scenario": args.scenario, "dt": sc.dt, "train_duration": args.train_duration,
+            "eval_duration": args.eval_duration if args.eval_duration is not None else sc.duration,
+            "n_envs": args.n_envs, "seed": args.seed,
+            "train_seeds": f"scenario {args.scenario!r} train_seeds ({len(sc.train_seeds)} seeds, permuted by seed)",
+            "eval": {"n_episodes": args.n_eval, "eval_seeds": list(sc.eval_seeds[:args.n_eval]),
+                     "eval_freq": args.eval_freq, "deterministic": True},
+            "checkpoint_freq": args.checkpoint_freq, "threads": args.threads, "vecnormalize": False,
+            "feature_dim": 39, "num_timesteps": 0, "segments": [], "wall_time_s": 0.0,
+        }
+    config["steps"] = int(args.steps)
+    config["versions"] = versions()
+    n_envs = int(config["n_envs"])
+    seed = int(config["seed"])
+    scenario = config["scenario"]
+    algo_cls = ALGORITHMS[algo]
+
+    start_steps = 0
+    if args.resume:
+        start_steps, model_path, rb_path = _latest(out, config)
+    train_env = make_train_env(n_envs, residual, scenario=scenario, train_duration=config["train_duration"],
+                               seed=seed + start_steps)
+    ev = config["eval"]
+    eval_env = (make_eval_env(ev["n_episodes"], residual, scenario=scenario, duration=config["eval_duration"])
+                if ev["eval_freq"] > 0 else None)
+    if args.resume:
+        model = algo_cls.load(model_path, env=train_env, device="cpu")
+        if algo in OFF_POLICY and rb_path is not None:
+            model.load_replay_buffer(rb_path)
+        print(f"resuming {algo} from {model_path} at {model.num_timesteps} steps", flush=True)
+    else:
+        model = build_model(algo, train_env, hp, seed=seed)
+    run_index = len(config["segments"]) + 1
+    formats = ["csv", "tensorboard"] + (["stdout"] if args.verbose >= 2 else [])
+    model.set_logger(configure(str(out / "logs" / f"run_{run_index}"), formats))
+
+    callbacks: list[Any] = [EpisodeMetricsCallback()]
+    if eval_env is not None:
+        callbacks.append(ResidualEvalCallback(
+            eval_env, n_eval_episodes=ev["n_episodes"], eval_freq=max(ev["eval_freq"] // n_envs, 1),
+            log_path=str(out / "eval"), best_model_save_path=str(out / "best"), deterministic=True,
+            verbose=args.verbose, warn=False, csv_path=out / "eval_metrics.csv",
+            wall_time_offset=float(config["wall_time_s"])))
+    if config["checkpoint_freq"] > 0:
+        callbacks.append(CheckpointCallback(max(config["checkpoint_freq"] // n_envs, 1), str(out / "checkpoints"),
+                                            name_prefix="model", save_replay_buffer=algo in OFF_POLICY))
+
+    remaining = max(0, int(args.steps) - int(model.num_timesteps))
+    segment = {"command": command, "start_timesteps": int(model.num_timesteps),
+               "started_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    running = {**config, "segments": [*config["segments"], {**segment, "running": True}]}
+    (out / "config.json").write_text(json.dumps(running, indent=2) + "\n")
+    t0 = time.time()
+    interrupted = False
+
+    def _term(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, _term)
+    try:
+        if remaining > 0:
+            model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), reset_num_timesteps=False,
+                        progress_bar=not args.no_progress, tb_log_name=f"run_{run_index}")
+    except KeyboardInterrupt:
+        interrupted = True
+        print("interrupted: saving the model", flush=True)
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    wall = time.time() - t0
+
+    model.save(out / "model.zip")
+    if algo in OFF_POLICY:
+        model.save_replay_buffer(out / "replay_buffer.pkl")
+    segment.update({"end_timesteps": int(model.num_timesteps), "wall_time_s": round(wall, 2),
+                    "interrupted": interrupted})
+    config["segments"].append(segment)
+    config["num_timesteps"] = int(model.num_timesteps)
+    config["wall_time_s"] = round(float(config["wall_time_s"]) + wall, 2)
+    (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+
+    provenance = {"training_command": command, "commands": [s["command"] for s in config["segments"]],
+                  "seed": seed, "steps": config["num_timesteps"], "wall_time_s": config["wall_time_s"],
+                  "scenario": scenario, "dt": config["dt"], "train_duration": config["train_duration"],
+                  "n_envs": n_envs, "hyperparameters": hp, "versions": config["versions"]}
+    export_actor(model, out / "policy_final", residual.as_dict(), metadata={**provenance, "which": "final"})
+    best = out / "best" / "best_model.zip"
+    if best.exists():
+        best_model = algo_cls.load(best, device="cpu")
+        export_actor(best_model, out / "policy_best", residual.as_dict(),
+                     metadata={**provenance, "which": "best", "steps_of_best": int(best_model.num_timesteps)})
+    plot_learning_curve(out / "eval_metrics.csv", out / "learning_curve.png",
+                        title=f"{algo.upper()} residual on M4, {scenario}, seed {seed}")
+    train_env.close()
+    if eval_env is not None:
+        eval_env.close()
+    print(f"saved {out} ({config['num_timesteps']} steps, {config['wall_time_s']:.0f} s)", flush=True)
+    return config, model
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    run(args, argv)
+    return 0
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("PYTHONUNBUFFERED", "1")
+    sys.exit(main())

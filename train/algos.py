@@ -1,0 +1,122 @@
+"""SB3 algorithms for the residual on M4: documented default hyper-parameters and the zero-residual start.
+
+Defaults for this task (``field`` scenario, RL step = ``hold`` x 10 ms = 50 ms, residual in [-1, 1]^6 scaled by
+the residual authority):
+
+* **SAC** (the default): ``lr 3e-4``, replay buffer 300k, ``batch 512``, ``tau 0.005``, ``gamma 0.98`` (a horizon of
+  ~50 RL steps = 2.5 s, the span of the approach transient), ``learning_starts 5000`` (uniform random residuals),
+  one training call per vector step with ``gradient_steps = n_envs // 4`` (0.25 updates per transition: on a
+  2-core CPU an SAC update costs milliseconds of fixed overhead, so fewer, larger batches learn more per second),
+  entropy coefficient auto-tuned from 0.1 (target entropy -6), actor ``[128, 128]`` (small enough to ship),
+  critics ``[128, 128]`` (4x cheaper updates than ``[256, 256]`` on a 2-core CPU), ReLU; the actor's log-std
+  head starts at -1 (exploration std ~0.37 before tanh).
+* **TD3**: ``lr 3e-4``, replay 300k, ``batch 512``, ``tau 0.005``, ``gamma 0.98``, ``learning_starts 5000``,
+  Gaussian exploration noise ``sigma 0.1`` (in residual units), target policy noise 0.1 clipped at 0.3,
+  ``policy_delay 2``, ``gradient_steps = n_envs // 4``, actor ``[128, 128]``, critics ``[128, 128]``.
+* **PPO**: ``n_steps 400`` per env (one whole 20 s training episode: the environments run synchronised, so a
+  shorter rollout would alternate between all-transient and all-tail batches), ``batch 800``, ``n_epochs 10``,
+  ``lr 3e-4``, ``gamma 0.98``, ``gae_lambda 0.95``, ``clip 0.2``, no entropy bonus, ``max_grad_norm 0.5``,
+  state-independent ``log_std`` starting at -1.6 (std 0.2), policy ``[128, 128]`` and value ``[256, 256]``, Tanh.
+
+:func:`zero_init_actor` zeroes the actor's output layer so that the deterministic residual is exactly zero at
+the start (training starts at M4): SAC's mean head (weights and bias; the log-std head keeps only a bias),
+TD3's last linear layer (and its target copy), PPO's action-mean net.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import torch as th
+from stable_baselines3 import PPO, SAC, TD3
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.noise import NormalActionNoise
+
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "td3": TD3, "ppo": PPO}
+OFF_POLICY = ("sac", "td3")
+
+#: Default hyper-parameters per algorithm (JSON-friendly; see the module docstring). ``gradient_steps`` of
+#: ``None`` means ``max(1, n_envs // 4)``; ``net_arch`` and ``activation`` go to ``policy_kwargs``.
+DEFAULTS: dict[str, dict[str, Any]] = {
+    "sac": {
+        "learning_rate": 3e-4, "buffer_size": 300_000, "learning_starts": 5_000, "batch_size": 512, "tau": 0.005,
+        "gamma": 0.98, "train_freq": 1, "gradient_steps": None, "ent_coef": "auto_0.1", "target_entropy": "auto",
+        "net_arch": {"pi": [128, 128], "qf": [128, 128]}, "activation": "relu", "init_log_std": -1.0,
+    },
+    "td3": {
+        "learning_rate": 3e-4, "buffer_size": 300_000, "learning_starts": 5_000, "batch_size": 512, "tau": 0.005,
+        "gamma": 0.98, "train_freq": 1, "gradient_steps": None, "policy_delay": 2, "target_policy_noise": 0.1,
+        "target_noise_clip": 0.3, "action_noise_sigma": 0.1,
+        "net_arch": {"pi": [128, 128], "qf": [128, 128]}, "activation": "relu",
+    },
+    "ppo": {
+        "learning_rate": 3e-4, "n_steps": 400, "batch_size": 800, "n_epochs": 10, "gamma": 0.98, "gae_lambda": 0.95,
+        "clip_range": 0.2, "ent_coef": 0.0, "vf_coef": 0.5, "max_grad_norm": 0.5,
+        "net_arch": {"pi": [128, 128], "vf": [256, 256]}, "activation": "tanh", "log_std_init": -1.6,
+    },
+}
+
+ACTIVATIONS = {"relu": th.nn.ReLU, "tanh": th.nn.Tanh, "elu": th.nn.ELU}
+
+
+def hyperparameters(algo: str, overrides: dict[str, Any] | None = None, n_envs: int = 1) -> dict[str, Any]:
+    """The defaults of ``algo`` with ``overrides`` applied (unknown keys raise), ``gradient_steps`` resolved."""
+    algo = algo.lower()
+    if algo not in DEFAULTS:
+        raise ValueError(f"algo must be one of {sorted(DEFAULTS)}, got {algo!r}")
+    hp = copy.deepcopy(DEFAULTS[algo])
+    for k, v in (overrides or {}).items():
+        if k not in hp:
+            raise ValueError(f"unknown {algo} hyper-parameter {k!r}; valid: {sorted(hp)}")
+        hp[k] = v
+    if "gradient_steps" in hp and hp["gradient_steps"] is None:
+        hp["gradient_steps"] = max(1, n_envs // 4)
+    return hp
+
+
+def build_model(algo: str, env: Any, hp: dict[str, Any], *, seed: int | None = None, verbose: int = 0,
+                device: str = "cpu") -> BaseAlgorithm:
+    """A fresh SB3 model on ``env`` with hyper-parameters ``hp`` (from :func:`hyperparameters`), zero-initialised."""
+    algo = algo.lower()
+    hp = dict(hp)
+    net_arch = hp.pop("net_arch")
+    activation = ACTIVATIONS[hp.pop("activation")]
+    policy_kwargs: dict[str, Any] = {"net_arch": net_arch, "activation_fn": activation}
+    init_log_std = hp.pop("init_log_std", None)
+    if algo == "ppo":
+        policy_kwargs["log_std_init"] = hp.pop("log_std_init")
+    if algo == "td3":
+        sigma = hp.pop("action_noise_sigma")
+        n_act = env.action_space.shape[0]
+        import numpy as np
+
+        hp["action_noise"] = NormalActionNoise(np.zeros(n_act), sigma * np.ones(n_act)) if sigma > 0 else None
+    model = ALGORITHMS[algo]("MlpPolicy", env, policy_kwargs=policy_kwargs, seed=seed, verbose=verbose,
+                             device=device, **hp)
+    zero_init_actor(model, init_log_std=init_log_std)
+    return model
+
+
+@th.no_grad()
+def zero_init_actor(model: BaseAlgorithm, init_log_std: float | None = None) -> None:
+    """Zero the actor's output layer so that the deterministic residual is exactly 0 (see module docstring)."""
+    policy = model.policy
+    if isinstance(model, SAC):
+        actor = policy.actor
+        mu = actor.mu[0] if isinstance(actor.mu, th.nn.Sequential) else actor.mu
+        mu.weight.zero_()
+        mu.bias.zero_()
+        if init_log_std is not None and isinstance(actor.log_std, th.nn.Linear):
+            actor.log_std.weight.zero_()
+            actor.log_std.bias.fill_(float(init_log_std))
+    elif isinstance(model, TD3):
+        last = [m for m in policy.actor.mu if isinstance(m, th.nn.Linear)][-1]
+        last.weight.zero_()
+        last.bias.zero_()
+        policy.actor_target.load_state_dict(policy.actor.state_dict())
+    elif isinstance(model, PPO):
+        policy.action_net.weight.zero_()
+        policy.action_net.bias.zero_()
+    else:  # pragma: no cover
+        raise TypeError(f"unsupported model {type(model).__name__}")
