@@ -5,7 +5,9 @@ Pure NumPy (plus ``scipy.stats.t`` for confidence intervals); no simulation code
 Conventions
 -----------
 * ``t``: sample times, shape ``(T,)``, strictly increasing, shared by all episodes of a batch.
-* ``e``: per-DOF tracking error ``eta_d - eta``, shape ``(T, 6)`` or batched ``(n_episodes, T, 6)``.
+* ``e``: per-DOF tracking error, shape ``(T, 6)`` or batched ``(n_episodes, T, 6)``. SPEC §6 writes
+  ``eta_d - eta``; the controllers' ``e1 = eta - eta_d`` works as well, since every metric here uses
+  ``e**2`` or ``|e|`` only.
   The time axis is always ``-2``. **Angle errors (phi, theta, psi) must already be wrapped to the
   smallest signed angle by the caller** (e.g. with :func:`rov_gym.kinematics.ssa`); these functions
   treat every column as a plain real number and do not wrap anything.
@@ -26,6 +28,8 @@ import numpy as np
 from scipy import stats
 
 __all__ = [
+    "T_START_RTOL",
+    "in_window",
     "window_label",
     "rmse",
     "convergence_times",
@@ -66,6 +70,17 @@ def _times(t: np.ndarray, n_samples: int, name_series: str) -> np.ndarray:
     if tt.shape[0] > 1 and not np.all(np.diff(tt) > 0.0):
         raise ValueError("'t' must be strictly increasing")
     return tt
+
+
+#: Window starts are compared with a relative tolerance, so that ``t = k * dt`` computed in floating point
+#: (``5000 * 1e-3`` may be ``4.999999999``) still falls in the window ``t >= 5``.
+T_START_RTOL = 1e-9
+
+
+def in_window(t: np.ndarray, t_start: float) -> np.ndarray:
+    """Boolean mask of the samples with ``t >= t_start`` (up to :data:`T_START_RTOL` relative to ``t_start``)."""
+    t_start = float(t_start)
+    return np.asarray(t) >= t_start - T_START_RTOL * max(1.0, abs(t_start))
 
 
 def window_label(t_start: float) -> str:
@@ -110,7 +125,7 @@ def rmse(e: np.ndarray, t: np.ndarray | None = None, t_start: float = 0.0) -> np
         window = ee
     else:
         tt = _times(t, ee.shape[-2], "e")
-        mask = tt >= t_start
+        mask = in_window(tt, t_start)
         if not np.any(mask):
             raise ValueError(f"empty window: no sample with t >= t_start={t_start} (t spans [{tt[0]}, {tt[-1]}])")
         window = ee[..., mask, :]

@@ -1,0 +1,183 @@
+"""Command line: ``python -m evaluate`` / ``rovtrack-evaluate``.
+
+Subcommands (``run`` is the default when none is given)::
+
+    python -m evaluate --scenario paper-example-2 --policies M1 M2 M3 M4 --seeds 0 --out results/x
+    python -m evaluate run --scenario field --policies M4 "M4:gamma=2" my_pkg.ctrl:MyController \\
+        --seeds 100000-100009 --set tc=7 --out results/field --latex
+    python -m evaluate paper --out results/paper [--overwrite]
+    python -m evaluate list
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from evaluate.policies import named_policies, parse_value, resolve_policy
+
+SUBCOMMANDS = ("run", "paper", "list")
+
+
+def parse_seeds(items: Sequence[str] | None) -> list[int] | None:
+    """``["0", "3-5", "7,9"] -> [0, 3, 4, 5, 7, 9]`` (ranges inclusive)."""
+    if not items:
+        return None
+    seeds: list[int] = []
+    for item in items:
+        for part in str(item).split(","):
+            part = part.strip()
+            if not part:
+                continue
+            a, sep, b = part.partition("-") if not part.startswith("-") else (part, "", "")
+            try:
+                seeds.extend(range(int(a), int(b) + 1) if sep else [int(a)])
+            except ValueError as exc:
+                raise ValueError(f"bad seed {part!r}: expected an integer or a range like 0-9") from exc
+    return seeds
+
+
+def parse_sets(items: Sequence[str] | None) -> dict[str, Any]:
+    """``["tc=7", "current_ned=(0.1,0.05,0)"] -> {"tc": 7, "current_ned": (0.1, 0.05, 0)}``."""
+    out: dict[str, Any] = {}
+    for item in items or ():
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise ValueError(f"bad --set {item!r}: expected field=value (a Scenario field)")
+        out[key.strip()] = parse_value(value)
+    return out
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, type=Path, help="results directory (refused if it exists)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing results directory")
+    p.add_argument("--latex", action="store_true", help="also write tables.tex (booktabs)")
+    p.add_argument("--set", dest="sets", nargs="+", action="extend", metavar="FIELD=VALUE", default=[],
+                   help="scenario field overrides applied to every scenario (e.g. tc=7 duration=20)")
+    p.add_argument("--seeds", nargs="+", metavar="SEED", help="seeds or ranges (0 3-5); one episode per seed")
+    p.add_argument("--decimate", type=int, default=None,
+                   help="store every N-th sample of the time series (default: 100 Hz); metrics use every sample")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes (default: min(2, CPUs)); 1 runs everything in this process")
+    p.add_argument("--band-rel", type=float, default=0.02, help="convergence band, relative to |e(0)| (0.02)")
+    p.add_argument("--band-abs", type=float, default=1e-3, help="convergence band floor (1e-3 m or rad)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-share", action="store_true",
+                   help="one policy instance per run (default: runs whose environments present the same controller "
+                        "parameters share one instance, stepped in lockstep; results are identical)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m evaluate", description=(
+        "Evaluate policies on ROVTrack scenarios over seeds (identical episodes for every policy) and write "
+        "tables, time series, figures and a report. 'run' is the default subcommand."))
+    sub = parser.add_subparsers(dest="command")
+    run_p = sub.add_parser("run", help="policies x scenarios over seeds")
+    run_p.add_argument("--scenario", "--scenarios", dest="scenarios", nargs="+", default=["paper-example-2"],
+                       help="scenario names (python -m evaluate list)")
+    run_p.add_argument("--policies", nargs="+", default=["M1", "M2", "M3", "M4"],
+                       help="M1..M4 (with overrides, e.g. M4:gamma=2,tc=7), a saved SB3 model (.zip or directory), "
+                            "or module:Class / file.py:Class")
+    run_p.add_argument("--t-ss", type=float, default=None, help="steady-state window start (default: scenario's)")
+    _common(run_p)
+    paper_p = sub.add_parser("paper", help="the paper reproduction: Examples 1 and 2 with variants, report.md")
+    paper_p.add_argument("--no-beyond", action="store_true",
+                         help="skip the beyond-the-paper variant (M4 with restoring forces in its nominal model)")
+    _common(paper_p)
+    sub.add_parser("list", help="list scenarios, named policies and vehicles")
+    return parser
+
+
+def _validate(scenarios: Sequence[str], policies: Sequence[str], sets: dict[str, Any]) -> None:
+    """Fail before any simulation: unknown scenario or field, unknown policy (messages list the valid ones)."""
+    from rov_gym import ROVTrackEnv, get_scenario
+
+    for sc in scenarios:
+        get_scenario(sc, **sets)
+    env = ROVTrackEnv(scenarios[0], **sets)
+    for p in policies:
+        resolve_policy(p, env)
+    env.close()
+
+
+def _workers(n: int | None) -> int:
+    return max(1, n if n is not None else min(2, os.cpu_count() or 1))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or (argv[0] not in SUBCOMMANDS and argv[0] not in ("-h", "--help")):
+        argv = ["run", *argv]
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    command = ["python -m evaluate", *(shlex.quote(a) for a in argv)]
+    try:
+        if args.command == "list":
+            return _list()
+        return _evaluate(args, command)
+    except (ValueError, FileExistsError, RuntimeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _list() -> int:
+    from rov_gym import available_scenarios, available_vehicles, get_scenario
+
+    print("scenarios:")
+    for name in available_scenarios():
+        print(f"  {name:18s} {get_scenario(name).description}")
+    print("named policies: " + ", ".join(named_policies()) + "  (overrides: M4:gamma=2,tc=7)")
+    print("vehicles: " + ", ".join(available_vehicles()))
+    print("other policies: a saved SB3 model (.zip or a directory holding one), module:Class, file.py:Class")
+    return 0
+
+
+def _evaluate(args: argparse.Namespace, command: list[str]) -> int:
+    from evaluate import outputs
+    from evaluate.runner import RunSpec, run_many
+
+    outputs.prepare_out_dir(args.out, args.overwrite)
+    sets = parse_sets(args.sets)
+    seeds = parse_seeds(args.seeds)
+    if args.command == "paper":
+        from evaluate.paper import EX1_SCENARIO, EX2_SCENARIO, paper_specs
+
+        _validate([EX2_SCENARIO, EX1_SCENARIO], ["M4"], sets)
+        specs = paper_specs(seeds=seeds or (0,), decimate=args.decimate, beyond=not args.no_beyond,
+                            overrides=sets, rel_band=args.band_rel, abs_band=args.band_abs)
+    else:
+        from rov_gym import get_scenario
+
+        _validate(args.scenarios, args.policies, sets)
+        specs = []
+        for sc in args.scenarios:
+            scenario = get_scenario(sc, **sets)
+            sc_seeds = seeds or list(scenario.eval_seeds) or [0]
+            for pol in args.policies:
+                specs.append(RunSpec(sc, pol, seeds=sc_seeds, overrides=sets, variant=sc, experiment="run",
+                                     decimate=args.decimate, rel_band=args.band_rel, abs_band=args.band_abs,
+                                     t_ss=args.t_ss))
+        labels = [s.key for s in specs]
+        dup = sorted({k for k in labels if labels.count(k) > 1})
+        if dup:
+            raise ValueError(f"the same policy is given twice for a scenario: {dup}")
+    t0 = time.perf_counter()
+    results = run_many(specs, workers=_workers(args.workers), progress=not args.no_progress,
+                       share=not args.no_share)
+    t_sim = time.perf_counter() - t0
+    paths = outputs.write_outputs(results, args.out, command=command, latex=args.latex, figures=not args.no_figures,
+                                  paper=args.command == "paper", wall_time=t_sim,
+                                  extra_config={"subcommand": args.command, "seeds": seeds,
+                                                "scenario_overrides": sets, "workers": _workers(args.workers)})
+    total = time.perf_counter() - t0
+    steps = sum(r.steps for r in results)
+    print(f"{len(results)} runs, {steps:,} control steps in {t_sim:.1f} s (+{total - t_sim:.1f} s for outputs); "
+          f"report: {paths['report.md']}")
+    return 0

@@ -1,0 +1,449 @@
+"""Turn a policy *spec* into an object with the SB3 ``predict`` signature.
+
+Every policy that :mod:`evaluate` runs is called as::
+
+    action, state = policy.predict(observation, state=None, episode_start=None, deterministic=True)
+
+with batched observations ``(n, 31)`` (layout :mod:`rov_gym.spaces`) and actions ``(n, 6)`` in
+``[-1, 1]``. :func:`resolve_policy` accepts:
+
+* a controller name of :mod:`agents` (``"M1"`` ... ``"M4"``), optionally with parameter overrides:
+  ``"M4:gamma=2,tc=7"`` or ``{"name": "M4", "gamma": 2, "tc": 7}``; built by
+  ``agents.make_policy(name, env, **overrides)``;
+* a saved Stable-Baselines3 model: a ``.zip`` file or a directory holding one (``best_model.zip``,
+  ``model.zip``, ``final_model.zip`` or a single ``*.zip``); the algorithm is read from the archive
+  (falling back to trying SAC, TD3, PPO, A2C, DDPG), ``vecnormalize.pkl`` beside it is applied to the
+  observations, and ``predict`` is always deterministic;
+* ``"module:Class"`` (or ``"path/to/file.py:Class"``), optionally ``"module:Class:k=v,..."``: a user
+  class with the ``predict`` signature, built as ``Class.from_env(env, **kw)`` if it has
+  ``from_env``, else ``Class(env, **kw)`` if its constructor takes an argument, else ``Class(**kw)``.
+
+Anything else raises ``ValueError`` listing the valid forms and names.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import hashlib
+import importlib
+import importlib.util
+import inspect
+import json
+import re
+import sys
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: The controller names of the paper (used when ``agents.POLICIES`` is not importable yet).
+DEFAULT_POLICY_NAMES = ("M1", "M2", "M3", "M4")
+SB3_ALGORITHMS = ("SAC", "TD3", "PPO", "A2C", "DDPG")
+SB3_MODEL_FILES = ("best_model.zip", "model.zip", "final_model.zip")
+VECNORMALIZE_FILES = ("vecnormalize.pkl", "vec_normalize.pkl")
+#: Methods of a policy recorded in its description when present (M4's predefined-time bounds).
+BOUND_METHODS = ("settling_time_bound", "sliding_phase_bound", "reaching_phase_bound")
+
+_MODULE_RE = re.compile(r"^[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*$")
+_IDENT_RE = re.compile(r"^[A-Za-z_][\w]*$")
+
+
+# --------------------------------------------------------------------------------------------------
+# names and overrides
+# --------------------------------------------------------------------------------------------------
+def named_policies() -> list[str]:
+    """The controller names :mod:`agents` offers (``agents.POLICIES``), or the paper's four."""
+    try:
+        agents = importlib.import_module("agents")
+    except ImportError:
+        return list(DEFAULT_POLICY_NAMES)
+    pol = getattr(agents, "POLICIES", None)
+    return list(pol) if pol else list(DEFAULT_POLICY_NAMES)
+
+
+def _split_top_level(text: str, sep: str = ",") -> list[str]:
+    """Split on ``sep`` outside brackets and quotes: ``"a=(1,2),b=3" -> ["a=(1,2)", "b=3"]``."""
+    parts, depth, quote, cur = [], 0, "", []
+    for ch in text:
+        if quote:
+            cur.append(ch)
+            if ch == quote:
+                quote = ""
+            continue
+        if ch in "'\"":
+            quote = ch
+        elif ch in "([{":
+            depth += 1
+        elif ch in ")]}":
+            depth -= 1
+        elif ch == sep and depth == 0:
+            parts.append("".join(cur))
+            cur = []
+            continue
+        cur.append(ch)
+    parts.append("".join(cur))
+    return [p.strip() for p in parts if p.strip()]
+
+
+def parse_value(text: str) -> Any:
+    """A Python literal (``2``, ``0.5``, ``(0.1, 0.05, 0)``, ``True``, ``'x'``), else the string itself."""
+    text = text.strip()
+    low = text.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    if low in ("none", "null"):
+        return None
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        return text
+
+
+def parse_overrides(text: str | Mapping[str, Any] | None) -> dict[str, Any]:
+    """``"gamma=2,tc=7"`` (or a mapping) -> ``{"gamma": 2, "tc": 7}``; values via :func:`parse_value`."""
+    if text is None:
+        return {}
+    if isinstance(text, Mapping):
+        return dict(text)
+    out: dict[str, Any] = {}
+    for item in _split_top_level(text):
+        key, eq, value = item.partition("=")
+        key = key.strip()
+        if not eq or not _IDENT_RE.match(key):
+            raise ValueError(f"bad override {item!r}: expected key=value with a Python identifier as key")
+        out[key] = parse_value(value)
+    return out
+
+
+def format_overrides(overrides: Mapping[str, Any]) -> str:
+    """Inverse of :func:`parse_overrides` for simple values (``{"gamma": 2} -> "gamma=2"``)."""
+    return ",".join(f"{k}={v!r}" if isinstance(v, str) else f"{k}={v}" for k, v in overrides.items())
+
+
+def _policy_forms() -> str:
+    names = ", ".join(named_policies())
+    return (f"valid policies: the named controllers {names} (with overrides, e.g. 'M4:gamma=2,tc=7'), "
+            "a saved Stable-Baselines3 model (a .zip file or a directory holding one), "
+            "or 'module:Class' / 'file.py:Class' for a class with predict(observation, state, episode_start, "
+            "deterministic)")
+
+
+# --------------------------------------------------------------------------------------------------
+# the resolved policy
+# --------------------------------------------------------------------------------------------------
+@dataclass
+class ResolvedPolicy:
+    """A policy ready to run, with what identifies it in the results.
+
+    It is itself a policy: :meth:`predict` forwards to the wrapped object (always deterministic).
+
+    Attributes:
+        policy: The object with ``predict``.
+        label: Short name for tables (``"M4"``, ``"M4[gamma=2]"``, ``"my_ctrl:PD"``, the model's file name).
+        kind: ``"named"``, ``"sb3"`` or ``"class"``.
+        spec: The spec it was resolved from (JSON-friendly).
+        overrides: Parameter overrides given in the spec.
+        params: The policy's parameters as far as it exposes them (see :func:`describe_params`).
+    """
+
+    policy: Any
+    label: str
+    kind: str
+    spec: Any
+    overrides: dict[str, Any] = field(default_factory=dict)
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        return self.policy.predict(observation, state=state, episode_start=episode_start, deterministic=True)
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-friendly description (label, kind, spec, overrides, params, class)."""
+        cls = type(self.policy)
+        out = {"label": self.label, "kind": self.kind, "spec": jsonable(self.spec),
+               "overrides": jsonable(self.overrides), "params": jsonable(self.params),
+               "class": f"{cls.__module__}.{cls.__qualname__}"}
+        for name in BOUND_METHODS:  # analytical guarantees a controller states about itself
+            fn = getattr(self.policy, name, None)
+            if callable(fn):
+                try:
+                    out[name] = jsonable(fn())
+                except Exception:  # noqa: BLE001 - optional information
+                    pass
+        return out
+
+
+def jsonable(obj: Any) -> Any:
+    """A JSON-serialisable copy: arrays to lists, dataclasses to dicts, other objects to ``repr``."""
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return obj
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else str(obj)
+    if isinstance(obj, np.generic):
+        return jsonable(obj.item())
+    if isinstance(obj, np.ndarray):
+        return [jsonable(v) for v in obj.tolist()] if obj.ndim else jsonable(obj.item())
+    if isinstance(obj, Path):
+        return str(obj)
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, Mapping):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, set, frozenset)):
+        return [jsonable(v) for v in obj]
+    return repr(obj)
+
+
+def describe_params(policy: Any) -> dict[str, Any]:
+    """The parameters a policy exposes: ``get_params()`` or ``config()`` (called), or a ``params`` /
+    ``config`` / ``parameters`` attribute (dict or dataclass), or the policy itself when it is a
+    dataclass; else ``{}``."""
+    for name in ("get_params", "config", "params", "parameters"):
+        value = getattr(policy, name, None)
+        if value is None:
+            continue
+        if callable(value):
+            try:
+                value = value()
+            except TypeError:
+                continue
+        js = jsonable(value)
+        return js if isinstance(js, dict) else {name: js}
+    if dataclasses.is_dataclass(policy):
+        return jsonable(policy)
+    return {}
+
+
+# --------------------------------------------------------------------------------------------------
+# resolvers
+# --------------------------------------------------------------------------------------------------
+def resolve_policy(spec: str | Mapping[str, Any] | Path | Any, env: Any) -> ResolvedPolicy:
+    """Build the policy described by ``spec`` for ``env`` (a ``ROVTrackEnv`` or ``ROVTrackVectorEnv``).
+
+    ``spec`` may also be an object that already has ``predict`` (used as is).
+
+    Raises:
+        ValueError: for an unknown name or malformed spec; the message lists the valid forms and names.
+    """
+    if isinstance(spec, ResolvedPolicy):
+        return spec
+    if not isinstance(spec, (str, Path, Mapping)) and callable(getattr(spec, "predict", None)):
+        cls = type(spec)
+        return ResolvedPolicy(spec, cls.__name__, "object", f"{cls.__module__}:{cls.__qualname__}",
+                              params=describe_params(spec))
+    if isinstance(spec, Mapping):
+        return _resolve_mapping(spec, env)
+    text = str(spec).strip()
+    if not text:
+        raise ValueError(f"empty policy spec; {_policy_forms()}")
+    path = Path(text)
+    if text.endswith(".zip") or (path.exists() and (path.is_dir() or path.suffix == ".zip")):
+        return _resolve_sb3(path, env)
+    head, sep, tail = text.partition(":")
+    names = named_policies()
+    if head in names:
+        return _resolve_named(head, parse_overrides(tail) if sep else {}, env, text)
+    if head.upper() in names:
+        raise ValueError(f"unknown policy {head!r} (names are case-sensitive; did you mean {head.upper()!r}?); "
+                         f"{_policy_forms()}")
+    if sep:
+        cls_name, sep2, kw_text = tail.partition(":")
+        if (_MODULE_RE.match(head) or head.endswith(".py")) and _IDENT_RE.match(cls_name.split(".")[0] or "-"):
+            return _resolve_class(head, cls_name, parse_overrides(kw_text) if sep2 else {}, env, text)
+    raise ValueError(f"unknown policy {text!r}; {_policy_forms()}")
+
+
+def _resolve_mapping(spec: Mapping[str, Any], env: Any) -> ResolvedPolicy:
+    spec = dict(spec)
+    if "name" in spec:
+        name = spec.pop("name")
+        label = spec.pop("label", None)
+        if str(name).endswith(".zip") or Path(str(name)).is_dir():
+            return _relabel(_resolve_sb3(Path(str(name)), env), label)
+        if ":" in str(name):
+            module, _, cls_name = str(name).partition(":")
+            return _relabel(_resolve_class(module, cls_name, spec, env, {"name": name, **spec}), label)
+        if name not in named_policies():
+            raise ValueError(f"unknown policy {name!r}; {_policy_forms()}")
+        return _relabel(_resolve_named(name, spec, env, {"name": name, **spec}), label)
+    if len(spec) == 1:
+        ((name, overrides),) = spec.items()
+        if isinstance(overrides, Mapping):
+            return _resolve_mapping({"name": name, **overrides}, env)
+    raise ValueError(f"a policy given as a dict needs a 'name' key (or the form {{'M4': {{...}}}}), got {spec}; "
+                     f"{_policy_forms()}")
+
+
+def _relabel(rp: ResolvedPolicy, label: str | None) -> ResolvedPolicy:
+    if label:
+        rp.label = str(label)
+    return rp
+
+
+def _label(name: str, overrides: Mapping[str, Any]) -> str:
+    return f"{name}[{format_overrides(overrides)}]" if overrides else name
+
+
+def _resolve_named(name: str, overrides: dict[str, Any], env: Any, spec: Any) -> ResolvedPolicy:
+    try:
+        agents = importlib.import_module("agents")
+    except ImportError as exc:  # pragma: no cover - agents is part of the project
+        raise RuntimeError(f"cannot import the 'agents' package to build {name!r}: {exc}") from exc
+    make_policy = getattr(agents, "make_policy", None)
+    if make_policy is None:
+        raise RuntimeError(f"agents.make_policy is not available (yet): cannot build the named policy {name!r}. "
+                           "Use 'module:Class' for a controller of your own.")
+    policy = make_policy(name, env, **overrides)
+    return ResolvedPolicy(policy, _label(name, overrides), "named", spec, dict(overrides), describe_params(policy))
+
+
+def _import_module(module: str) -> Any:
+    if module.endswith(".py"):
+        path = Path(module).resolve()
+        if not path.is_file():
+            raise ValueError(f"policy module file {module!r} not found")
+        mod_name = f"_rovtrack_user_{path.stem}_{hashlib.sha1(str(path).encode()).hexdigest()[:8]}"
+        if mod_name in sys.modules:
+            return sys.modules[mod_name]
+        spec = importlib.util.spec_from_file_location(mod_name, path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[mod_name] = mod
+        spec.loader.exec_module(mod)
+        return mod
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        raise ValueError(f"cannot import policy module {module!r} ({exc}); {_policy_forms()}") from exc
+
+
+def _resolve_class(module: str, cls_name: str, kwargs: dict[str, Any], env: Any, spec: Any) -> ResolvedPolicy:
+    mod = _import_module(module)
+    obj: Any = mod
+    for part in cls_name.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"module {module!r} has no attribute {cls_name!r}; {_policy_forms()}")
+        obj = getattr(obj, part)
+    if callable(getattr(obj, "from_env", None)):
+        policy = obj.from_env(env, **kwargs)
+    elif inspect.isclass(obj) or callable(obj):
+        policy = obj(env, **kwargs) if _takes_positional(obj) else obj(**kwargs)
+    else:
+        raise ValueError(f"{module}:{cls_name} is not a class or factory")
+    if not callable(getattr(policy, "predict", None)):
+        raise TypeError(f"{module}:{cls_name} built a {type(policy).__name__} without a predict() method")
+    label = _label(f"{Path(module).stem if module.endswith('.py') else module.rsplit('.', 1)[-1]}:{cls_name}",
+                   kwargs)
+    return ResolvedPolicy(policy, label, "class", spec, dict(kwargs), describe_params(policy))
+
+
+def _takes_positional(factory: Any) -> bool:
+    """Whether ``factory(env)`` is a valid call (a required or optional positional parameter, or ``*args``)."""
+    try:
+        sig = inspect.signature(factory)
+    except (TypeError, ValueError):
+        return True
+    for p in sig.parameters.values():
+        if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD, p.VAR_POSITIONAL):
+            return True
+    return False
+
+
+# --------------------------------------------------------------------------------------------------
+# Stable-Baselines3
+# --------------------------------------------------------------------------------------------------
+class SB3Policy:
+    """A loaded SB3 model behind the ``predict`` signature, always deterministic.
+
+    Args:
+        model: The SB3 algorithm (``SAC``, ``TD3``, ``PPO``, ...).
+        obs_normalizer: Optional unpickled ``VecNormalize`` whose observation statistics are applied.
+        path: Where it was loaded from.
+    """
+
+    def __init__(self, model: Any, obs_normalizer: Any = None, path: str | None = None) -> None:
+        self.model = model
+        self.obs_normalizer = obs_normalizer
+        self.path = path
+        if obs_normalizer is not None:
+            obs_normalizer.training = False
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation)
+        if self.obs_normalizer is not None:
+            obs = self.obs_normalizer.normalize_obs(obs)
+        action, state = self.model.predict(obs, state=state, episode_start=episode_start, deterministic=True)
+        return np.asarray(action, dtype=np.float32), state
+
+    def get_params(self) -> dict[str, Any]:
+        return {"algorithm": type(self.model).__name__, "path": self.path,
+                "vecnormalize": self.obs_normalizer is not None}
+
+
+def find_sb3_model(path: Path) -> Path:
+    """The model archive at ``path`` (a ``.zip``) or inside the directory ``path``."""
+    if path.is_dir():
+        for name in SB3_MODEL_FILES:
+            if (path / name).is_file():
+                return path / name
+        zips = sorted(path.glob("*.zip"))
+        if len(zips) == 1:
+            return zips[0]
+        raise ValueError(f"directory {str(path)!r} holds {len(zips)} .zip files; expected one of "
+                         f"{list(SB3_MODEL_FILES)} or a single .zip")
+    if not path.is_file():
+        raise ValueError(f"SB3 model file {str(path)!r} not found; {_policy_forms()}")
+    return path
+
+
+def _sb3_algorithm_from_archive(path: Path) -> str | None:
+    """The algorithm name guessed from the archive's ``data`` (its policy class module)."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            data = json.loads(zf.read("data").decode())
+    except (KeyError, OSError, ValueError, zipfile.BadZipFile):
+        return None
+    module = str(data.get("policy_class", {}).get("__module__", ""))
+    m = re.match(r"stable_baselines3\.(\w+)\.policies", module)
+    return m.group(1).upper() if m else None
+
+
+def load_sb3(path: str | Path, env: Any = None) -> SB3Policy:
+    """Load an SB3 model (algorithm from the archive, else trying :data:`SB3_ALGORITHMS`)."""
+    import pickle
+
+    try:
+        import stable_baselines3 as sb3
+    except ImportError as exc:
+        raise RuntimeError("loading a saved model needs stable-baselines3 (pip install 'rovtrack[rl]')") from exc
+    model_path = find_sb3_model(Path(path))
+    guess = _sb3_algorithm_from_archive(model_path)
+    order = ([guess] if guess in SB3_ALGORITHMS else []) + [a for a in SB3_ALGORITHMS if a != guess]
+    errors = []
+    model = None
+    for name in order:
+        try:
+            model = getattr(sb3, name).load(str(model_path), device="cpu")
+            break
+        except Exception as exc:  # noqa: BLE001 - try the next algorithm
+            errors.append(f"{name}: {type(exc).__name__}: {exc}")
+    if model is None:
+        raise ValueError(f"could not load {str(model_path)!r} as any of {order}: " + "; ".join(errors))
+    normalizer = None
+    for name in VECNORMALIZE_FILES:
+        stats = model_path.parent / name
+        if stats.is_file():
+            with stats.open("rb") as f:
+                normalizer = pickle.load(f)
+            break
+    return SB3Policy(model, normalizer, str(model_path))
+
+
+def _resolve_sb3(path: Path, env: Any) -> ResolvedPolicy:
+    pol = load_sb3(path, env)
+    label = Path(pol.path).parent.name if Path(pol.path).name in SB3_MODEL_FILES else Path(pol.path).stem
+    return ResolvedPolicy(pol, label, "sb3", str(path), {}, pol.get_params())
