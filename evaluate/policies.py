@@ -127,6 +127,7 @@ def format_overrides(overrides: Mapping[str, Any]) -> str:
 def _policy_forms() -> str:
     names = ", ".join(named_policies())
     return (f"valid policies: the named controllers {names} (with overrides, e.g. 'M4:gamma=2,tc=7'), "
+            "'M4+residual' (the shipped residual policy; 'M4+residual:path=<run dir or .json>' for another), "
             "a saved Stable-Baselines3 model (a .zip file or a directory holding one), "
             "or 'module:Class' / 'file.py:Class' for a class with predict(observation, state, episode_start, "
             "deterministic)")
@@ -245,6 +246,8 @@ def resolve_policy(spec: str | Mapping[str, Any] | Path | Any, env: Any) -> Reso
         return _resolve_sb3(path, env)
     head, sep, tail = text.partition(":")
     names = named_policies()
+    if head == RESIDUAL_NAME:
+        return _resolve_residual(parse_overrides(tail) if sep else {}, env, text)
     if head in names:
         return _resolve_named(head, parse_overrides(tail) if sep else {}, env, text)
     if head.upper() in names:
@@ -443,7 +446,36 @@ def load_sb3(path: str | Path, env: Any = None) -> SB3Policy:
     return SB3Policy(model, normalizer, str(model_path))
 
 
+#: Named learned policies: ``"M4+residual"`` is the shipped residual policy on top of M4
+#: (``agents/pretrained``); ``"M4+residual:path=<run dir or .json>"`` loads another.
+RESIDUAL_NAME = "M4+residual"
+
+
+def _is_residual_run(path: Path) -> bool:
+    """A training directory of ``python -m train`` (its ``config.json`` has a ``residual`` section)."""
+    cfg = path / "config.json" if path.is_dir() else None
+    if cfg is None or not cfg.exists():
+        return False
+    try:
+        import json
+
+        return "residual" in json.loads(cfg.read_text())
+    except (OSError, ValueError):
+        return False
+
+
+def _resolve_residual(kwargs: dict[str, Any], env: Any, spec: Any) -> ResolvedPolicy:
+    from agents.residual import ResidualPolicy
+
+    kwargs = dict(kwargs)
+    policy = ResidualPolicy.load(kwargs.pop("path", None), env, **kwargs)
+    return ResolvedPolicy(policy, RESIDUAL_NAME, "residual", spec, {"path": str(spec), **kwargs},
+                          describe_params(policy))
+
+
 def _resolve_sb3(path: Path, env: Any) -> ResolvedPolicy:
+    if _is_residual_run(path):
+        return _resolve_residual({"path": str(path)}, env, str(path))
     pol = load_sb3(path, env)
     label = Path(pol.path).parent.name if Path(pol.path).name in SB3_MODEL_FILES else Path(pol.path).stem
     return ResolvedPolicy(pol, label, "sb3", str(path), {}, pol.get_params())

@@ -300,3 +300,22 @@ def test_paper_command_smoke(tmp_path: Path, capsys: pytest.CaptureFixture) -> N
     # the paper's own ratios, from its Table 4
     assert analysis["paper_ratio"]["best_other"][0] == "M1"
     assert analysis["paper_ratio"]["ratio"][0] == pytest.approx(1.5701e-2 / 1.8044e-2)
+
+
+def test_residual_policy_by_name_matches_m4_start_and_runs():
+    """'M4+residual' resolves to the shipped residual policy; it acts and differs from plain M4."""
+    import numpy as np
+
+    from evaluate.policies import resolve_policy
+    from rov_gym import ROVTrackVectorEnv
+
+    env = ROVTrackVectorEnv(2, scenario="field", duration=0.2)
+    obs, _ = env.reset(seed=0)
+    rp = resolve_policy("M4+residual", env)
+    assert rp.label == "M4+residual"
+    m4 = resolve_policy("M4", env)
+    start = np.ones(2, dtype=bool)
+    a_res, _ = rp.policy.predict(obs, episode_start=start)
+    a_m4, _ = m4.policy.predict(obs, episode_start=start)
+    assert a_res.shape == (2, 6) and np.all(np.abs(a_res) <= 1)
+    assert np.abs(a_res - a_m4).max() > 0
