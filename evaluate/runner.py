@@ -276,10 +276,10 @@ class _Member:
     def reset(self) -> np.ndarray:
         env = self.env
         obs, info = env.reset(seed=self.seeds)
-        sim = getattr(env, "sim", None)
+        params = env.episode_parameters() if hasattr(env, "episode_parameters") else None
         self.obs0 = obs.copy()
-        self.plant = None if sim is None else np.array(sim.params, dtype=float, copy=True)
-        self.current = None if sim is None else np.concatenate([sim.current_params, sim.current_base], axis=1)
+        self.plant = None if params is None else params["plant"]
+        self.current = None if params is None else params["current"]
         self.eta[:, 0] = info["eta"]
         self.eta_d[:, 0] = info["eta_d"]
         self.tau_app[:, 0] = info["tau_applied"]

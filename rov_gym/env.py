@@ -96,6 +96,17 @@ class ScenarioAttributes:
         """Wrench per unit action, ``(6,)`` (N, N·m)."""
         return self.sim.action_scale.copy()
 
+    def episode_parameters(self) -> dict[str, np.ndarray]:
+        """What randomisation drew for the current episodes (copies, one row per environment).
+
+        ``plant``: the packed plant parameters (:func:`rov_gym.kinetics.pack_params` layout);
+        ``current``: the current's mean speed, heading and phases, and the constant part in NED.
+        Two episodes with equal parameters and seeds see identical disturbances.
+        """
+        sim = self.sim
+        return {"plant": sim.params.copy(),
+                "current": np.concatenate([sim.current_params, sim.current_base], axis=1)}
+
     def wrench_to_action(self, tau: np.ndarray) -> np.ndarray:
         """Normalised action for a body wrench ``(..., 6)`` (not clipped: |a| > 1 means out of reach)."""
         return np.asarray(tau, dtype=float) / self.sim.action_scale
