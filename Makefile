@@ -11,7 +11,7 @@ STAMP  := $(VENV)/.installed-rovtrack
 TORCH  := torch==2.13.0
 RESULTS ?= results/paper-$(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: test demo bench lint venv clean
+.PHONY: test demo bench robustness lint venv clean
 
 venv: $(STAMP)
 
@@ -30,6 +30,9 @@ test: lint
 
 demo: $(STAMP)
 	$(PY) -m evaluate paper --out $(RESULTS)
+
+robustness: $(STAMP)
+	$(PY) -m evaluate.robustness --out results/robustness-$(shell date +%Y%m%d-%H%M%S)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_env.py

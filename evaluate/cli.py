@@ -72,6 +72,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-share", action="store_true",
                    help="one policy instance per run (default: runs whose environments present the same controller "
                         "parameters share one instance, stepped in lockstep; results are identical)")
+    from evaluate.ray_backend import add_backend_arguments
+
+    add_backend_arguments(p)  # --backend {local,ray} --ray-address --batch-size --max-retries
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -169,13 +172,20 @@ def _evaluate(args: argparse.Namespace, command: list[str]) -> int:
         if dup:
             raise ValueError(f"the same policy is given twice for a scenario: {dup}")
     t0 = time.perf_counter()
-    results = run_many(specs, workers=_workers(args.workers), progress=not args.no_progress,
-                       share=not args.no_share)
+    if args.backend == "ray":
+        from evaluate.ray_backend import run_many_ray
+
+        results = run_many_ray(specs, address=args.ray_address, batch_size=args.batch_size,
+                               max_retries=args.max_retries, progress=not args.no_progress, share=not args.no_share)
+    else:
+        results = run_many(specs, workers=_workers(args.workers), progress=not args.no_progress,
+                           share=not args.no_share)
     t_sim = time.perf_counter() - t0
     paths = outputs.write_outputs(results, args.out, command=command, latex=args.latex, figures=not args.no_figures,
                                   paper=args.command == "paper", wall_time=t_sim,
                                   extra_config={"subcommand": args.command, "seeds": seeds,
-                                                "scenario_overrides": sets, "workers": _workers(args.workers)})
+                                                "scenario_overrides": sets, "workers": _workers(args.workers),
+                                                "backend": args.backend})
     total = time.perf_counter() - t0
     steps = sum(r.steps for r in results)
     print(f"{len(results)} runs, {steps:,} control steps in {t_sim:.1f} s (+{total - t_sim:.1f} s for outputs); "

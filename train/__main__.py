@@ -271,6 +271,11 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[s
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--sweep" in argv:  # python -m train --sweep ... == python -m train.sweep ...
+        from train.sweep import main as sweep_main
+
+        return sweep_main([a for a in argv if a != "--sweep"])
     args = build_parser().parse_args(argv)
     run(args, argv)
     return 0
