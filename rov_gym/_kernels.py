@@ -27,6 +27,9 @@ P_MINV = slice(36, 72)  # (M_RB + M_A)^-1, row-major 6x6
 PARAM_SIZE = 72
 NAV_STATES = 12  # eta (6) + nu (6)
 
+# Strict IEEE arithmetic (no fastmath): FMA contraction or reassociation would let the serial and the
+# threaded kernel (compiled in different contexts) round differently, and results must be bit-for-bit
+# independent of how environments are batched (single env, vector env, Ray batches).
 _JIT = dict(nogil=True, cache=True, fastmath=False, error_model="numpy")
 
 
@@ -67,7 +70,10 @@ def _trig_shift(x0, trig0, x, trig):
 
 @nb.njit(inline="always", **_JIT)
 def _derivative(x, trig, u, prm, vc, alloc, act_a, act_b, act_c, act_d, order, dx, tau):
-    """Write ``d/dt [eta, nu, actuator states]`` into ``dx`` and the applied wrench into ``tau``.
+    """Write ``d/dt [eta, nu, actuator states]`` into ``dx`` and the applied wrench into ``tau[:6]``.
+
+    ``tau[6] > 0`` marks ``tau[:6]`` as already holding the wrench of a dynamics-free actuator for
+    this input (set here, cleared by the caller when the input changes).
 
     ``trig`` holds the cosines and sines of the Euler angles of ``x`` (see :func:`_trig_exact`).
     """
@@ -89,9 +95,15 @@ def _derivative(x, trig, u, prm, vc, alloc, act_a, act_b, act_c, act_d, order, d
     dx[4] = cf * q - sf * r
     dx[5] = (sf * q + cf * r) / ct
 
-    # actuators: per-thruster linear SISO dynamics (order 0 = pass-through), then allocation
-    for i in range(6):
-        tau[i] = 0.0
+    # actuators: per-thruster linear SISO dynamics (order 0 = pass-through), then allocation.
+    # Without actuator dynamics the wrench is constant over the step: computed once (tau[6] flags it).
+    if order == 0 and tau[6] > 0.0:
+        n_thr = 0
+    else:
+        for i in range(6):
+            tau[i] = 0.0
+        if order == 0:
+            tau[6] = 1.0
     for j in range(n_thr):
         y = act_d * u[j]
         base = NAV_STATES + j * order
@@ -196,8 +208,9 @@ def _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, or
 @nb.njit(**_JIT)
 def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, out):
     """``out[i] = d/dt state[i]`` for every row (used by :func:`rov_gym.kinetics.state_derivative`)."""
-    tau, trig = np.empty(6), np.empty(6)
+    tau, trig = np.empty(7), np.empty(6)
     for i in range(state.shape[0]):
+        tau[6] = 0.0
         _trig_exact(state[i], trig)
         _derivative(state[i], trig, u[i], params[i], current[i], alloc, act_a, act_b, act_c, act_d, order,
                     out[i], tau)
@@ -210,7 +223,7 @@ def _control_range(lo, hi, active, action, scale, pinv_t, u_min, u_max, state, u
     """Advance environments ``lo..hi-1`` with ``active[i]`` by one control period (see ``control_step_serial``)."""
     ns = state.shape[1]
     k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
-    tmp, tau, before = np.empty(ns), np.empty(6), np.empty(ns)
+    tmp, tau, before = np.empty(ns), np.empty(7), np.empty(ns)
     trig0, trig = np.empty(6), np.empty(6)
     for i in range(lo, hi):
         if not active[i]:
@@ -238,6 +251,7 @@ def _control_range(lo, hi, active, action, scale, pinv_t, u_min, u_max, state, u
         saturated[i] = sat
         for j in range(ns):
             before[j] = state[i, j]
+        tau[6] = 0.0  # the input changed: recompute the wrench
         _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
                  k1, k2, k3, k4, tmp, tau, trig0, trig)
         step_count[i] += 1

@@ -188,16 +188,19 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
         sim = self.sim
         ones = np.ones(self.num_envs, dtype=bool)
         row = np.minimum(sim.step_count, sim.n_steps)
+        # One fresh copy, handed out as views: nothing returned is shared with the simulator.
+        block = np.concatenate([sim.state[:, :12], sim.tau_request, sim.tau_applied], axis=1)
+        flags = np.stack([sim.saturated, sim.diverged, sim.pitch_singular])
         values = {
             "t": sim.step_count * sim.dt,
-            "eta": sim.state[:, :6].copy(),
-            "nu": sim.state[:, 6:12].copy(),
+            "eta": block[:, :6],
+            "nu": block[:, 6:12],
             "eta_d": sim.reference_table[row, :6],
-            "tau_request": sim.tau_request.copy(),
-            "tau_applied": sim.tau_applied.copy(),
-            "saturated": sim.saturated.copy(),
-            "diverged": sim.diverged.copy(),
-            "pitch_singular": sim.pitch_singular.copy(),
+            "tau_request": block[:, 12:18],
+            "tau_applied": block[:, 18:24],
+            "saturated": flags[0],
+            "diverged": flags[1],
+            "pitch_singular": flags[2],
         }
         infos: dict[str, Any] = {}
         for k, v in values.items():

@@ -47,8 +47,10 @@ def test_vector_env_reproduces_single_envs(n, rng):
     vector = run_vector(n, 11, actions, **FIELD_SHORT)
     n_done = 0
     for (so, sr, ste, str_), (vo, vr, vte, vtr) in zip(singles, vector, strict=True):
-        np.testing.assert_allclose(vo, so, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(vr, sr, rtol=0, atol=1e-9)
+        # The issue asks for 1e-9; the kernels are strict IEEE and per-environment, so it is exact,
+        # also for the threaded kernel (n = 70) against the serial one (single envs).
+        np.testing.assert_array_equal(vo, so)
+        np.testing.assert_array_equal(vr, sr)
         np.testing.assert_array_equal(vte, ste)
         np.testing.assert_array_equal(vtr, str_)
         n_done += int(vtr.sum())
