@@ -266,6 +266,16 @@ def merge_results(specs: Sequence[RunSpec], tasks: Sequence[Task], task_results:
 # --------------------------------------------------------------------------------------------------
 # Ray
 # --------------------------------------------------------------------------------------------------
+
+def _merge_with_stats(specs: Any, tasks: Any, results: dict, stats: dict | None, t0: float, **extra: Any) -> Any:
+    """:func:`merge_results`, recording the merge's bookkeeping, wall time and batch sizes in ``stats``."""
+    merged, info = merge_results(specs, tasks, results)
+    if stats is not None:
+        stats.update(info)
+        stats.update({**extra, "wall_time_s": time.perf_counter() - t0,
+                      "batch_sizes": sorted({t.n_episodes for t in tasks})})
+    return merged
+
 def ray_available() -> bool:
     try:
         import ray  # noqa: F401
@@ -371,12 +381,7 @@ def run_many_ray(specs: Sequence[RunSpec], *, address: str | None = None, batch_
                     bar.update(1)
         finally:
             bar.close()
-        merged, info = merge_results(specs, tasks, results)
-        if stats is not None:
-            stats.update(info)
-            stats.update({"cluster_cpus": cpus, "wall_time_s": time.perf_counter() - t0, "backend": "ray",
-                          "batch_sizes": sorted({t.n_episodes for t in tasks})})
-        return merged
+        return _merge_with_stats(specs, tasks, results, stats, t0, backend="ray", cluster_cpus=cpus)
     finally:
         if started:
             ray.shutdown()
@@ -450,12 +455,7 @@ def run_many_tasks(specs: Sequence[RunSpec], *, workers: int = 1, batch_size: in
                         bar.update(1)
     finally:
         bar.close()
-    merged, info = merge_results(specs, tasks, results)
-    if stats is not None:
-        stats.update(info)
-        stats.update({"workers": workers, "wall_time_s": time.perf_counter() - t0, "backend": "local",
-                      "batch_sizes": sorted({t.n_episodes for t in tasks})})
-    return merged
+    return _merge_with_stats(specs, tasks, results, stats, t0, backend="local", workers=workers)
 
 
 # --------------------------------------------------------------------------------------------------
