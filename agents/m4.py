@@ -121,6 +121,8 @@ class PredefinedTimeFuzzySMC(Controller):
         rules: ``"joint"`` (5 rules, default) or ``"per_dof"`` (25 rules per DOF).
         switching, boundary_width: ``"sign"`` (default) or ``"boundary_layer"`` of a width (> 0).
         centres, width: The Gaussian sets (default the paper's five, width ``pi/24``).
+        leakage: Sigma-modification of the adaptive law (>= 0; 0 = the paper's law), a variant beyond
+            the paper against adaptation wind-up: ``What_dot = gamma (s Psi - leakage What)``.
 
     Attributes:
         ell: Lemma 1's ``ell``. sigma21: ``sigma21 = sigma22``. n_rules: ``k``.
@@ -133,9 +135,11 @@ class PredefinedTimeFuzzySMC(Controller):
                  sigma3: float = 1.0, chi: Any = 5e-4, phibar: Any = 5e-4, gamma: Any = 1.6,
                  tcs: float | None = None, tcr: float | None = None, sigma21_variant: str = "proof",
                  rules: str = "joint", switching: str = "sign", boundary_width: Any = 0.01,
-                 centres: Any = DEFAULT_CENTRES, width: float = DEFAULT_WIDTH, **base: Any) -> None:
+                 centres: Any = DEFAULT_CENTRES, width: float = DEFAULT_WIDTH, leakage: Any = 0.0,
+                 **base: Any) -> None:
         super().__init__(vehicle, **base)
         validate_lemma1(alpha, sigma1, sigma2, sigma3)
+        self.leakage = as_gain(leakage, "leakage", strict=False)
         self.alpha, self.sigma1, self.sigma2, self.sigma3 = float(alpha), float(sigma1), float(sigma2), float(sigma3)
         self.tcs = self.tc if tcs is None else float(tcs)
         self.tcr = self.tc if tcr is None else float(tcr)
@@ -172,7 +176,8 @@ class PredefinedTimeFuzzySMC(Controller):
                 "sigma3": self.sigma3, "chi": self.chi.tolist(), "phibar": self.phibar.tolist(),
                 "gamma": self.gamma.tolist(), "tcs": self.tcs, "tcr": self.tcr,
                 "sigma21_variant": self.sigma21_variant, "rules": self.rules, "switching": self.switching,
-                "boundary_width": self.boundary_width.tolist(), "centres": self.centres.tolist(), "width": self.width}
+                "boundary_width": self.boundary_width.tolist(), "centres": self.centres.tolist(), "width": self.width,
+                "leakage": self.leakage.tolist()}
 
     # ------------------------------------------------------------------ bounds
     def settling_time_bound(self) -> float:
@@ -297,9 +302,16 @@ class PredefinedTimeFuzzySMC(Controller):
                 "eta_ddot_command": eta_ddot, "tau": tau}
 
     def compute_wrench(self, observation: np.ndarray) -> np.ndarray:
-        """The wrench with the current ``What``; then ``What += dt gamma s Psi`` (forward Euler)."""
+        """The wrench with the current ``What``; then ``What += dt gamma (s Psi - leakage What)`` (forward Euler).
+
+        ``leakage = 0`` (default) is the paper's law; ``leakage > 0`` is sigma-modification (Ioannou &
+        Kokotovic), an anti-windup variant **beyond the paper** that bounds the weights.
+        """
         obs = self.as_batch(observation)
         self._prepare_batch(obs.shape[0])
         terms = self.control_terms(obs, self._weights)
-        self._weights += (self.dt * self.gamma) * terms["s"][:, None, :] * terms["psi"]
+        update = terms["s"][:, None, :] * terms["psi"]
+        if np.any(self.leakage):
+            update = update - self.leakage * self._weights
+        self._weights += (self.dt * self.gamma) * update
         return terms["tau"]

@@ -524,3 +524,29 @@ def test_evaluate_policy_matches_a_hand_written_loop() -> None:
         assert len(returns) == 8 and all(n == 250 for n in lengths), label
         # 2 episodes per env: the second equals the first only if episode_start reset the weights
         np.testing.assert_allclose(returns, ret, rtol=1e-6, err_msg=label)
+
+
+def test_m4_leakage_variant_decays_weights_and_defaults_to_the_paper() -> None:
+    """leakage = 0 is the paper's law exactly; leakage > 0 shrinks the weights where s Psi = 0."""
+    from agents import make_policy
+
+    env = ROVTrackEnv("paper-example-2")
+    obs, _ = env.reset(seed=0)
+    paper, leaky0, leaky = (make_policy("M4", env), make_policy("M4", env, leakage=0.0),
+                            make_policy("M4", env, leakage=5.0))
+    for p in (paper, leaky0, leaky):
+        for _ in range(50):
+            p.predict(obs)
+    np.testing.assert_array_equal(paper.weights, leaky0.weights)
+    assert np.abs(leaky.weights).sum() < np.abs(paper.weights).sum()
+    # exactly on the reference (t = 0 of the helix: eta = eta_d = 0, so J = I and nu = eta_d_dot gives s = 0),
+    # the leaky weights decay by (1 - dt gamma leakage) per step
+    on_ref = obs.copy()
+    on_ref[:6] = on_ref[12:18]
+    on_ref[6:12] = on_ref[18:24]
+    np.testing.assert_allclose(leaky.control_terms(on_ref)["s"], 0.0, atol=1e-15)
+    w = leaky.weights.copy()
+    leaky.predict(on_ref)
+    np.testing.assert_allclose(leaky.weights, w * (1 - env.dt * 1.6 * 5.0), rtol=1e-12)
+    with pytest.raises(ValueError, match="leakage"):
+        make_policy("M4", env, leakage=-1.0)
