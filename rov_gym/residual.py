@@ -81,6 +81,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from rov_gym._vecenv_common import SharedSimulatorVecEnvMethods
 from rov_gym.env import ROVTrackEnv
 from rov_gym.kinematics import rotation_matrix, ssa
 from rov_gym.scenarios import Scenario
@@ -460,7 +461,7 @@ except ImportError:  # pragma: no cover - SB3 is the ``rl`` extra
     _SB3VecEnv = object  # type: ignore[assignment,misc]
 
 
-class ResidualVecEnv(_SB3VecEnv):  # type: ignore[misc,valid-type]
+class ResidualVecEnv(SharedSimulatorVecEnvMethods, _SB3VecEnv):  # type: ignore[misc,valid-type]
     """N residual environments on one native :class:`ROVTrackVectorEnv`, as an SB3 ``VecEnv``.
 
     Args:
@@ -621,20 +622,3 @@ class ResidualVecEnv(_SB3VecEnv):  # type: ignore[misc,valid-type]
             return [None for _ in self._get_indices(indices)]
         target = self if attr_name in ("config", "base") else self.venv
         return [getattr(target, attr_name) for _ in self._get_indices(indices)]
-
-    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
-        raise AttributeError(f"ResidualVecEnv environments share one simulator; cannot set {attr_name!r} per env")
-
-    def env_method(self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any) -> list[Any]:
-        method = getattr(self.venv, method_name)
-        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
-
-    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
-
-    def _get_indices(self, indices: Any) -> Sequence[int]:
-        if indices is None:
-            return range(self.num_envs)
-        if isinstance(indices, int):
-            return [indices]
-        return indices

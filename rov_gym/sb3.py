@@ -9,19 +9,19 @@ puts the last observation of a finished episode in ``info["terminal_observation"
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
+from rov_gym._vecenv_common import SharedSimulatorVecEnvMethods
 from rov_gym.vector_env import ROVTrackVectorEnv
 
 #: Per-step info keys copied into each environment's info dict (cheap scalars and small arrays).
 SB3_INFO_KEYS = ("t", "tau_applied", "saturated", "diverged")
 
 
-class ROVTrackVecEnv(VecEnv):
+class ROVTrackVecEnv(SharedSimulatorVecEnvMethods, VecEnv):
     """``ROVTrackVectorEnv`` behind SB3's ``VecEnv`` interface.
 
     Args:
@@ -80,21 +80,3 @@ class ROVTrackVecEnv(VecEnv):
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         return [getattr(self.venv, attr_name) for _ in self._get_indices(indices)]
-
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        raise AttributeError(f"ROVTrackVecEnv environments share one simulator; cannot set {attr_name!r} per env")
-
-    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
-                   **method_kwargs: Any) -> list[Any]:
-        method = getattr(self.venv, method_name)
-        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
-
-    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
-
-    def _get_indices(self, indices: VecEnvIndices) -> Sequence[int]:
-        if indices is None:
-            return range(self.num_envs)
-        if isinstance(indices, int):
-            return [indices]
-        return indices
