@@ -176,7 +176,7 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
         sim = self.sim
         diverged, pitch = sim.step(a[None], self._rngs)
         terminated = bool(diverged[0])
-        truncated = bool(sim.step_count[0] >= sim.n_steps) and not terminated
+        truncated = bool(sim.truncated()[0]) and not terminated
         if self.render_mode is not None:
             self._record()
             if self.render_mode == "human" and (sim.step_count[0] % self._render_every == 0

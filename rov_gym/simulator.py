@@ -20,7 +20,6 @@ import numpy as np
 
 from rov_gym import _kernels
 from rov_gym.actuators import Actuator, make_actuator
-from rov_gym.kinematics import ssa
 from rov_gym.kinetics import pack_params
 from rov_gym.params import VehicleParams, load_vehicle
 from rov_gym.scenarios import Scenario
@@ -104,7 +103,6 @@ class BatchSimulator:
         # The kernel takes the noise as arrays; empty ones mean "no noise".
         self._noise_std_k = np.ascontiguousarray(self._noise_std) if self._noise else np.zeros(0)
         self._noise_block_k = self.noise_block if self._noise else np.zeros((n, 1, 12))
-        self.plant: list[VehicleParams | None] = [None] * n
 
     # ------------------------------------------------------------------ reset
     def reset_envs(self, idx: np.ndarray, rngs: Sequence[np.random.Generator], eta0: np.ndarray | None = None,
@@ -121,7 +119,6 @@ class BatchSimulator:
             if rnd is not None:
                 plant = self._draw_plant(rng, rnd)
                 self.params[i] = pack_params(plant)
-                self.plant[i] = plant
                 speed, heading, ph1, ph2 = (rng.uniform(0.0, rnd.current_speed_max), rng.uniform(-np.pi, np.pi),
                                             rng.uniform(-np.pi, np.pi), rng.uniform(-np.pi, np.pi))
                 self.current_params[i] = (speed, heading, ph1, ph2)
@@ -228,11 +225,6 @@ class BatchSimulator:
         obs[:, 30] = self.step_count[idx] * self.dt
         return obs
 
-    def tracking_error(self) -> np.ndarray:
-        """True error ``eta - eta_d`` (N, 6), angles as smallest signed angles."""
-        e = self.state[:, :6] - self.reference_table[np.minimum(self.step_count, self.n_steps), :6]
-        e[:, 3:] = ssa(e[:, 3:])
-        return e
-
     def truncated(self) -> np.ndarray:
+        """Environments that reached the scenario's duration, ``(N,)`` bool."""
         return self.step_count >= self.n_steps

@@ -151,7 +151,7 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
         else:
             sim.step(actions, self._rngs)
         terminated = sim.diverged.copy()
-        truncated = (sim.step_count >= sim.n_steps) & ~terminated
+        truncated = sim.truncated() & ~terminated
         reward = sim.last_reward.copy()
         done = terminated | truncated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
