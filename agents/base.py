@@ -41,6 +41,17 @@ SWITCHING_FUNCTIONS = ("sign", "boundary_layer")
 ENV_ATTRIBUTES = ("vehicle", "dt", "tc", "action_scale")
 
 
+def episode_start_mask(episode_start: np.ndarray | None, n: int) -> np.ndarray | None:
+    """SB3's ``episode_start`` as a bool ``(n,)`` mask (``None`` stays ``None``), one entry per observation."""
+    if episode_start is None:
+        return None
+    mask = np.asarray(episode_start, dtype=bool).reshape(-1)
+    if mask.shape != (n,):
+        raise ValueError(f"episode_start must have {n} entries (one per observation), got shape "
+                         f"{np.shape(episode_start)}")
+    return mask
+
+
 def sig(x: np.ndarray, power: float | np.ndarray) -> np.ndarray:
     """``sig(x)^a = |x|^a sign(x)``, elementwise."""
     return np.abs(x) ** power * np.sign(x)
@@ -252,13 +263,9 @@ class Controller(ABC):
         obs = self.as_batch(observation)
         n = obs.shape[0]
         self._prepare_batch(n)
-        if episode_start is not None:
-            mask = np.asarray(episode_start, dtype=bool).reshape(-1)
-            if mask.shape != (n,):
-                raise ValueError(f"episode_start must have {n} entries (one per observation), got shape "
-                                 f"{np.shape(episode_start)}")
-            if mask.any():
-                self.reset(mask)
+        mask = episode_start_mask(episode_start, n)
+        if mask is not None and mask.any():
+            self.reset(mask)
         action = self.wrench_to_action(self.compute_wrench(obs))
         return (action[0] if single else action), state
 

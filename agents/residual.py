@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.base import episode_start_mask
 from rov_gym.residual import ResidualConfig, combine_actions, residual_features
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
@@ -221,10 +222,8 @@ class ResidualPolicy:
         obs = np.atleast_2d(obs)
         n = obs.shape[0]
         self._prepare(n)
-        if episode_start is not None:
-            start = np.asarray(episode_start, dtype=bool).reshape(-1)
-            if start.shape != (n,):
-                raise ValueError(f"episode_start must have {n} entries, got shape {np.shape(episode_start)}")
+        start = episode_start_mask(episode_start, n)
+        if start is not None:
             start = start | self._fresh
         else:
             start = self._fresh | (obs[:, 30] < 0.5 * self.dt if self.dt > 0 else self._fresh)
