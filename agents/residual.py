@@ -2,12 +2,13 @@
 
 :class:`ResidualPolicy` answers SB3's ``predict(observation, state=None, episode_start=None,
 deterministic=True) -> (action, state)`` on raw ``ROVTrack-v0`` observations ``(31,)`` / ``(n, 31)`` at the
-control rate, exactly as :class:`rov_gym.residual.ResidualEnv` runs during training:
+control rate, through the same :class:`~agents.residual_features.ResidualStepper` as the training
+environments (:mod:`train.residual_env`):
 
 * every call, the base controller (M4) gives ``a_base`` (its adaptive state advanced by one period, reset
   where ``episode_start`` is true);
 * every ``hold``-th call of an episode (the first included), the residual actor sees
-  :func:`rov_gym.residual.residual_features` (observation, ``a_base``, previous residual) and gives ``r``;
+  :func:`~agents.residual_features.residual_features` (observation, ``a_base``, previous residual) and gives ``r``;
 * the action is ``clip(a_base + authority * r, -1, 1)``.
 
 With a zero residual (a freshly zero-initialised actor, or :meth:`ResidualPolicy.zero`) the actions are the
@@ -19,7 +20,10 @@ Loading (:meth:`ResidualPolicy.load`):
 * an exported actor (``<stem>.json`` + ``<stem>.npz``, written by :mod:`train.export`; what
   ``agents/pretrained/`` ships): evaluated in NumPy, no torch needed;
 * a training output directory (``config.json`` + ``model.zip``, or ``best/best_model.zip`` with
-  ``which="best"``) or an SB3 ``.zip`` beside such a ``config.json``: evaluated with SB3 (needs the ``rl`` extra).
+  ``which="best"``) or an SB3 ``.zip`` beside such a ``config.json``: evaluated with SB3 (needs the ``rl`` extra;
+  ``stable_baselines3`` is imported lazily, never :mod:`train`).
+
+This module needs NumPy only for an exported actor: it imports neither torch, Stable-Baselines3 nor :mod:`train`.
 
 :data:`PRETRAINED` is the shipped policy; :func:`load_pretrained` loads it.
 """
@@ -35,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import episode_start_mask
-from rov_gym.residual import ResidualConfig, combine_actions, residual_features
+from agents.residual_features import FEATURE_DIM, ResidualConfig, ResidualStepper
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 #: The shipped residual policy (exported actor + metadata).
@@ -92,25 +96,24 @@ class ResidualPolicy:
     Args:
         base: The base controller (``predict`` on raw observations, per-env state reset by ``episode_start``).
         actor: Callable ``features (n, 39) -> residual (n, 6)`` in ``[-1, 1]``.
-        config: The :class:`~rov_gym.residual.ResidualConfig` the actor was trained with.
+        config: The :class:`~agents.residual_features.ResidualConfig` the actor was trained with.
         dt: Control period (s) used to detect episode starts from the observation's time (default: ``base.dt``).
         name: A label (``"M4+residual"``).
     """
 
     def __init__(self, base: Any, actor: Any, config: ResidualConfig | dict | None = None, *, dt: float | None = None,
                  name: str = "M4+residual") -> None:
-        self.base = base
         self.actor = actor
-        self.config = config if isinstance(config, ResidualConfig) else ResidualConfig.from_dict(config)
+        self.stepper = ResidualStepper(base, config)
+        self.config = self.stepper.config
         self.dt = float(dt if dt is not None else getattr(base, "dt", 0.0))
         self.name = name
         self.metadata: dict[str, Any] = {}
-        self._authority = self.config.authority_vector
-        self._n: int | None = None
-        self._counter = np.zeros(0, dtype=np.int64)
-        self._residual = np.zeros((0, 6))
-        self._fresh = np.zeros(0, dtype=bool)
-        self._base_state: Any = None
+
+    @property
+    def base(self) -> Any:
+        """The base controller."""
+        return self.stepper.base
 
     def __repr__(self) -> str:
         return (f"ResidualPolicy({self.name}, base={self.base!r}, authority={self.config.authority}, "
@@ -122,7 +125,6 @@ class ResidualPolicy:
              **base_kwargs: Any) -> ResidualPolicy:
         """``base`` with an all-zero residual (reproduces the base controller exactly)."""
         from agents import make_policy
-        from rov_gym.residual import FEATURE_DIM
 
         return cls(make_policy(base, env, **base_kwargs), NumpyActor.zeros(FEATURE_DIM), config,
                    dt=_env_dt(env), name=f"{base}+zero-residual")
@@ -170,9 +172,9 @@ class ResidualPolicy:
                 zip_path = p
             else:
                 zip_path = cfg_path.parent / ("best/best_model.zip" if which == "best" else "model.zip")
-            from train.algos import ALGORITHMS
+            import stable_baselines3  # a raw training run needs SB3 (the rl extra); exported actors do not
 
-            model = ALGORITHMS[meta["algo"]].load(zip_path, device="cpu")
+            model = getattr(stable_baselines3, meta["algo"].upper()).load(zip_path, device="cpu")
             actor = SB3Actor(model)
         kwargs = {**meta.get("base_kwargs", {}), **(base_kwargs or {})}
         base = make_policy(meta.get("base", "M4"), env, **kwargs)
@@ -201,17 +203,9 @@ class ResidualPolicy:
                 **{k: self.metadata[k] for k in keep if k in self.metadata}}
 
     # ------------------------------------------------------------------ state
-    def _prepare(self, n: int) -> None:
-        if self._n != n:
-            self._n = n
-            self._counter = np.zeros(n, dtype=np.int64)
-            self._residual = np.zeros((n, 6))
-            self._base_state = None
-            self._fresh = np.ones(n, dtype=bool)
-
     def reset(self) -> None:
         """Forget all per-environment state (the next call starts new episodes)."""
-        self._n = None
+        self.stepper.reset()
 
     # ------------------------------------------------------------------ control
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
@@ -220,30 +214,16 @@ class ResidualPolicy:
         obs = np.asarray(observation, dtype=float)
         single = obs.ndim == 1
         obs = np.atleast_2d(obs)
-        n = obs.shape[0]
-        self._prepare(n)
-        start = episode_start_mask(episode_start, n)
-        if start is not None:
-            start = start | self._fresh
-        else:
-            start = self._fresh | (obs[:, 30] < 0.5 * self.dt if self.dt > 0 else self._fresh)
-        self._fresh[:] = False
-        if start.any():
-            self._counter[start] = 0
-            self._residual[start] = 0.0
-        base_action, self._base_state = self.base.predict(obs, state=self._base_state, episode_start=start,
-                                                          deterministic=True)
-        base_action = np.asarray(base_action).reshape(n, 6)
-        due = self._counter % self.config.hold == 0
+        start = episode_start_mask(episode_start, obs.shape[0])
+        if start is None:  # an episode starts at t = 0 (the stepper also starts every episode on its first call)
+            start = obs[:, 30] < 0.5 * self.dt if self.dt > 0 else np.zeros(obs.shape[0], dtype=bool)
+        due = self.stepper.observe(obs, start)
         if due.any():
             idx = np.flatnonzero(due)
-            feats = residual_features(obs[idx], base_action[idx], self._residual[idx], self.config)
             # float32 as SB3 hands actions to the environment during training
-            raw = np.asarray(self.actor(feats)).astype(np.float32).reshape(len(idx), 6)
-            new = np.clip(raw.astype(float), -1.0, 1.0)
-            self._residual[idx] = new
-        self._counter += 1
-        action = combine_actions(base_action, self._residual, self._authority)
+            raw = np.asarray(self.actor(self.stepper.features(idx))).astype(np.float32).reshape(len(idx), 6)
+            self.stepper.hold(raw, idx)
+        action = self.stepper.act()
         return (action[0] if single else action), state
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:

@@ -11,17 +11,16 @@ pytest.importorskip("stable_baselines3")
 
 from agents import make_policy  # noqa: E402
 from agents.residual import NumpyActor, ResidualPolicy  # noqa: E402
-from rov_gym.residual import (  # noqa: E402
+from agents.residual_features import (  # noqa: E402
     FEATURE_DIM,
     FEATURE_NAMES,
     ResidualConfig,
-    ResidualEnv,
-    ResidualVecEnv,
     combine_actions,
     residual_features,
 )
 from rov_gym.scenarios import get_scenario  # noqa: E402
 from rov_gym.vector_env import ROVTrackVectorEnv  # noqa: E402
+from train.residual_env import ResidualEnv, ResidualVecEnv  # noqa: E402
 
 SHORT = {"duration": 1.0}  # 100 control steps of the field scenario
 SEEDS = list(get_scenario("field").eval_seeds[:3])
@@ -182,3 +181,59 @@ def test_residual_policy_from_env_wrappers():
     assert env.dt == pytest.approx(0.01)
     policy = ResidualPolicy.zero(env)
     assert policy.dt == pytest.approx(0.01)
+
+
+BLOCKER = """
+import sys
+BLOCKED = ("torch", "stable_baselines3", "train")
+
+class Blocker:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in BLOCKED:
+            raise ImportError(f"blocked import of {name}")
+        return None
+
+sys.meta_path.insert(0, Blocker())
+"""
+
+
+def run_blocked(code: str) -> str:
+    """Run ``code`` in a fresh interpreter where importing torch, stable_baselines3 or train raises."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.run([sys.executable, "-c", BLOCKER + code], capture_output=True, text=True, cwd=root,
+                          env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"}, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
+def test_shipped_residual_runs_without_torch_sb3_or_train():
+    out = run_blocked("""
+import numpy as np
+from agents.residual import load_pretrained
+from rov_gym.vector_env import ROVTrackVectorEnv
+env = ROVTrackVectorEnv(2, scenario="field", duration=0.2)
+policy = load_pretrained(env)
+obs, _ = env.reset(seed=[100000, 100001])
+for _ in range(5):
+    a, _ = policy.predict(obs)
+    obs, *_ = env.step(a)
+assert a.shape == (2, 6) and np.all(np.isfinite(a))
+import sys
+assert not any(m.split(".")[0] in ("torch", "stable_baselines3", "train") for m in sys.modules)
+print("ok")
+""")
+    assert out.strip() == "ok"
+
+
+def test_import_blocker_blocks():
+    """The blocker of the test above does block (else that test could not fail)."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", BLOCKER + "import train.residual_env"], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode != 0 and "blocked import" in proc.stderr

@@ -11,7 +11,7 @@ pytest.importorskip("stable_baselines3")
 torch = pytest.importorskip("torch")
 
 from agents.residual import NumpyActor, ResidualPolicy  # noqa: E402
-from rov_gym.residual import FEATURE_DIM, ResidualConfig  # noqa: E402
+from agents.residual_features import FEATURE_DIM, ResidualConfig  # noqa: E402
 from train.__main__ import build_parser, main, run  # noqa: E402
 from train.algos import ALGORITHMS, build_model, hyperparameters  # noqa: E402
 from train.envs import make_train_env  # noqa: E402

@@ -22,7 +22,7 @@ Output directory::
     policy_final.{json,npz}, policy_best.{json,npz}
                            exported actors, loadable with agents.residual.ResidualPolicy.load(path, env)
 
-No ``VecNormalize`` is used: the learner's features have fixed scales (rov_gym.residual), saved in config.json.
+No ``VecNormalize`` is used: the learner's features have fixed scales (agents.residual_features), saved in config.json.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rov_gym.residual import ResidualConfig
+from agents.residual_features import ResidualConfig
 from rov_gym.scenarios import get_scenario
 
 

@@ -1,4 +1,4 @@
-"""Training and evaluation environments: :class:`rov_gym.residual.ResidualVecEnv` on the ``field`` scenario with M4.
+"""Training and evaluation environments: :class:`train.residual_env.ResidualVecEnv` on the ``field`` scenario with M4.
 
 * Training: ``n_envs`` environments on the scenario's ``train_seeds`` (a permutation fixed by the run's seed),
   episodes shortened to ``train_duration`` seconds (default 20 s: on ``field``, >99.9 % of M4's squared position
@@ -16,8 +16,9 @@ from typing import Any
 
 from stable_baselines3.common.vec_env import VecMonitor
 
-from rov_gym.residual import ResidualConfig, ResidualVecEnv
+from agents.residual_features import ResidualConfig
 from rov_gym.scenarios import get_scenario
+from train.residual_env import ResidualVecEnv
 
 
 def base_factory(base: str = "M4", base_kwargs: dict[str, Any] | None = None):

@@ -1,0 +1,268 @@
+"""What a shipped residual policy needs at inference: its configuration, its features, the action
+combination and the hold rule (:class:`ResidualStepper`), in NumPy only.
+
+The base controller (M4 in this project; any object with SB3's ``predict(observation, state=None,
+episode_start=None, deterministic=True) -> (action, state)`` on raw ``(31,)`` / ``(n, 31)`` observations)
+runs at the simulator's control rate (``dt``). A residual ``r in [-1, 1]^6`` is held for ``hold`` control
+steps and added to the base command::
+
+    a_k = clip(a_base(obs_k) + authority * r, -1, 1)        (normalised wrench, per DOF)
+
+so ``authority`` is the residual's reach as a fraction of the actuator's wrench range (``action_scale``)
+per DOF (Silver et al. 2018, *Residual Policy Learning*). With ``r = 0`` the actions are the base
+controller's, bit for bit. :class:`ResidualStepper` is the one implementation of that rule: the training
+environments (:mod:`train.residual_env`) and :class:`agents.residual.ResidualPolicy` both step through it.
+
+Learner observation (:func:`residual_features`, ``float32``, :data:`FEATURE_DIM` = 39 values)
+--------------------------------------------------------------------------------------------
+All in the body frame (``R`` = body-to-NED rotation, ``T`` = Euler-rate matrix, ``T^-1`` maps Euler rates
+to body rates and is never singular):
+
+====== ===================================================================== ============
+slice  feature                                                               map
+====== ===================================================================== ============
+0:3    position error ``R^T (p - p_d)``                                      symlog, 0.05 m
+3:6    attitude error ``T^-1 ssa(Theta - Theta_d)``                          symlog, 0.02 rad
+6:9    linear velocity error ``v - R^T p_d_dot``                             symlog, 0.05 m/s
+9:12   angular velocity error ``omega - T^-1 Theta_d_dot``                   symlog, 0.05 rad/s
+12:15  reference velocity ``R^T p_d_dot`` (feed-forward)                     symlog, 0.1 m/s
+15:18  reference angular velocity ``T^-1 Theta_d_dot``                       symlog, 0.1 rad/s
+18:21  reference acceleration ``R^T p_d_ddot``                               symlog, 0.01 m/s^2
+21:24  reference angular acceleration ``T^-1 Theta_d_ddot``                  symlog, 0.01 rad/s^2
+24:27  gravity direction in the body frame ``R^T e_z``                       as is
+27:33  the base controller's command (normalised, in [-1, 1])                as is
+33:39  the previous residual ``r`` (in [-1, 1])                              as is
+====== ===================================================================== ============
+
+``symlog(x; s) = sign(x) log(1 + |x| / s)``: linear below the scale ``s``, logarithmic above, so that
+errors from a millimetre to metres (the ``field`` scenario starts about 3 m off) stay O(1); every
+feature is finally clipped to ``[-obs_clip, obs_clip]``. The scales are fixed (in
+:class:`ResidualConfig`) rather than running statistics, so a saved policy needs nothing else.
+Features are built from the (noisy) measured observation the base controller sees, and the base
+command in them is the one the next control step applies.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from agents.base import episode_start_mask
+from rov_gym.kinematics import rotation_matrix, ssa
+from rov_gym.spaces import OBS_DIM
+
+FEATURE_DIM = 39
+#: Feature names, in order (see the module docstring).
+FEATURE_NAMES = tuple(
+    [f"e_p_b_{c}" for c in "xyz"] + [f"e_att_b_{c}" for c in "pqr"] + [f"e_v_b_{c}" for c in "uvw"]
+    + [f"e_w_b_{c}" for c in "pqr"] + [f"v_d_b_{c}" for c in "uvw"] + [f"w_d_b_{c}" for c in "pqr"]
+    + [f"a_d_b_{c}" for c in "xyz"] + [f"alpha_d_b_{c}" for c in "pqr"] + [f"g_b_{c}" for c in "xyz"]
+    + [f"base_{c}" for c in ("X", "Y", "Z", "K", "M", "N")] + [f"prev_res_{c}" for c in ("X", "Y", "Z", "K", "M", "N")]
+)
+
+
+
+@dataclass(frozen=True)
+class ResidualConfig:
+    """How the residual is applied, observed and rewarded (saved with every trained policy).
+
+    Attributes:
+        authority: Residual reach per DOF as a fraction of the actuator's wrench range
+            (``env.action_scale``): a scalar or 6 values in ``(0, 2]``.
+        hold: Control steps per RL step (the residual is held over them), >= 1.
+        reward_scale: Multiplies the summed inner rewards.
+        effort_weight: Price (1/N^2) on the applied wrench ``||tau_applied||^2`` per control step (module docstring).
+        l1_weight: Weight of an extra ``-(|e_p| + |e_att|)`` term per control step (true state; module docstring).
+        pos_scale, att_scale, lin_vel_scale, ang_vel_scale, ref_lin_vel_scale, ref_ang_vel_scale,
+        ref_lin_acc_scale, ref_ang_acc_scale: Scales ``s`` of the symlog features.
+        obs_clip: Features are clipped to ``[-obs_clip, obs_clip]``.
+    """
+
+    authority: float | tuple[float, ...] = 0.3
+    hold: int = 5
+    reward_scale: float = 1.0
+    effort_weight: float = 0.0
+    l1_weight: float = 0.0
+    pos_scale: float = 0.05
+    att_scale: float = 0.02
+    lin_vel_scale: float = 0.05
+    ang_vel_scale: float = 0.05
+    ref_lin_vel_scale: float = 0.1
+    ref_ang_vel_scale: float = 0.1
+    ref_lin_acc_scale: float = 0.01
+    ref_ang_acc_scale: float = 0.01
+    obs_clip: float = 10.0
+
+    def __post_init__(self) -> None:
+        auth = np.broadcast_to(np.asarray(self.authority, dtype=float), (6,))
+        if not (np.all(np.isfinite(auth)) and np.all(auth > 0) and np.all(auth <= 2)):
+            raise ValueError(f"authority must be in (0, 2] (scalar or 6 values), got {self.authority!r}")
+        if isinstance(self.authority, (list, tuple, np.ndarray)):
+            object.__setattr__(self, "authority", tuple(float(a) for a in auth))
+        if int(self.hold) != self.hold or self.hold < 1:
+            raise ValueError(f"hold must be an integer >= 1, got {self.hold!r}")
+        object.__setattr__(self, "hold", int(self.hold))
+        for f in dataclasses.fields(self):
+            if f.name in ("authority", "hold"):
+                continue
+            v = float(getattr(self, f.name))
+            if not np.isfinite(v) or v < 0 or (v == 0 and f.name not in ("effort_weight", "l1_weight")):
+                raise ValueError(f"{f.name} must be finite and > 0 (effort_weight, l1_weight >= 0), got {v!r}")
+
+    @property
+    def authority_vector(self) -> np.ndarray:
+        """``authority`` as a ``(6,)`` float array."""
+        return np.broadcast_to(np.asarray(self.authority, dtype=float), (6,)).copy()
+
+    def as_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        if isinstance(d["authority"], tuple):
+            d["authority"] = list(d["authority"])
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> ResidualConfig:
+        d = dict(d or {})
+        if isinstance(d.get("authority"), list):
+            d["authority"] = tuple(d["authority"])
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"unknown ResidualConfig field(s) {unknown}; valid: {sorted(names)}")
+        return cls(**d)
+
+
+# ---------------------------------------------------------------------------------------------- features
+def _symlog(x: np.ndarray, scale: float) -> np.ndarray:
+    return np.sign(x) * np.log1p(np.abs(x) / scale)
+
+
+def _rotate_in(R: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``R^T x`` for batches ``(n, 3, 3)``, ``(n, 3)``."""
+    return np.einsum("nji,nj->ni", R, x)
+
+
+def _euler_rate_to_body(phi: np.ndarray, theta: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``T(phi, theta)^-1 x``: ``[[1, 0, -s_theta], [0, c_phi, c_theta s_phi], [0, -s_phi, c_theta c_phi]] x``."""
+    cf, sf, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
+    return np.stack([x[:, 0] - st * x[:, 2], cf * x[:, 1] + ct * sf * x[:, 2], -sf * x[:, 1] + ct * cf * x[:, 2]],
+                    axis=-1)
+
+
+def residual_features(observation: np.ndarray, base_action: np.ndarray, prev_residual: np.ndarray,
+                      config: ResidualConfig | None = None) -> np.ndarray:
+    """The learner's observation (module docstring) from raw observations ``(31,)``/``(n, 31)``, the base
+    controller's normalised command ``(6,)``/``(n, 6)`` and the previous residual ``(6,)``/``(n, 6)``.
+
+    Returns ``float32`` ``(39,)`` or ``(n, 39)``.
+    """
+    cfg = config or ResidualConfig()
+    obs = np.asarray(observation, dtype=float)
+    single = obs.ndim == 1
+    obs = np.atleast_2d(obs)
+    if obs.shape[-1] != OBS_DIM:
+        raise ValueError(f"observation must have last dimension {OBS_DIM}, got shape {np.shape(observation)}")
+    n = obs.shape[0]
+    base = np.broadcast_to(np.asarray(base_action, dtype=float).reshape(-1, 6), (n, 6))
+    prev = np.broadcast_to(np.asarray(prev_residual, dtype=float).reshape(-1, 6), (n, 6))
+    eta, nu = obs[:, 0:6], obs[:, 6:12]
+    eta_d, eta_d_dot, eta_d_ddot = obs[:, 12:18], obs[:, 18:24], obs[:, 24:30]
+    phi, theta, psi = eta[:, 3], eta[:, 4], eta[:, 5]
+    R = rotation_matrix(phi, theta, psi)
+    e_att = ssa(eta[:, 3:] - eta_d[:, 3:])
+    v_d = _rotate_in(R, eta_d_dot[:, :3])
+    w_d = _euler_rate_to_body(phi, theta, eta_d_dot[:, 3:])
+    out = np.empty((n, FEATURE_DIM))
+    out[:, 0:3] = _symlog(_rotate_in(R, eta[:, :3] - eta_d[:, :3]), cfg.pos_scale)
+    out[:, 3:6] = _symlog(_euler_rate_to_body(phi, theta, e_att), cfg.att_scale)
+    out[:, 6:9] = _symlog(nu[:, :3] - v_d, cfg.lin_vel_scale)
+    out[:, 9:12] = _symlog(nu[:, 3:] - w_d, cfg.ang_vel_scale)
+    out[:, 12:15] = _symlog(v_d, cfg.ref_lin_vel_scale)
+    out[:, 15:18] = _symlog(w_d, cfg.ref_ang_vel_scale)
+    out[:, 18:21] = _symlog(_rotate_in(R, eta_d_ddot[:, :3]), cfg.ref_lin_acc_scale)
+    out[:, 21:24] = _symlog(_euler_rate_to_body(phi, theta, eta_d_ddot[:, 3:]), cfg.ref_ang_acc_scale)
+    out[:, 24:27] = R[:, 2, :]  # R^T e_z: the third row of R
+    out[:, 27:33] = base
+    out[:, 33:39] = prev
+    np.clip(out, -cfg.obs_clip, cfg.obs_clip, out=out)
+    out = out.astype(np.float32)
+    return out[0] if single else out
+
+
+def combine_actions(base_action: np.ndarray, residual: np.ndarray, authority: np.ndarray) -> np.ndarray:
+    """``clip(base + authority * clip(residual, -1, 1), -1, 1)``, computed in float64 and returned as ``float32``
+    (the dtype of the action space and of the agents' actions): exactly ``base`` for a zero residual."""
+    res = np.clip(np.asarray(residual, dtype=float), -1.0, 1.0)
+    return np.clip(np.asarray(base_action, dtype=float) + authority * res, -1.0, 1.0).astype(np.float32)
+
+
+class ResidualStepper:
+    """The hold rule for ``n`` environments: base command every control step, a new residual every ``hold``.
+
+    One control step is :meth:`observe` (the base controller's command for the observation; where an
+    episode starts, the base controller's state, the step counter and the held residual restart), then,
+    where :meth:`observe` says a residual is due, :meth:`hold` with the residual computed from
+    :meth:`features`, then :meth:`act` (the combined action). The training environments hand the learner
+    :meth:`features` between RL steps; :class:`agents.residual.ResidualPolicy` calls its actor there.
+
+    Args:
+        base: The base controller (``predict`` on raw observations, per-environment state reset by
+            ``episode_start``).
+        config: The :class:`ResidualConfig`.
+    """
+
+    def __init__(self, base: Any, config: ResidualConfig | dict | None = None) -> None:
+        self.base = base
+        self.config = config if isinstance(config, ResidualConfig) else ResidualConfig.from_dict(config)
+        self.authority = self.config.authority_vector
+        self.n: int | None = None
+        self._allocate(0)
+
+    def _allocate(self, n: int) -> None:
+        self.n = n
+        self.observation = np.zeros((n, OBS_DIM))
+        self.base_action = np.zeros((n, 6))
+        self.residual = np.zeros((n, 6))
+        self.counter = np.zeros(n, dtype=np.int64)
+        self._base_state: Any = None
+
+    def reset(self) -> None:
+        """Forget all per-environment state (the next :meth:`observe` starts new episodes everywhere)."""
+        self.n = None
+
+    def observe(self, observation: np.ndarray, episode_start: np.ndarray | None) -> np.ndarray:
+        """Take one control step's ``(n, 31)`` observation; returns the bool mask of environments due a new
+        residual (every ``hold``-th control step of an episode, the first included)."""
+        obs = np.asarray(observation, dtype=float).reshape(-1, OBS_DIM)
+        n = obs.shape[0]
+        start = episode_start_mask(episode_start, n)
+        if self.n != n:
+            self._allocate(n)
+            start = np.ones(n, dtype=bool)
+        elif start is None:
+            start = np.zeros(n, dtype=bool)
+        self.observation = obs
+        if start.any():
+            self.counter[start] = 0
+            self.residual[start] = 0.0
+        action, self._base_state = self.base.predict(obs, state=self._base_state, episode_start=start,
+                                                     deterministic=True)
+        self.base_action = np.asarray(action, dtype=float).reshape(n, 6)
+        return self.counter % self.config.hold == 0
+
+    def features(self, index: np.ndarray | slice = slice(None)) -> np.ndarray:
+        """:func:`residual_features` of the environments ``index``: observation, base command, held residual."""
+        return residual_features(self.observation[index], self.base_action[index], self.residual[index],
+                                 self.config)
+
+    def hold(self, residual: np.ndarray, index: np.ndarray | slice = slice(None)) -> None:
+        """Hold ``residual`` (clipped to ``[-1, 1]``) in the environments ``index`` from this control step on."""
+        self.residual[index] = np.clip(np.asarray(residual, dtype=float), -1.0, 1.0)
+
+    def act(self) -> np.ndarray:
+        """This control step's ``float32`` ``(n, 6)`` action :func:`combine_actions` (base, held residual)."""
+        self.counter += 1
+        return combine_actions(self.base_action, self.residual, self.authority)

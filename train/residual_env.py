@@ -1,0 +1,417 @@
+"""Residual-RL training environments on ``ROVTrack-v0``: a base controller inside, a held, bounded residual
+as the learner's action (single :class:`ResidualEnv`, SB3 :class:`ResidualVecEnv`).
+
+The rule that runs the base controller, holds the residual and combines the actions is
+:class:`agents.residual_features.ResidualStepper` (the one a shipped :class:`agents.residual.ResidualPolicy`
+runs at inference); the features are :func:`agents.residual_features.residual_features`. This module adds
+what only training needs: the native batched simulator around the stepper (:class:`ResidualBatch`), the
+reward shaping, episode seed lists and episode statistics. :class:`ResidualEnv` is the ``N = 1`` case of
+:class:`ResidualBatch`, as ``ROVTrack-v0``'s single environment is the ``N = 1`` case of its simulator.
+
+Reward
+------
+``reward_scale * sum_k r_k`` over the ``hold`` inner steps, ``r_k`` being ``ROVTrack-v0``'s reward
+``-(|e_p|^2 + |e_att|^2 + w_effort |a_k|^2)`` (true state, ``a_k`` the *total* normalised action) and
+its divergence penalty; ``- effort_weight * sum_k ||tau_applied,k||^2`` (N^2 and N^2 m^2, the applied
+wrench whose integral is the control-effort metric) is added when ``effort_weight > 0``: a price on effort
+(``2e-4`` makes 10 % of M4's effort on ``field`` cost about as much as 10 % of its squared error); and
+``- l1_weight * sum_k (|p_k - p_d,k| + |ssa(Theta_k - Theta_d,k)|)`` when ``l1_weight > 0``: the squared error is
+dominated by the first seconds of an episode (a ~3 m initial error on ``field``), and the L1 term keeps a
+learning signal for the centimetre errors that follow. Episodes end (``terminated`` on divergence,
+``truncated`` at the duration) inside the hold; the inner steps after the end are not summed.
+
+Seeds and episode statistics
+----------------------------
+Both environments take an optional list of episode ``seeds`` (e.g. ``scenario.train_seeds``): successive
+episodes use successive seeds (a permutation of the list, drawn from ``seed()``, when ``shuffle=True``);
+:meth:`ResidualVecEnv.reset` restarts the list, so evaluations see the same episodes every time.
+At the end of each episode ``info["episode_metrics"]`` holds the true position RMSE (m), attitude
+RMSE (rad), control effort ``sum ||tau_applied||^2 dt``, saturated fraction and step count.
+The base command in a terminal observation is the last command applied (the base controller is not
+asked about a terminal state).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector.vector_env import AutoresetMode
+
+from agents.residual_features import FEATURE_DIM, ResidualConfig, ResidualStepper, residual_features
+from rov_gym._vecenv_common import SharedSimulatorVecEnvMethods
+from rov_gym.env import ScenarioAttributes
+from rov_gym.kinematics import ssa
+from rov_gym.scenarios import Scenario
+from rov_gym.spaces import OBS_DIM
+from rov_gym.vector_env import ROVTrackVectorEnv
+
+BaseFactory = Callable[[Any], Any]
+
+
+def feature_space(config: ResidualConfig) -> spaces.Box:
+    """The learner's observation space: ``FEATURE_DIM`` features in ``[-obs_clip, obs_clip]``."""
+    c = float(config.obs_clip)
+    return spaces.Box(-c, c, shape=(FEATURE_DIM,), dtype=np.float32)
+
+
+def residual_action_space() -> spaces.Box:
+    """The learner's action space: the residual in ``[-1, 1]^6``."""
+    return spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+
+
+def _resolve_base(base: Any, env: Any) -> Any:
+    if hasattr(base, "predict"):
+        return base
+    if callable(base):
+        made = base(env)
+        if not hasattr(made, "predict"):
+            raise TypeError("the base controller factory must return an object with a predict() method")
+        return made
+    raise TypeError("base must be an object with predict(observation, state, episode_start, deterministic) "
+                    f"or a callable env -> such an object, got {type(base).__name__}")
+
+
+def _l1_error(eta: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
+    """``|p - p_d| + |ssa(Theta - Theta_d)|`` per environment, ``(n,)``."""
+    e = eta - eta_d
+    return np.linalg.norm(e[:, :3], axis=1) + np.linalg.norm(ssa(e[:, 3:]), axis=1)
+
+
+class EpisodeStats:
+    """Per-environment running sums for ``info["episode_metrics"]``."""
+
+    def __init__(self, n: int, dt: float) -> None:
+        self.dt = dt
+        self.e_p2 = np.zeros(n)
+        self.e_a2 = np.zeros(n)
+        self.effort = np.zeros(n)
+        self.sat = np.zeros(n)
+        self.steps = np.zeros(n, dtype=np.int64)
+
+    def add(self, alive: np.ndarray, eta: np.ndarray, eta_d: np.ndarray, tau: np.ndarray, sat: np.ndarray) -> None:
+        e = eta - eta_d
+        e_att = ssa(e[:, 3:])
+        self.e_p2 += np.where(alive, np.sum(e[:, :3] ** 2, axis=1), 0.0)
+        self.e_a2 += np.where(alive, np.sum(e_att**2, axis=1), 0.0)
+        self.effort += np.where(alive, np.sum(tau**2, axis=1) * self.dt, 0.0)
+        self.sat += np.where(alive, sat, 0.0)
+        self.steps += alive
+
+    def pop(self, i: int) -> dict[str, float]:
+        k = max(int(self.steps[i]), 1)
+        out = {"pos_rmse": float(np.sqrt(self.e_p2[i] / k)), "att_rmse": float(np.sqrt(self.e_a2[i] / k)),
+               "effort": float(self.effort[i]), "saturated_fraction": float(self.sat[i] / k),
+               "steps": int(self.steps[i])}
+        self.e_p2[i] = self.e_a2[i] = self.effort[i] = self.sat[i] = 0.0
+        self.steps[i] = 0
+        return out
+
+
+class SeedList:
+    """Successive episode seeds from a list (optionally a seeded permutation of it); ``None`` without a list."""
+
+    def __init__(self, seeds: Sequence[int] | None, shuffle: bool) -> None:
+        self.seeds = None if seeds is None else [int(s) for s in seeds]
+        if self.seeds is not None and len(self.seeds) == 0:
+            raise ValueError("seeds must not be empty")
+        self.shuffle = shuffle
+        self.order: list[int] | None = None
+        self.cursor = 0
+        self.restart(None)
+
+    def restart(self, seed: int | None) -> None:
+        if self.seeds is None:
+            return
+        if self.shuffle:
+            rng = np.random.default_rng(seed)
+            self.order = [self.seeds[i] for i in rng.permutation(len(self.seeds))]
+        else:
+            self.order = list(self.seeds)
+        self.cursor = 0
+
+    def next(self) -> int | None:
+        if self.order is None:
+            return None
+        s = self.order[self.cursor % len(self.order)]
+        self.cursor += 1
+        return s
+
+
+class ResidualBatch:
+    """``n`` residual environments on one native :class:`ROVTrackVectorEnv` (the core of both adapters).
+
+    Args:
+        venv: The native vector env (switched to ``autoreset_mode="disabled"``: this class resets).
+        base: The base controller, batched, or a callable ``vector_env -> controller``.
+        config: A :class:`ResidualConfig` (or a dict of its fields).
+    """
+
+    def __init__(self, venv: ROVTrackVectorEnv, base: Any, config: ResidualConfig | dict | None) -> None:
+        venv.autoreset_mode = AutoresetMode.DISABLED
+        venv.metadata = {**venv.metadata, "autoreset_mode": AutoresetMode.DISABLED}
+        self.venv = venv
+        if base is None:
+            raise ValueError("a base controller is required (e.g. agents.make_policy('M4', vector_env))")
+        self.stepper = ResidualStepper(_resolve_base(base, venv), config)
+        self.config = self.stepper.config
+        self.n = venv.num_envs
+        self.stats = EpisodeStats(self.n, float(venv.dt))
+        self.raw = np.zeros((self.n, OBS_DIM))
+        self.reset_info: dict[str, Any] = {}
+
+    @property
+    def base(self) -> Any:
+        return self.stepper.base
+
+    def reset(self, seeds: Sequence[int | None] | None, options: dict[str, Any] | None = None) -> np.ndarray:
+        """Start new episodes in every environment with the given per-environment seeds; returns the features."""
+        raw, self.reset_info = self.venv.reset(seed=seeds, options=options)
+        self.raw = np.asarray(raw, dtype=float)
+        for i in range(self.n):
+            self.stats.pop(i)
+        self.stepper.observe(self.raw, np.ones(self.n, dtype=bool))
+        return self.stepper.features()
+
+    def step(self, residual: np.ndarray, reset_seeds: Callable[[np.ndarray], Any] | None = None) -> dict[str, Any]:
+        """One RL step: ``residual`` held for ``hold`` control steps (or until each episode ends).
+
+        With ``reset_seeds`` (a function ``ended indices -> seeds`` for :meth:`ROVTrackVectorEnv.reset`), ended
+        environments start their next episode at once (same-step reset); without it they wait for :meth:`reset`.
+        Returns a dict: ``features`` (after the step and any reset), ``terminal_features`` (of ended episodes:
+        last state, last base command applied, residual), ``reward`` (float64), ``terminated``, ``truncated``,
+        ``done``, ``info`` (the native env's info after the last inner step) and ``episode_metrics`` (per ended
+        environment).
+        """
+        n, cfg, stepper = self.n, self.config, self.stepper
+        stepper.hold(np.asarray(residual, dtype=float).reshape(n, 6))
+        alive = np.ones(n, dtype=bool)
+        terminated = np.zeros(n, dtype=bool)
+        truncated = np.zeros(n, dtype=bool)
+        total = np.zeros(n)
+        final_raw = np.zeros((n, OBS_DIM))
+        final_base = np.zeros((n, 6))
+        none = np.zeros(n, dtype=bool)
+        info: dict[str, Any] = {}
+        for k in range(cfg.hold):
+            if k > 0:
+                stepper.observe(self.raw, none)
+            raw, r, term, trunc, info = self.venv.step(stepper.act())
+            self.raw = np.asarray(raw, dtype=float)
+            inner = r
+            if cfg.effort_weight > 0:
+                inner = inner - cfg.effort_weight * np.sum(info["tau_applied"] ** 2, axis=1)
+            if cfg.l1_weight > 0:
+                inner = inner - cfg.l1_weight * _l1_error(info["eta"], info["eta_d"])
+            total += np.where(alive, inner, 0.0)
+            self.stats.add(alive, info["eta"], info["eta_d"], info["tau_applied"], info["saturated"])
+            ended = alive & (term | trunc)
+            if ended.any():
+                terminated |= ended & term
+                truncated |= ended & trunc & ~term
+                final_raw[ended] = self.raw[ended]
+                final_base[ended] = stepper.base_action[ended]
+                alive &= ~ended
+                if not alive.any():
+                    break
+        done = ~alive
+        idx = np.flatnonzero(done)
+        metrics = {int(i): self.stats.pop(i) for i in idx}
+        terminal = residual_features(final_raw[idx], final_base[idx], stepper.residual[idx], cfg)
+        if reset_seeds is not None and done.any():
+            raw, _ = self.venv.reset(seed=reset_seeds(idx), options={"reset_mask": done})
+            self.raw = np.asarray(raw, dtype=float)
+            stepper.observe(self.raw, done)
+        elif alive.any():
+            stepper.observe(self.raw, none)
+        return {"features": stepper.features(), "terminal_features": terminal, "reward": cfg.reward_scale * total,
+                "terminated": terminated, "truncated": truncated, "done": done, "info": info,
+                "episode_metrics": metrics}
+
+
+# ---------------------------------------------------------------------------------------------- single env
+class ResidualEnv(ScenarioAttributes, gym.Env):
+    """One ``ROVTrack-v0`` with a base controller inside and a held, bounded residual as the action
+    (the ``N = 1`` case of :class:`ResidualBatch`).
+
+    Args:
+        base: The base controller (``predict`` on raw observations), or a callable ``env -> controller``
+            (called with the inner one-environment :class:`ROVTrackVectorEnv`).
+        config: A :class:`ResidualConfig` (or a dict of its fields).
+        seeds: Optional episode seeds used by ``reset()`` without a seed (see the module docstring).
+        shuffle: Permute ``seeds`` (with the first ``reset(seed=...)`` seed).
+        scenario, **env_kwargs: For building the inner env (``scenario="field"``, overrides...).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, base: Any = None, config: ResidualConfig | dict | None = None, *,
+                 seeds: Sequence[int] | None = None, shuffle: bool = False, scenario: str | Scenario = "field",
+                 **env_kwargs: Any) -> None:
+        self.batch = ResidualBatch(ROVTrackVectorEnv(1, scenario=scenario, autoreset_mode="disabled", **env_kwargs),
+                                   base, config)
+        self.inner = self.batch.venv
+        self.config = self.batch.config
+        self.observation_space = feature_space(self.config)
+        self.action_space = residual_action_space()
+        self._seeds = SeedList(seeds, shuffle)
+        self._seeded = False
+        self._needs_reset = True
+
+    # The scenario attributes a script or controller reads (scenario, vehicle, dt, tc, action_scale...) are the
+    # inner simulator's (ScenarioAttributes reads ``self.sim``).
+    @property
+    def sim(self) -> Any:
+        return self.inner.sim
+
+    @property
+    def base(self) -> Any:
+        return self.batch.base
+
+    @property
+    def raw_observation(self) -> np.ndarray:
+        """The inner environment's last (31,) observation."""
+        return self.batch.raw[0].copy()
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        if seed is not None and not self._seeded:
+            self._seeds.restart(seed)
+            self._seeded = True
+        if seed is None:
+            seed = self._seeds.next()
+        features = self.batch.reset(None if seed is None else [seed], options)
+        self._needs_reset = False
+        info = {k: v[0] for k, v in self.batch.reset_info.items() if not k.startswith("_")}
+        info["episode_seed"] = seed
+        return features[0], info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step() (and after an episode ends)")
+        out = self.batch.step(np.asarray(action, dtype=float).reshape(1, 6))
+        info = {k: v[0] for k, v in out["info"].items() if not k.startswith("_")}
+        features = out["features"][0]
+        if out["done"][0]:
+            info["episode_metrics"] = out["episode_metrics"][0]
+            features = out["terminal_features"][0]
+            self._needs_reset = True
+        return features, float(out["reward"][0]), bool(out["terminated"][0]), bool(out["truncated"][0]), info
+
+
+# ---------------------------------------------------------------------------------------------- vector env
+try:
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv as _SB3VecEnv
+except ImportError:  # pragma: no cover - SB3 is the ``rl`` extra
+    _SB3VecEnv = object  # type: ignore[assignment,misc]
+
+
+class ResidualVecEnv(SharedSimulatorVecEnvMethods, _SB3VecEnv):  # type: ignore[misc,valid-type]
+    """N residual environments on one native :class:`ROVTrackVectorEnv`, as an SB3 ``VecEnv`` (same-step reset).
+
+    Args:
+        num_envs: Number of environments, or an existing :class:`ROVTrackVectorEnv` (switched to
+            ``autoreset_mode="disabled"``; this class resets finished environments itself).
+        base: The base controller, batched (``predict`` on ``(n, 31)`` with ``episode_start`` of
+            shape ``(n,)``, per-environment state), or a callable ``vector_env -> controller``.
+        config: A :class:`ResidualConfig` (or a dict of its fields).
+        seeds: Optional list of episode seeds (e.g. ``scenario.train_seeds``); without it,
+            environment ``i`` is seeded ``seed() + i`` once and continues its generator.
+        shuffle: Draw the seeds in a permutation fixed by ``seed()``.
+        scenario, **env_kwargs: For building the native vector env.
+
+    Requires ``stable-baselines3`` (the ``rl`` extra).
+    """
+
+    def __init__(self, num_envs: int | ROVTrackVectorEnv = 1, base: Any = None,
+                 config: ResidualConfig | dict | None = None, *, seeds: Sequence[int] | None = None,
+                 shuffle: bool = False, scenario: str | Scenario = "field", **env_kwargs: Any) -> None:
+        if _SB3VecEnv is object:  # pragma: no cover
+            raise ImportError("ResidualVecEnv needs stable-baselines3 (pip install 'rovtrack[rl]')")
+        if isinstance(num_envs, ROVTrackVectorEnv):
+            if env_kwargs:
+                raise ValueError("pass either an existing ROVTrackVectorEnv or construction kwargs, not both")
+            venv = num_envs
+        else:
+            venv = ROVTrackVectorEnv(int(num_envs), scenario=scenario, autoreset_mode="disabled", **env_kwargs)
+        self.batch = ResidualBatch(venv, base, config)
+        self.venv = venv
+        self.config = self.batch.config
+        super().__init__(venv.num_envs, feature_space(self.config), residual_action_space())
+        self._seed_list = SeedList(seeds, shuffle)
+        self._episode_seeds: list[int | None] = [None] * venv.num_envs
+        self._ended_seeds: list[int | None] = []
+        self._actions: np.ndarray | None = None
+        self._started = False
+
+    # Attributes controllers and scripts read (scenario, vehicle, dt, tc, action_scale...) pass through.
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("_") or name in ("venv", "batch", "config"):
+            raise AttributeError(name)
+        return getattr(self.venv, name)
+
+    @property
+    def base(self) -> Any:
+        return self.batch.base
+
+    @property
+    def raw_observations(self) -> np.ndarray:
+        """The native environments' last ``(n, 31)`` observations."""
+        return self.batch.raw.copy()
+
+    @property
+    def episode_seeds(self) -> list[int | None]:
+        """The seed of each environment's current episode (``None`` when not seeded from a list)."""
+        return list(self._episode_seeds)
+
+    def reset(self) -> np.ndarray:
+        n = self.num_envs
+        seed0 = self._seeds[0] if self._seeds and self._seeds[0] is not None else None
+        if self._seed_list.seeds is not None:
+            self._seed_list.restart(seed0)
+            seeds: Any = [self._seed_list.next() for _ in range(n)]
+        else:
+            seeds = None if seed0 is None else [int(seed0) + i for i in range(n)]
+        self._episode_seeds = list(seeds) if seeds is not None else [None] * n
+        features = self.batch.reset(seeds)
+        self._reset_seeds()
+        self._reset_options()
+        self._started = True
+        return features
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        out = self.batch.step(np.asarray(self._actions, dtype=float).reshape(self.num_envs, 6), self._next_seeds)
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        for j, i in enumerate(np.flatnonzero(out["done"])):
+            infos[i] = {"terminal_observation": out["terminal_features"][j],
+                        "TimeLimit.truncated": bool(out["truncated"][i]),
+                        "episode_metrics": out["episode_metrics"][int(i)], "episode_seed": self._ended_seeds[j]}
+        return out["features"], out["reward"].astype(np.float32), out["done"], infos
+
+    def _next_seeds(self, idx: np.ndarray) -> list[int | None] | None:
+        """Seeds of the next episodes of the ended environments ``idx`` (drawn in index order)."""
+        self._ended_seeds = [self._episode_seeds[i] for i in idx]
+        if self._seed_list.seeds is None:
+            return None
+        seeds: list[int | None] = [0] * self.num_envs
+        for i in idx:
+            seeds[i] = self._episode_seeds[i] = self._seed_list.next()
+        return seeds
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        if attr_name in ("render_mode",):
+            return [None for _ in self._get_indices(indices)]
+        target = self if attr_name in ("config", "base") else self.venv
+        return [getattr(target, attr_name) for _ in self._get_indices(indices)]
