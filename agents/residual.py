@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import episode_start_mask
-from agents.residual_features import FEATURE_DIM, ResidualConfig, ResidualStepper
+from agents.residual_features import ResidualConfig, ResidualStepper, ZeroPolicy
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 #: The shipped residual policy (exported actor + metadata).
@@ -126,7 +126,8 @@ class ResidualPolicy:
         """``base`` with an all-zero residual (reproduces the base controller exactly)."""
         from agents import make_policy
 
-        return cls(make_policy(base, env, **base_kwargs), NumpyActor.zeros(FEATURE_DIM), config,
+        cfg = config if isinstance(config, ResidualConfig) else ResidualConfig.from_dict(config)
+        return cls(make_policy(base, env, **base_kwargs), NumpyActor.zeros(cfg.feature_dim), cfg,
                    dt=_env_dt(env), name=f"{base}+zero-residual")
 
     @classmethod
@@ -177,8 +178,14 @@ class ResidualPolicy:
             model = getattr(stable_baselines3, meta["algo"].upper()).load(zip_path, device="cpu")
             actor = SB3Actor(model)
         kwargs = {**meta.get("base_kwargs", {}), **(base_kwargs or {})}
-        base = make_policy(meta.get("base", "M4"), env, **kwargs)
-        policy = cls(base, actor, meta["residual"], dt=_env_dt(env), name=f"{meta.get('base', 'M4')}+residual")
+        base_name = meta.get("base", "M4")
+        if base_name == ZeroPolicy.name:  # trained from scratch: the actor is the whole policy
+            base: Any = ZeroPolicy()
+            name = meta.get("name") or meta.get("algo", "learned").upper()
+        else:
+            base = make_policy(base_name, env, **kwargs)
+            name = meta.get("name") or f"{base_name}+residual"
+        policy = cls(base, actor, meta["residual"], dt=_env_dt(env), name=name)
         policy.metadata = meta
         trained_dt = meta.get("dt")
         if trained_dt is not None and env is not None and not math.isclose(float(trained_dt), policy.dt, rel_tol=1e-9):

@@ -65,27 +65,32 @@ FEATURE_NAMES = tuple(
 
 
 
+#: Names of the optional base-controller state features (``ResidualConfig.base_state``), appended after
+#: :data:`FEATURE_NAMES` (:func:`base_state_features`): how M4's normalised command would change without its adaptive
+#: fuzzy term, that term as a normalised body wrench, and M4's sliding surface ``s`` per DOF.
+BASE_STATE_NAMES = tuple([f"no_fuzzy_delta_{c}" for c in ("X", "Y", "Z", "K", "M", "N")]
+                         + [f"fuzzy_{c}" for c in ("X", "Y", "Z", "K", "M", "N")]
+                         + [f"surface_{c}" for c in ("x", "y", "z", "phi", "theta", "psi")])
+
+
 @dataclass(frozen=True)
 class ResidualConfig:
-    """How the residual is applied, observed and rewarded (saved with every trained policy).
+    """How the residual is applied and observed (saved with every trained policy; needed at inference).
 
     Attributes:
         authority: Residual reach per DOF as a fraction of the actuator's wrench range
-            (``env.action_scale``): a scalar or 6 values in ``(0, 2]``.
+            (``env.action_scale``): a scalar or 6 values in ``[0, 2]``, at least one > 0 (0 gives a DOF none).
         hold: Control steps per RL step (the residual is held over them), >= 1.
-        reward_scale: Multiplies the summed inner rewards.
-        effort_weight: Price (1/N^2) on the applied wrench ``||tau_applied||^2`` per control step (module docstring).
-        l1_weight: Weight of an extra ``-(|e_p| + |e_att|)`` term per control step (true state; module docstring).
+        base_state: Append the base controller's state (:data:`BASE_STATE_NAMES`, M4's fuzzy term and
+            surface) to the features.
         pos_scale, att_scale, lin_vel_scale, ang_vel_scale, ref_lin_vel_scale, ref_ang_vel_scale,
-        ref_lin_acc_scale, ref_ang_acc_scale: Scales ``s`` of the symlog features.
+        ref_lin_acc_scale, ref_ang_acc_scale, surface_scale: Scales ``s`` of the symlog features.
         obs_clip: Features are clipped to ``[-obs_clip, obs_clip]``.
     """
 
     authority: float | tuple[float, ...] = 0.3
     hold: int = 5
-    reward_scale: float = 1.0
-    effort_weight: float = 0.0
-    l1_weight: float = 0.0
+    base_state: bool = False
     pos_scale: float = 0.05
     att_scale: float = 0.02
     lin_vel_scale: float = 0.05
@@ -94,28 +99,41 @@ class ResidualConfig:
     ref_ang_vel_scale: float = 0.1
     ref_lin_acc_scale: float = 0.01
     ref_ang_acc_scale: float = 0.01
+    surface_scale: float = 0.05
     obs_clip: float = 10.0
 
     def __post_init__(self) -> None:
         auth = np.broadcast_to(np.asarray(self.authority, dtype=float), (6,))
-        if not (np.all(np.isfinite(auth)) and np.all(auth > 0) and np.all(auth <= 2)):
-            raise ValueError(f"authority must be in (0, 2] (scalar or 6 values), got {self.authority!r}")
+        if not (np.all(np.isfinite(auth)) and np.all(auth >= 0) and np.all(auth <= 2) and np.any(auth > 0)):
+            raise ValueError(f"authority must be in [0, 2] (scalar or 6 values, at least one > 0), got "
+                             f"{self.authority!r}")
         if isinstance(self.authority, (list, tuple, np.ndarray)):
             object.__setattr__(self, "authority", tuple(float(a) for a in auth))
         if int(self.hold) != self.hold or self.hold < 1:
             raise ValueError(f"hold must be an integer >= 1, got {self.hold!r}")
         object.__setattr__(self, "hold", int(self.hold))
+        object.__setattr__(self, "base_state", bool(self.base_state))
         for f in dataclasses.fields(self):
-            if f.name in ("authority", "hold"):
+            if f.name in ("authority", "hold", "base_state"):
                 continue
             v = float(getattr(self, f.name))
-            if not np.isfinite(v) or v < 0 or (v == 0 and f.name not in ("effort_weight", "l1_weight")):
-                raise ValueError(f"{f.name} must be finite and > 0 (effort_weight, l1_weight >= 0), got {v!r}")
+            if not np.isfinite(v) or v <= 0:
+                raise ValueError(f"{f.name} must be finite and > 0, got {v!r}")
 
     @property
     def authority_vector(self) -> np.ndarray:
         """``authority`` as a ``(6,)`` float array."""
         return np.broadcast_to(np.asarray(self.authority, dtype=float), (6,)).copy()
+
+    @property
+    def feature_names(self) -> tuple[str, ...]:
+        """The names of the features this configuration produces, in order."""
+        return FEATURE_NAMES + (BASE_STATE_NAMES if self.base_state else ())
+
+    @property
+    def feature_dim(self) -> int:
+        """The number of features this configuration produces."""
+        return len(self.feature_names)
 
     def as_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -192,6 +210,38 @@ def residual_features(observation: np.ndarray, base_action: np.ndarray, prev_res
     return out[0] if single else out
 
 
+def base_state_features(base: Any, observation: np.ndarray, weights: np.ndarray,
+                        config: ResidualConfig | None = None) -> np.ndarray:
+    """:data:`BASE_STATE_NAMES` of an M4-like base controller (``control_terms(observation, weights)``,
+    ``nominal``, ``action_scale``) for ``(n, 31)`` observations and its fuzzy weights ``(n, k, 6)`` of this
+    control step (before the step's update): ``float64`` ``(n, 18)``.
+
+    With ``tau`` M4's (unclipped) wrench and ``f = -diag(M_o) J^-1 (What^T Psi)`` the part of it its fuzzy term
+    commands: ``clip((tau - f) / action_scale, -1, 1) - clip(tau / action_scale, -1, 1)`` (what the command would
+    change by without the adaptive term, so a per-DOF multiple of it as residual removes the term where the
+    residual has authority), ``f / action_scale``, and the surface ``s`` symlog-scaled by ``surface_scale``.
+    """
+    cfg = config or ResidualConfig()
+    if not (callable(getattr(base, "control_terms", None)) and hasattr(base, "nominal")
+            and getattr(base, "action_scale", None) is not None):
+        raise TypeError(f"base_state features need an M4-like base controller (control_terms with weights, nominal, "
+                        f"action_scale); got {type(base).__name__}")
+    obs = np.atleast_2d(np.asarray(observation, dtype=float))
+    terms = base.control_terms(obs, weights)
+    estimate, eta = terms["fuzzy_estimate"], terms["eta"]
+    R = rotation_matrix(eta[:, 3], eta[:, 4], eta[:, 5])
+    body = np.concatenate([_rotate_in(R, estimate[:, :3]), _euler_rate_to_body(eta[:, 3], eta[:, 4], estimate[:, 3:])],
+                          axis=1)
+    scale = np.asarray(base.action_scale, dtype=float)
+    fuzzy = -body * np.asarray(base.nominal.mass_diagonal) / scale
+    command = np.asarray(terms["tau"], dtype=float) / scale
+    out = np.empty((obs.shape[0], 18))
+    out[:, :6] = np.clip(command - fuzzy, -1.0, 1.0) - np.clip(command, -1.0, 1.0)
+    out[:, 6:12] = fuzzy
+    out[:, 12:] = _symlog(terms["s"], cfg.surface_scale)
+    return out
+
+
 def combine_actions(base_action: np.ndarray, residual: np.ndarray, authority: np.ndarray) -> np.ndarray:
     """``clip(base + authority * clip(residual, -1, 1), -1, 1)``, computed in float64 and returned as ``float32``
     (the dtype of the action space and of the agents' actions): exactly ``base`` for a zero residual."""
@@ -227,6 +277,7 @@ class ResidualStepper:
         self.base_action = np.zeros((n, 6))
         self.residual = np.zeros((n, 6))
         self.counter = np.zeros(n, dtype=np.int64)
+        self.base_state = np.zeros((n, len(BASE_STATE_NAMES)))
         self._base_state: Any = None
 
     def reset(self) -> None:
@@ -248,15 +299,28 @@ class ResidualStepper:
         if start.any():
             self.counter[start] = 0
             self.residual[start] = 0.0
+        due = self.counter % self.config.hold == 0
+        if self.config.base_state and due.any():
+            # M4's state as this step's command uses it: before predict() updates (or, at a start, resets) it
+            weights = getattr(self.base, "weights", None)
+            if weights is None or weights.shape[0] != n:
+                weights = np.zeros((n, getattr(self.base, "n_rules", 5), 6))
+            weights[start] = 0.0
+            self.base_state[due] = base_state_features(self.base, obs[due], weights[due], self.config)
         action, self._base_state = self.base.predict(obs, state=self._base_state, episode_start=start,
                                                      deterministic=True)
         self.base_action = np.asarray(action, dtype=float).reshape(n, 6)
-        return self.counter % self.config.hold == 0
+        return due
 
     def features(self, index: np.ndarray | slice = slice(None)) -> np.ndarray:
-        """:func:`residual_features` of the environments ``index``: observation, base command, held residual."""
-        return residual_features(self.observation[index], self.base_action[index], self.residual[index],
-                                 self.config)
+        """The learner's features of the environments ``index`` (``float32``): :func:`residual_features` of the
+        observation, base command and held residual, then with ``base_state`` :func:`base_state_features`."""
+        cfg = self.config
+        out = residual_features(self.observation[index], self.base_action[index], self.residual[index], cfg)
+        if cfg.base_state:
+            state = np.clip(self.base_state[index], -cfg.obs_clip, cfg.obs_clip).astype(np.float32)
+            out = np.concatenate([out, state], axis=-1)
+        return out
 
     def hold(self, residual: np.ndarray, index: np.ndarray | slice = slice(None)) -> None:
         """Hold ``residual`` (clipped to ``[-1, 1]``) in the environments ``index`` from this control step on."""
@@ -266,3 +330,18 @@ class ResidualStepper:
         """This control step's ``float32`` ``(n, 6)`` action :func:`combine_actions` (base, held residual)."""
         self.counter += 1
         return combine_actions(self.base_action, self.residual, self.authority)
+
+
+class ZeroPolicy:
+    """The base "controller" of a policy trained from scratch: always the zero action (so the residual, with
+    authority 1, is the whole normalised wrench)."""
+
+    name = "none"
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation)
+        return np.zeros(obs.shape[:-1] + (6,), dtype=np.float32), state
+
+    def config(self) -> dict[str, Any]:
+        return {}

@@ -162,7 +162,7 @@ def _evaluate(args: argparse.Namespace, command: list[str]) -> int:
         specs = []
         for sc in args.scenarios:
             scenario = get_scenario(sc, **sets)
-            sc_seeds = seeds or list(scenario.eval_seeds) or [0]
+            sc_seeds = seeds or list(scenario.test_seeds) or [0]
             for pol in args.policies:
                 specs.append(RunSpec(sc, pol, seeds=sc_seeds, overrides=sets, variant=sc, experiment="run",
                                      decimate=args.decimate, rel_band=args.band_rel, abs_band=args.band_abs,

@@ -85,7 +85,9 @@ class Scenario:
         reward: Reward weights.
         t_ss: Start of the steady-state window for metrics (s).
         max_position_error, max_speed, max_pitch: Divergence limits (m, m/s or rad/s, rad).
-        train_seeds, eval_seeds: Published seed lists (randomised scenarios).
+        train_seeds, validation_seeds, test_seeds: Published, disjoint seed lists (randomised scenarios):
+            training uses ``train_seeds``; early stopping, checkpoint choice and sweeps use
+            ``validation_seeds``; reported numbers use ``test_seeds`` only, which touched neither.
     """
 
     name: str
@@ -109,7 +111,8 @@ class Scenario:
     max_speed: float = 20.0
     max_pitch: float = 1.4
     train_seeds: tuple[int, ...] = ()
-    eval_seeds: tuple[int, ...] = ()
+    validation_seeds: tuple[int, ...] = ()
+    test_seeds: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         def positive(key: str) -> None:
@@ -131,6 +134,19 @@ class Scenario:
                 raise ValueError(f"{key} must be {n} finite values, got {getattr(self, key)}")
         if self.t_ss < 0:
             raise ValueError(f"t_ss must be >= 0, got {self.t_ss}")
+        sets = {"train_seeds": self.train_seeds, "validation_seeds": self.validation_seeds,
+                "test_seeds": self.test_seeds}
+        names = list(sets)
+        for i, a in enumerate(names):
+            for b in names[i + 1:]:
+                common = set(sets[a]) & set(sets[b])
+                if common:
+                    raise ValueError(f"{a} and {b} must be disjoint; both hold {sorted(common)[:5]}")
+
+    @property
+    def eval_seeds(self) -> tuple[int, ...]:
+        """The former name of :attr:`validation_seeds` (held-out seeds for selection, not for reported numbers)."""
+        return self.validation_seeds
 
     @property
     def n_steps(self) -> int:
@@ -198,7 +214,8 @@ SCENARIOS: dict[str, Scenario] = {
             randomization=_FIELD_RANDOMIZATION,
             t_ss=10.0,
             train_seeds=tuple(range(0, 1000)),
-            eval_seeds=tuple(range(100_000, 100_100)),
+            validation_seeds=tuple(range(100_000, 100_100)),
+            test_seeds=tuple(range(300_000, 300_200)),
         ),
     )
 }

@@ -32,8 +32,8 @@ def cli(algo: str, out, steps: int, *extra: str) -> list[str]:
     return args
 
 
-def features(n: int = 32) -> np.ndarray:
-    return np.random.default_rng(0).uniform(-3, 3, (n, FEATURE_DIM)).astype(np.float32)
+def features(n: int = 32, dim: int = FEATURE_DIM) -> np.ndarray:
+    return np.random.default_rng(0).uniform(-3, 3, (n, dim)).astype(np.float32)
 
 
 @pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
@@ -42,7 +42,7 @@ def test_fresh_model_outputs_exactly_zero_residual(algo):
     hp = hyperparameters(algo, {k: json.loads(v) if v[0] in "{[" else v
                                 for k, v in (h.split("=", 1) for h in TINY[algo][:1])}, n_envs=2)
     model = build_model(algo, env, hp, seed=0)
-    action, _ = model.predict(features(), deterministic=True)
+    action, _ = model.predict(features(dim=model.observation_space.shape[0]), deterministic=True)
     assert np.array_equal(action, np.zeros_like(action))
 
 
@@ -59,7 +59,7 @@ def test_short_training_saves_and_reloads(algo, tmp_path):
     assert list((out / "logs" / "run_1").glob("events.out.tfevents.*")) and (out / "logs/run_1/progress.csv").exists()
     saved = json.loads((out / "config.json").read_text())
     assert saved["seed"] == 0 and saved["segments"][0]["wall_time_s"] > 0 and "torch" in saved["versions"]
-    obs = features()
+    obs = features(dim=model.observation_space.shape[0])
     a, _ = model.predict(obs, deterministic=True)
     reloaded = ALGORITHMS[algo].load(out / "model.zip", device="cpu")
     b, _ = reloaded.predict(obs, deterministic=True)

@@ -1,8 +1,10 @@
-"""``python -m train`` / ``rovtrack-train``: train a residual policy on top of M4 (SB3 SAC, TD3 or PPO).
+"""``python -m train`` / ``rovtrack-train``: train a residual policy on top of M4, or a policy from scratch
+(``--base none``), with SB3 PPO, SAC or TD3 on the native batched residual environment.
 
-Example (the shipped policy's command is recorded in ``agents/pretrained/*.json``)::
+Examples (each shipped policy's command is recorded in ``agents/pretrained/*.json``)::
 
-    python -m train --algo sac --steps 200000 --out runs/sac --seed 0 --n-envs 16
+    python -m train --steps 3000000 --out runs/res0 --seed 0                 # PPO residual on M4, 256 envs
+    python -m train --algo sac --base none --steps 1000000 --out runs/sac0   # SAC from scratch on ROVTrack-v0
 
 ``--steps`` is the *total* number of RL steps (transitions) of the run: ``--resume`` continues the step
 count (``reset_num_timesteps=False``) from the newest of the final model and the checkpoints, up to
@@ -42,43 +44,57 @@ from typing import Any
 
 from agents.residual_features import ResidualConfig
 from rov_gym.scenarios import get_scenario
+from train.envs import NO_BASE
+from train.residual_env import RewardShaping
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m train", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--algo", choices=("sac", "td3", "ppo"), default="sac")
+    p.add_argument("--algo", choices=("sac", "td3", "ppo"), default="ppo")
+    p.add_argument("--base", default="M4",
+                   help="base controller (a name of agents.make_policy, e.g. M4), or 'none' to learn from scratch")
     p.add_argument("--steps", type=int, required=True, help="total RL steps (transitions) of the run")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--resume", action="store_true", help="continue the run in --out (step count continues)")
     p.add_argument("--overwrite", action="store_true", help="delete an existing --out first")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--n-envs", type=int, default=16)
+    p.add_argument("--n-envs", type=int, default=256, help="environments of the batched training env (default 256)")
     p.add_argument("--scenario", default="field")
     p.add_argument("--train-duration", type=float, default=20.0,
                    help="training episode length (s); evaluation always runs the full scenario (default 20)")
     p.add_argument("--eval-duration", type=float, default=None,
                    help="evaluation episode length (s); default the scenario's full duration")
     p.add_argument("--authority", type=float, nargs="+", default=None,
-                   help="residual authority, fraction of the wrench range (1 or 6 values; default 0.3)")
+                   help="residual authority, fraction of the wrench range (1 or 6 values in [0, 2])")
     p.add_argument("--hold", type=int, default=None, help="control steps per RL step (default 5)")
-    p.add_argument("--reward-scale", type=float, default=None, help="multiplies the summed rewards (default 0.1)")
-    p.add_argument("--effort-weight", type=float, default=None,
-                   help="price on ||tau_applied||^2 per control step, 1/N^2 (default 5e-5)")
-    p.add_argument("--l1-weight", type=float, default=None, help="weight of the L1 tracking term (default 1.0)")
+    p.add_argument("--base-state", type=int, choices=(0, 1), default=None,
+                   help="1: M4's state (fuzzy term, no-fuzzy command change, surface) in the features")
+    for name in ("reward_scale", "env_weight", "effort_weight", "l1_weight", "log_weight", "log_pos_scale",
+                 "log_att_scale", "log_att_weight", "window_start", "divergence_penalty"):
+        p.add_argument("--" + name.replace("_", "-"), type=float, default=None, help="RewardShaping." + name)
     p.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE",
                    help="hyper-parameter override (VALUE parsed as JSON), repeatable; see train.algos.DEFAULTS")
-    p.add_argument("--eval-freq", type=int, default=20_000, help="RL steps between evaluations (0: none)")
-    p.add_argument("--n-eval", type=int, default=20, help="held-out episodes per evaluation (first eval seeds)")
-    p.add_argument("--checkpoint-freq", type=int, default=50_000, help="RL steps between checkpoints")
+    p.add_argument("--eval-freq", type=int, default=250_000, help="RL steps between evaluations (0: none)")
+    p.add_argument("--n-eval", type=int, default=50,
+                   help="validation episodes per evaluation (the scenario's first validation seeds, one batch)")
+    p.add_argument("--checkpoint-freq", type=int, default=500_000, help="RL steps between checkpoints")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=int, default=1)
     return p
 
 
-#: Defaults of the residual configuration used by ``train`` (ResidualConfig's own defaults where not listed).
-TRAIN_RESIDUAL_DEFAULTS = {"authority": 0.3, "hold": 5, "reward_scale": 0.1, "effort_weight": 5e-5, "l1_weight": 1.0}
+#: Defaults of ``train`` per base (ResidualConfig's and RewardShaping's own defaults where not listed); see README.
+#: On M4: residual authority on the position DOFs only (1.5 of the wrench range: enough to remove M4's fuzzy term
+#: where it winds up; none on attitude, which M4 already holds best), M4's state in the features, the robust
+#: log tracking loss. From scratch: full authority, the same loss.
+TRAIN_DEFAULTS: dict[str, dict[str, dict[str, Any]]] = {
+    "M4": {"residual": {"authority": (1.5, 1.5, 1.5, 0.0, 0.0, 0.0), "hold": 5, "base_state": True},
+           "reward": {"reward_scale": 0.1, "env_weight": 0.0, "log_weight": 1.0, "divergence_penalty": 100.0}},
+    "none": {"residual": {"authority": 1.0, "hold": 5, "base_state": False},
+             "reward": {"reward_scale": 0.1, "env_weight": 0.0, "log_weight": 1.0, "divergence_penalty": 100.0}},
+}
 
 
 def versions() -> dict[str, str]:
@@ -157,29 +173,37 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[s
             raise SystemExit(f"--resume: the run in {out} uses --algo {config['algo']}, not {args.algo}")
         algo = config["algo"]
         residual = ResidualConfig.from_dict(config["residual"])
+        reward = RewardShaping.from_dict(config.get("reward"))
         hp = config["hyperparameters"]
     else:
         algo = args.algo
-        res_kwargs = dict(TRAIN_RESIDUAL_DEFAULTS)
+        defaults = TRAIN_DEFAULTS[NO_BASE if args.base == NO_BASE else "M4"]
+        res_kwargs = dict(defaults["residual"])
         if args.authority is not None:
             res_kwargs["authority"] = args.authority[0] if len(args.authority) == 1 else tuple(args.authority)
-        for key in ("hold", "reward_scale", "effort_weight", "l1_weight"):
-            v = getattr(args, key)
-            if v is not None:
-                res_kwargs[key] = v
+        if args.hold is not None:
+            res_kwargs["hold"] = args.hold
+        if args.base_state is not None:
+            res_kwargs["base_state"] = bool(args.base_state)
         residual = ResidualConfig(**res_kwargs)
+        rew_kwargs = dict(defaults["reward"])
+        for key in RewardShaping.__dataclass_fields__:
+            if getattr(args, key) is not None:
+                rew_kwargs[key] = getattr(args, key)
+        reward = RewardShaping(**rew_kwargs)
         hp = hyperparameters(algo, _parse_hp(args.hp), n_envs=args.n_envs)
         sc = get_scenario(args.scenario)
         config = {
-            "algo": algo, "hyperparameters": hp, "residual": residual.as_dict(), "base": "M4", "base_kwargs": {},
+            "algo": algo, "hyperparameters": hp, "residual": residual.as_dict(), "reward": reward.as_dict(),
+            "base": args.base, "base_kwargs": {},
             "scenario": args.scenario, "dt": sc.dt, "train_duration": args.train_duration,
             "eval_duration": args.eval_duration if args.eval_duration is not None else sc.duration,
             "n_envs": args.n_envs, "seed": args.seed,
             "train_seeds": f"scenario {args.scenario!r} train_seeds ({len(sc.train_seeds)} seeds, permuted by seed)",
-            "eval": {"n_episodes": args.n_eval, "eval_seeds": list(sc.eval_seeds[:args.n_eval]),
+            "eval": {"n_episodes": args.n_eval, "validation_seeds": list(sc.validation_seeds[:args.n_eval]),
                      "eval_freq": args.eval_freq, "deterministic": True},
             "checkpoint_freq": args.checkpoint_freq, "threads": args.threads, "vecnormalize": False,
-            "feature_dim": 39, "num_timesteps": 0, "segments": [], "wall_time_s": 0.0,
+            "feature_dim": residual.feature_dim, "num_timesteps": 0, "segments": [], "wall_time_s": 0.0,
         }
     config["steps"] = int(args.steps)
     config["versions"] = versions()
@@ -191,11 +215,12 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[s
     start_steps = 0
     if args.resume:
         start_steps, model_path, rb_path = _latest(out, config)
-    train_env = make_train_env(n_envs, residual, scenario=scenario, train_duration=config["train_duration"],
-                               seed=seed + start_steps)
+    base = config.get("base", "M4")
+    train_env = make_train_env(n_envs, residual, reward=reward, scenario=scenario,
+                               train_duration=config["train_duration"], base=base, seed=seed + start_steps)
     ev = config["eval"]
-    eval_env = (make_eval_env(ev["n_episodes"], residual, scenario=scenario, duration=config["eval_duration"])
-                if ev["eval_freq"] > 0 else None)
+    eval_env = (make_eval_env(ev["n_episodes"], residual, reward=reward, scenario=scenario, base=base,
+                              duration=config["eval_duration"]) if ev["eval_freq"] > 0 else None)
     if args.resume:
         model = algo_cls.load(model_path, env=train_env, device="cpu")
         if algo in OFF_POLICY and rb_path is not None:
@@ -255,14 +280,16 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[s
                   "seed": seed, "steps": config["num_timesteps"], "wall_time_s": config["wall_time_s"],
                   "scenario": scenario, "dt": config["dt"], "train_duration": config["train_duration"],
                   "n_envs": n_envs, "hyperparameters": hp, "versions": config["versions"]}
-    export_actor(model, out / "policy_final", residual.as_dict(), metadata={**provenance, "which": "final"})
+    export_actor(model, out / "policy_final", residual.as_dict(), base=base,
+                 metadata={**provenance, "which": "final"})
     best = out / "best" / "best_model.zip"
     if best.exists():
         best_model = algo_cls.load(best, device="cpu")
-        export_actor(best_model, out / "policy_best", residual.as_dict(),
+        export_actor(best_model, out / "policy_best", residual.as_dict(), base=base,
                      metadata={**provenance, "which": "best", "steps_of_best": int(best_model.num_timesteps)})
     plot_learning_curve(out / "eval_metrics.csv", out / "learning_curve.png",
-                        title=f"{algo.upper()} residual on M4, {scenario}, seed {seed}")
+                        title=f"{algo.upper()} {'from scratch' if base == NO_BASE else 'residual on ' + base}, "
+                              f"{scenario}, seed {seed}")
     train_env.close()
     if eval_env is not None:
         eval_env.close()

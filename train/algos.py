@@ -40,7 +40,7 @@ OFF_POLICY = ("sac", "td3")
 #: ``None`` means ``max(1, n_envs // 4)``; ``net_arch`` and ``activation`` go to ``policy_kwargs``.
 DEFAULTS: dict[str, dict[str, Any]] = {
     "sac": {
-        "learning_rate": 3e-4, "buffer_size": 300_000, "learning_starts": 5_000, "batch_size": 512, "tau": 0.005,
+        "learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": 10_000, "batch_size": 1024, "tau": 0.005,
         "gamma": 0.98, "train_freq": 1, "gradient_steps": None, "ent_coef": "auto_0.1", "target_entropy": "auto",
         "net_arch": {"pi": [128, 128], "qf": [128, 128]}, "activation": "relu", "init_log_std": -1.0,
     },
@@ -51,11 +51,15 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "net_arch": {"pi": [128, 128], "qf": [128, 128]}, "activation": "relu",
     },
     "ppo": {
-        "learning_rate": 3e-4, "n_steps": 400, "batch_size": 800, "n_epochs": 10, "gamma": 0.98, "gae_lambda": 0.95,
+        "learning_rate": 3e-4, "n_steps": 400, "batch_size": 6400, "n_epochs": 8, "gamma": 0.99, "gae_lambda": 0.95,
         "clip_range": 0.2, "ent_coef": 0.0, "vf_coef": 0.5, "max_grad_norm": 0.5,
         "net_arch": {"pi": [128, 128], "vf": [256, 256]}, "activation": "tanh", "log_std_init": -1.6,
     },
 }
+
+#: Off-policy learners take ``n_envs // GRADIENT_STEP_DIVISOR`` gradient steps per vector step (``gradient_steps``
+#: None): one update per 32 transitions, with batches of 1024, keeps SAC near the env's speed on 2 cores.
+GRADIENT_STEP_DIVISOR = 32
 
 ACTIVATIONS = {"relu": th.nn.ReLU, "tanh": th.nn.Tanh, "elu": th.nn.ELU}
 
@@ -71,7 +75,7 @@ def hyperparameters(algo: str, overrides: dict[str, Any] | None = None, n_envs: 
             raise ValueError(f"unknown {algo} hyper-parameter {k!r}; valid: {sorted(hp)}")
         hp[k] = v
     if "gradient_steps" in hp and hp["gradient_steps"] is None:
-        hp["gradient_steps"] = max(1, n_envs // 4)
+        hp["gradient_steps"] = max(1, n_envs // GRADIENT_STEP_DIVISOR)
     return hp
 
 

@@ -8,17 +8,26 @@ what only training needs: the native batched simulator around the stepper (:clas
 reward shaping, episode seed lists and episode statistics. :class:`ResidualEnv` is the ``N = 1`` case of
 :class:`ResidualBatch`, as ``ROVTrack-v0``'s single environment is the ``N = 1`` case of its simulator.
 
-Reward
-------
-``reward_scale * sum_k r_k`` over the ``hold`` inner steps, ``r_k`` being ``ROVTrack-v0``'s reward
-``-(|e_p|^2 + |e_att|^2 + w_effort |a_k|^2)`` (true state, ``a_k`` the *total* normalised action) and
-its divergence penalty; ``- effort_weight * sum_k ||tau_applied,k||^2`` (N^2 and N^2 m^2, the applied
-wrench whose integral is the control-effort metric) is added when ``effort_weight > 0``: a price on effort
-(``2e-4`` makes 10 % of M4's effort on ``field`` cost about as much as 10 % of its squared error); and
-``- l1_weight * sum_k (|p_k - p_d,k| + |ssa(Theta_k - Theta_d,k)|)`` when ``l1_weight > 0``: the squared error is
-dominated by the first seconds of an episode (a ~3 m initial error on ``field``), and the L1 term keeps a
-learning signal for the centimetre errors that follow. Episodes end (``terminated`` on divergence,
-``truncated`` at the duration) inside the hold; the inner steps after the end are not summed.
+Reward (:class:`RewardShaping`)
+-------------------------------
+Per control step ``k`` of the hold, on the true state after the step, summed over the hold and multiplied by
+``reward_scale``:
+
+* ``env_weight * r_k``, ``r_k`` being ``ROVTrack-v0``'s reward ``-(|e_p|^2 + |e_att|^2 + w_effort |a_k|^2)``
+  (``a_k`` the *total* normalised action) and its divergence penalty;
+* ``- effort_weight * ||tau_applied,k||^2`` (N^2 and N^2 m^2, the applied wrench whose integral is the
+  control-effort metric);
+* ``- l1_weight * (|p_k - p_d,k| + |ssa(Theta_k - Theta_d,k)|)``;
+* ``- log_weight * (log(1 + |e_p|^2 / log_pos_scale^2) + log_att_weight * log(1 + |e_att|^2 / log_att_scale^2))``:
+  a robust (Cauchy) tracking loss, quadratic below the scale and logarithmic above it. On ``field`` 99 % of the
+  squared position error lies in the saturated approach (a ~3 m initial error), where no controller does better;
+  under this loss a 1 m error costs 9.2 per step and a 1 cm error 0.69 (scales 1 cm), so the centimetre tracking
+  after the approach carries the learning signal instead of the approach's noise;
+* steps with ``t < window_start`` (s) contribute nothing.
+
+The divergence penalty is added once (``divergence_penalty``) on the step that diverges, whatever the weights.
+Episodes end (``terminated`` on divergence, ``truncated`` at the duration) inside the hold; the inner steps after
+the end are not summed.
 
 Seeds and episode statistics
 ----------------------------
@@ -33,7 +42,9 @@ asked about a terminal state).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -41,7 +52,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector.vector_env import AutoresetMode
 
-from agents.residual_features import FEATURE_DIM, ResidualConfig, ResidualStepper, residual_features
+from agents.residual_features import ResidualConfig, ResidualStepper, residual_features
 from rov_gym._vecenv_common import SharedSimulatorVecEnvMethods
 from rov_gym.env import ScenarioAttributes
 from rov_gym.kinematics import ssa
@@ -53,9 +64,9 @@ BaseFactory = Callable[[Any], Any]
 
 
 def feature_space(config: ResidualConfig) -> spaces.Box:
-    """The learner's observation space: ``FEATURE_DIM`` features in ``[-obs_clip, obs_clip]``."""
+    """The learner's observation space: ``config.feature_dim`` features in ``[-obs_clip, obs_clip]``."""
     c = float(config.obs_clip)
-    return spaces.Box(-c, c, shape=(FEATURE_DIM,), dtype=np.float32)
+    return spaces.Box(-c, c, shape=(config.feature_dim,), dtype=np.float32)
 
 
 def residual_action_space() -> spaces.Box:
@@ -73,6 +84,61 @@ def _resolve_base(base: Any, env: Any) -> Any:
         return made
     raise TypeError("base must be an object with predict(observation, state, episode_start, deterministic) "
                     f"or a callable env -> such an object, got {type(base).__name__}")
+
+
+@dataclass(frozen=True)
+class RewardShaping:
+    """The training reward of the residual environments (module docstring); saved with every training run."""
+
+    reward_scale: float = 1.0
+    env_weight: float = 1.0
+    effort_weight: float = 0.0
+    l1_weight: float = 0.0
+    log_weight: float = 0.0
+    log_pos_scale: float = 0.01
+    log_att_scale: float = 0.01
+    log_att_weight: float = 1.0
+    window_start: float = 0.0
+    divergence_penalty: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = float(getattr(self, f.name))
+            positive = f.name in ("reward_scale", "log_pos_scale", "log_att_scale")
+            if not np.isfinite(v) or v < 0 or (positive and v == 0):
+                raise ValueError(f"{f.name} must be finite and {'> 0' if positive else '>= 0'}, got {v!r}")
+
+    def as_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> RewardShaping:
+        d = dict(d or {})
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"unknown RewardShaping field(s) {unknown}; valid: {sorted(names)}")
+        return cls(**d)
+
+    def step_reward(self, env_reward: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """The shaped reward of one control step ``(n,)`` (before ``reward_scale``) from the native env's reward
+        and info (true ``eta``, ``eta_d``, ``tau_applied``, ``diverged``, ``t``)."""
+        r = self.env_weight * np.asarray(env_reward, dtype=float)
+        if self.effort_weight > 0:
+            r = r - self.effort_weight * np.sum(info["tau_applied"] ** 2, axis=1)
+        if self.l1_weight > 0:
+            r = r - self.l1_weight * _l1_error(info["eta"], info["eta_d"])
+        if self.log_weight > 0:
+            e = info["eta"] - info["eta_d"]
+            ep2 = np.sum(e[:, :3] ** 2, axis=1)
+            ea2 = np.sum(ssa(e[:, 3:]) ** 2, axis=1)
+            r = r - self.log_weight * (np.log1p(ep2 / self.log_pos_scale**2)
+                                       + self.log_att_weight * np.log1p(ea2 / self.log_att_scale**2))
+        if self.window_start > 0:
+            r = np.where(np.asarray(info["t"]) >= self.window_start - 1e-9, r, 0.0)
+        if self.divergence_penalty > 0:
+            r = r - self.divergence_penalty * np.asarray(info["diverged"], dtype=float)
+        return r
 
 
 def _l1_error(eta: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
@@ -150,7 +216,8 @@ class ResidualBatch:
         config: A :class:`ResidualConfig` (or a dict of its fields).
     """
 
-    def __init__(self, venv: ROVTrackVectorEnv, base: Any, config: ResidualConfig | dict | None) -> None:
+    def __init__(self, venv: ROVTrackVectorEnv, base: Any, config: ResidualConfig | dict | None,
+                 reward: RewardShaping | dict | None = None) -> None:
         venv.autoreset_mode = AutoresetMode.DISABLED
         venv.metadata = {**venv.metadata, "autoreset_mode": AutoresetMode.DISABLED}
         self.venv = venv
@@ -158,6 +225,7 @@ class ResidualBatch:
             raise ValueError("a base controller is required (e.g. agents.make_policy('M4', vector_env))")
         self.stepper = ResidualStepper(_resolve_base(base, venv), config)
         self.config = self.stepper.config
+        self.reward = reward if isinstance(reward, RewardShaping) else RewardShaping.from_dict(reward)
         self.n = venv.num_envs
         self.stats = EpisodeStats(self.n, float(venv.dt))
         self.raw = np.zeros((self.n, OBS_DIM))
@@ -201,12 +269,7 @@ class ResidualBatch:
                 stepper.observe(self.raw, none)
             raw, r, term, trunc, info = self.venv.step(stepper.act())
             self.raw = np.asarray(raw, dtype=float)
-            inner = r
-            if cfg.effort_weight > 0:
-                inner = inner - cfg.effort_weight * np.sum(info["tau_applied"] ** 2, axis=1)
-            if cfg.l1_weight > 0:
-                inner = inner - cfg.l1_weight * _l1_error(info["eta"], info["eta_d"])
-            total += np.where(alive, inner, 0.0)
+            total += np.where(alive, self.reward.step_reward(r, info), 0.0)
             self.stats.add(alive, info["eta"], info["eta_d"], info["tau_applied"], info["saturated"])
             ended = alive & (term | trunc)
             if ended.any():
@@ -221,15 +284,18 @@ class ResidualBatch:
         idx = np.flatnonzero(done)
         metrics = {int(i): self.stats.pop(i) for i in idx}
         terminal = residual_features(final_raw[idx], final_base[idx], stepper.residual[idx], cfg)
+        if cfg.base_state:  # the base state of the last RL step (the base controller is not asked about the end)
+            terminal = np.concatenate([terminal, np.clip(stepper.base_state[idx], -cfg.obs_clip, cfg.obs_clip)
+                                       .astype(np.float32)], axis=1)
         if reset_seeds is not None and done.any():
             raw, _ = self.venv.reset(seed=reset_seeds(idx), options={"reset_mask": done})
             self.raw = np.asarray(raw, dtype=float)
             stepper.observe(self.raw, done)
         elif alive.any():
             stepper.observe(self.raw, none)
-        return {"features": stepper.features(), "terminal_features": terminal, "reward": cfg.reward_scale * total,
-                "terminated": terminated, "truncated": truncated, "done": done, "info": info,
-                "episode_metrics": metrics}
+        return {"features": stepper.features(), "terminal_features": terminal,
+                "reward": self.reward.reward_scale * total, "terminated": terminated, "truncated": truncated,
+                "done": done, "info": info, "episode_metrics": metrics}
 
 
 # ---------------------------------------------------------------------------------------------- single env
@@ -241,6 +307,7 @@ class ResidualEnv(ScenarioAttributes, gym.Env):
         base: The base controller (``predict`` on raw observations), or a callable ``env -> controller``
             (called with the inner one-environment :class:`ROVTrackVectorEnv`).
         config: A :class:`ResidualConfig` (or a dict of its fields).
+        reward: A :class:`RewardShaping` (or a dict of its fields); default ``ROVTrack-v0``'s reward.
         seeds: Optional episode seeds used by ``reset()`` without a seed (see the module docstring).
         shuffle: Permute ``seeds`` (with the first ``reset(seed=...)`` seed).
         scenario, **env_kwargs: For building the inner env (``scenario="field"``, overrides...).
@@ -249,10 +316,10 @@ class ResidualEnv(ScenarioAttributes, gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, base: Any = None, config: ResidualConfig | dict | None = None, *,
-                 seeds: Sequence[int] | None = None, shuffle: bool = False, scenario: str | Scenario = "field",
-                 **env_kwargs: Any) -> None:
+                 reward: RewardShaping | dict | None = None, seeds: Sequence[int] | None = None,
+                 shuffle: bool = False, scenario: str | Scenario = "field", **env_kwargs: Any) -> None:
         self.batch = ResidualBatch(ROVTrackVectorEnv(1, scenario=scenario, autoreset_mode="disabled", **env_kwargs),
-                                   base, config)
+                                   base, config, reward)
         self.inner = self.batch.venv
         self.config = self.batch.config
         self.observation_space = feature_space(self.config)
@@ -319,6 +386,7 @@ class ResidualVecEnv(SharedSimulatorVecEnvMethods, _SB3VecEnv):  # type: ignore[
         base: The base controller, batched (``predict`` on ``(n, 31)`` with ``episode_start`` of
             shape ``(n,)``, per-environment state), or a callable ``vector_env -> controller``.
         config: A :class:`ResidualConfig` (or a dict of its fields).
+        reward: A :class:`RewardShaping` (or a dict of its fields); default ``ROVTrack-v0``'s reward.
         seeds: Optional list of episode seeds (e.g. ``scenario.train_seeds``); without it,
             environment ``i`` is seeded ``seed() + i`` once and continues its generator.
         shuffle: Draw the seeds in a permutation fixed by ``seed()``.
@@ -328,8 +396,9 @@ class ResidualVecEnv(SharedSimulatorVecEnvMethods, _SB3VecEnv):  # type: ignore[
     """
 
     def __init__(self, num_envs: int | ROVTrackVectorEnv = 1, base: Any = None,
-                 config: ResidualConfig | dict | None = None, *, seeds: Sequence[int] | None = None,
-                 shuffle: bool = False, scenario: str | Scenario = "field", **env_kwargs: Any) -> None:
+                 config: ResidualConfig | dict | None = None, *, reward: RewardShaping | dict | None = None,
+                 seeds: Sequence[int] | None = None, shuffle: bool = False, scenario: str | Scenario = "field",
+                 **env_kwargs: Any) -> None:
         if _SB3VecEnv is object:  # pragma: no cover
             raise ImportError("ResidualVecEnv needs stable-baselines3 (pip install 'rovtrack[rl]')")
         if isinstance(num_envs, ROVTrackVectorEnv):
@@ -338,7 +407,7 @@ class ResidualVecEnv(SharedSimulatorVecEnvMethods, _SB3VecEnv):  # type: ignore[
             venv = num_envs
         else:
             venv = ROVTrackVectorEnv(int(num_envs), scenario=scenario, autoreset_mode="disabled", **env_kwargs)
-        self.batch = ResidualBatch(venv, base, config)
+        self.batch = ResidualBatch(venv, base, config, reward)
         self.venv = venv
         self.config = self.batch.config
         super().__init__(venv.num_envs, feature_space(self.config), residual_action_space())
