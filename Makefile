@@ -11,7 +11,7 @@ STAMP  := $(VENV)/.installed-rovtrack
 TORCH  := torch==2.13.0
 RESULTS ?= results/paper-$(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: test demo bench robustness lint venv clean
+.PHONY: test demo bench robustness learned lint venv clean
 
 venv: $(STAMP)
 
@@ -34,9 +34,13 @@ demo: $(STAMP)
 robustness: $(STAMP)
 	$(PY) -m evaluate.robustness --out results/robustness-$(shell date +%Y%m%d-%H%M%S)
 
+learned: $(STAMP)
+	$(PY) -m evaluate learned --out results/learned-$(shell date +%Y%m%d-%H%M%S)
+
 bench: $(STAMP)
 	$(PY) benchmarks/bench_env.py
 	$(PY) benchmarks/bench_controllers.py
+	$(PY) benchmarks/bench_train.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -44,6 +44,22 @@ from agents.residual_features import ResidualConfig, ResidualStepper, ZeroPolicy
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 #: The shipped residual policy (exported actor + metadata).
 PRETRAINED = PRETRAINED_DIR / "m4_residual.json"
+#: The shipped learned policies by name (exported actors, NumPy only): the residual on M4 and the policies
+#: trained from scratch on ``ROVTrack-v0`` (``field``). ``<name>:seed=<k>`` names training seed ``k``'s actor
+#: (``agents/pretrained/seeds/``), for statistics across training seeds.
+SHIPPED = {"M4+residual": PRETRAINED, "PPO": PRETRAINED_DIR / "ppo.json", "SAC": PRETRAINED_DIR / "sac.json"}
+
+
+def shipped_path(name: str, seed: int | None = None) -> Path:
+    """The exported actor of a shipped learned policy (:data:`SHIPPED`), or of one of its training seeds."""
+    if name not in SHIPPED:
+        raise ValueError(f"unknown shipped policy {name!r}; valid: {sorted(SHIPPED)}")
+    path = SHIPPED[name]
+    if seed is not None:
+        path = PRETRAINED_DIR / "seeds" / f"{path.stem}_seed{int(seed)}.json"
+    if not path.exists():
+        raise FileNotFoundError(f"{name}{'' if seed is None else f' seed {seed}'}: {path} is not shipped")
+    return path
 
 _ACTIVATIONS = {
     "relu": lambda x: np.maximum(x, 0.0),

@@ -22,7 +22,7 @@ from typing import Any
 
 from evaluate.policies import named_policies, parse_value, resolve_policy
 
-SUBCOMMANDS = ("run", "paper", "list")
+SUBCOMMANDS = ("run", "paper", "list", "learned")
 
 
 def parse_seeds(items: Sequence[str] | None) -> list[int] | None:
@@ -95,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
                          help="skip the beyond-the-paper variant (M4 with restoring forces in its nominal model)")
     _common(paper_p)
     sub.add_parser("list", help="list scenarios, named policies and vehicles")
+    sub.add_parser("learned", help="the learned-baselines table on field's test seeds (python -m evaluate learned -h)",
+                   add_help=False)
     return parser
 
 
@@ -118,6 +120,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or (argv[0] not in SUBCOMMANDS and argv[0] not in ("-h", "--help")):
         argv = ["run", *argv]
+    if argv[0] == "learned":  # the learned-baselines table on the test seeds (its own options)
+        from evaluate.learned import main as learned_main
+
+        return learned_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     command = ["python -m evaluate", *(shlex.quote(a) for a in argv)]

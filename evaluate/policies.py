@@ -127,7 +127,8 @@ def format_overrides(overrides: Mapping[str, Any]) -> str:
 def _policy_forms() -> str:
     names = ", ".join(named_policies())
     return (f"valid policies: the named controllers {names} (with overrides, e.g. 'M4:gamma=2,tc=7'), "
-            "'M4+residual' (the shipped residual policy; 'M4+residual:path=<run dir or .json>' for another), "
+            "'M4+residual', 'PPO', 'SAC' (the shipped learned policies; ':seed=<k>' for one training seed's, "
+            "'M4+residual:path=<run dir or .json>' for another), "
             "a saved Stable-Baselines3 model (a .zip file or a directory holding one), "
             "or 'module:Class' / 'file.py:Class' for a class with predict(observation, state, episode_start, "
             "deterministic)")
@@ -246,8 +247,8 @@ def resolve_policy(spec: str | Mapping[str, Any] | Path | Any, env: Any) -> Reso
         return _resolve_sb3(path, env)
     head, sep, tail = text.partition(":")
     names = named_policies()
-    if head == RESIDUAL_NAME:
-        return _resolve_residual(parse_overrides(tail) if sep else {}, env, text)
+    if head in LEARNED_NAMES:
+        return _resolve_residual(parse_overrides(tail) if sep else {}, env, text, head)
     if head in names:
         return _resolve_named(head, parse_overrides(tail) if sep else {}, env, text)
     if head.upper() in names:
@@ -446,9 +447,11 @@ def load_sb3(path: str | Path, env: Any = None) -> SB3Policy:
     return SB3Policy(model, normalizer, str(model_path))
 
 
-#: Named learned policies: ``"M4+residual"`` is the shipped residual policy on top of M4
-#: (``agents/pretrained``); ``"M4+residual:path=<run dir or .json>"`` loads another.
+#: Named learned policies: ``"M4+residual"`` is the shipped residual policy on top of M4, ``"PPO"`` and ``"SAC"``
+#: the shipped policies trained from scratch (``agents/pretrained``, ``agents.residual.SHIPPED``);
+#: ``"<name>:seed=<k>"`` one training seed's actor; ``"M4+residual:path=<run dir or .json>"`` loads another.
 RESIDUAL_NAME = "M4+residual"
+LEARNED_NAMES = (RESIDUAL_NAME, "PPO", "SAC")
 
 
 def _is_residual_run(path: Path) -> bool:
@@ -464,13 +467,17 @@ def _is_residual_run(path: Path) -> bool:
         return False
 
 
-def _resolve_residual(kwargs: dict[str, Any], env: Any, spec: Any) -> ResolvedPolicy:
-    from agents.residual import ResidualPolicy
+def _resolve_residual(kwargs: dict[str, Any], env: Any, spec: Any, name: str = RESIDUAL_NAME) -> ResolvedPolicy:
+    from agents.residual import ResidualPolicy, shipped_path
 
     kwargs = dict(kwargs)
-    policy = ResidualPolicy.load(kwargs.pop("path", None), env, **kwargs)
-    return ResolvedPolicy(policy, RESIDUAL_NAME, "residual", spec, {"path": str(spec), **kwargs},
-                          describe_params(policy))
+    path = kwargs.pop("path", None)
+    seed = kwargs.pop("seed", None)
+    if path is None:
+        path = shipped_path(name, None if seed is None else int(seed))
+    policy = ResidualPolicy.load(path, env, **kwargs)
+    label = name if seed is None else f"{name}:seed={int(seed)}"
+    return ResolvedPolicy(policy, label, "residual", spec, {"path": str(path), **kwargs}, describe_params(policy))
 
 
 def _resolve_sb3(path: Path, env: Any) -> ResolvedPolicy:

@@ -61,8 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--n-envs", type=int, default=256, help="environments of the batched training env (default 256)")
     p.add_argument("--scenario", default="field")
-    p.add_argument("--train-duration", type=float, default=20.0,
-                   help="training episode length (s); evaluation always runs the full scenario (default 20)")
+    p.add_argument("--train-duration", type=float, default=None,
+                   help="training episode length (s; default the scenario's full duration, as validation runs: "
+                        "M4's wound-up state after 20 s is out of the distribution of shorter episodes)")
     p.add_argument("--eval-duration", type=float, default=None,
                    help="evaluation episode length (s); default the scenario's full duration")
     p.add_argument("--authority", type=float, nargs="+", default=None,
@@ -80,6 +81,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="validation episodes per evaluation (the scenario's first validation seeds, one batch)")
     p.add_argument("--checkpoint-freq", type=int, default=500_000, help="RL steps between checkpoints")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument("--sim-threads", type=int, default=None,
+                   help="numba threads of the simulator (default numba's: all cores; 1 is faster on a busy machine)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=int, default=1)
     return p
@@ -91,9 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
 #: log tracking loss. From scratch: full authority, the same loss.
 TRAIN_DEFAULTS: dict[str, dict[str, dict[str, Any]]] = {
     "M4": {"residual": {"authority": (1.5, 1.5, 1.5, 0.0, 0.0, 0.0), "hold": 5, "base_state": True},
-           "reward": {"reward_scale": 0.1, "env_weight": 0.0, "log_weight": 1.0, "divergence_penalty": 100.0}},
+           "reward": {"reward_scale": 0.002, "env_weight": 0.0, "log_weight": 1.0, "divergence_penalty": 100.0}},
     "none": {"residual": {"authority": 1.0, "hold": 5, "base_state": False},
-             "reward": {"reward_scale": 0.1, "env_weight": 0.0, "log_weight": 1.0, "divergence_penalty": 100.0}},
+             "reward": {"reward_scale": 0.002, "env_weight": 0.0, "log_weight": 1.0, "divergence_penalty": 100.0}},
 }
 
 
@@ -153,6 +156,10 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[s
     from train.plot import plot_learning_curve
 
     torch.set_num_threads(max(1, args.threads))
+    if args.sim_threads:
+        import numba
+
+        numba.set_num_threads(args.sim_threads)
     out = Path(args.out)
     command = "python -m train " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     exists = out.exists() and any(out.iterdir())

@@ -12,7 +12,8 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
 EVAL_CSV_FIELDS = ("timesteps", "wall_time_s", "mean_reward", "std_reward", "pos_rmse", "pos_rmse_std", "att_rmse",
-                   "effort", "saturated_fraction", "n_episodes")
+                   "pos_rmse_tc", "pos_rmse_ss", "att_rmse_tc", "att_rmse_ss", "effort", "saturated_fraction",
+                   "n_episodes")
 
 
 class ResidualEvalCallback(EvalCallback):
@@ -74,6 +75,8 @@ class ResidualEvalCallback(EvalCallback):
                 "pos_rmse": float(np.mean([m["pos_rmse"] for m in ms])) if ms else float("nan"),
                 "pos_rmse_std": float(np.std([m["pos_rmse"] for m in ms])) if ms else float("nan"),
                 "att_rmse": float(np.mean([m["att_rmse"] for m in ms])) if ms else float("nan"),
+                **{k: float(np.nanmean([m.get(k, np.nan) for m in ms])) if ms else float("nan")
+                   for k in ("pos_rmse_tc", "pos_rmse_ss", "att_rmse_tc", "att_rmse_ss")},
                 "effort": float(np.mean([m["effort"] for m in ms])) if ms else float("nan"),
                 "saturated_fraction": float(np.mean([m["saturated_fraction"] for m in ms])) if ms else float("nan"),
                 "n_episodes": len(rewards),
@@ -85,8 +88,9 @@ class ResidualEvalCallback(EvalCallback):
                     w.writeheader()
                 w.writerow(row)
             if self.verbose:
-                print(f"[eval] t={row['timesteps']} pos_rmse={row['pos_rmse']:.4f} m effort={row['effort']:.0f} "
-                      f"reward={row['mean_reward']:.2f}", flush=True)
+                print(f"[eval] t={row['timesteps']} pos_rmse={row['pos_rmse']:.4f} m, t>=Tc {row['pos_rmse_tc']:.4f}, "
+                      f"t>=t_ss {row['pos_rmse_ss']:.4f}; att t>=Tc {row['att_rmse_tc']:.4f} rad; "
+                      f"effort={row['effort']:.0f} reward={row['mean_reward']:.2f}", flush=True)
         return cont
 
 

@@ -2,9 +2,9 @@
 controller (M4, or ``"none"`` for a policy trained from scratch).
 
 * Training: ``n_envs`` environments on the scenario's ``train_seeds`` (a permutation fixed by the run's seed),
-  episodes shortened to ``train_duration`` seconds (default 20 s: on ``field``, >99.9 % of M4's squared position
-  error falls in the first 10 s and its slow post-transient tail (windup of the adaptive weights) is over by
-  ~20 s, so longer episodes mostly add near-zero rewards).
+  episodes optionally shortened to ``train_duration`` seconds (``python -m train`` runs full episodes: a residual
+  trained on 20 s episodes of ``field`` met states of M4's adaptive weights after 20 s it had never seen and
+  raised the t >= 10 s error on 40 s validation episodes by 3x).
 * Validation: the first ``n_eval`` of the scenario's ``validation_seeds``, one environment per episode (the whole
   validation is one batched rollout), full duration, the same episodes at every evaluation (the env restarts its
   seed list on ``reset()``). Test seeds are never used here.
@@ -40,7 +40,7 @@ def base_factory(base: str = "M4", base_kwargs: dict[str, Any] | None = None):
 
 
 def make_train_env(n_envs: int, residual: ResidualConfig, *, reward: RewardShaping | None = None,
-                   scenario: str = "field", train_duration: float | None = 20.0, base: str = "M4",
+                   scenario: str = "field", train_duration: float | None = None, base: str = "M4",
                    base_kwargs: dict[str, Any] | None = None, seed: int = 0) -> VecMonitor:
     sc = get_scenario(scenario)
     overrides: dict[str, Any] = {}

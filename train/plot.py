@@ -55,3 +55,46 @@ def plot_learning_curve(eval_csv: str | Path, out_png: str | Path, title: str = 
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def plot_seed_curves(groups: dict[str, list[str | Path]], out_png: str | Path, *,
+                     metrics: tuple[str, ...] = ("pos_rmse_tc", "pos_rmse_ss", "att_rmse_tc"),
+                     reference: dict[str, float] | None = None) -> Path:
+    """Validation learning curves of every training seed: one row per group (``{"M4+residual": [run dirs]}``),
+    one column per metric of ``eval_metrics.csv``; ``reference`` (e.g. M4's values) as dashed lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = {"pos_rmse_tc": "position RMSE, t ≥ Tc (m)", "pos_rmse_ss": "position RMSE, t ≥ t_ss (m)",
+              "att_rmse_tc": "attitude RMSE, t ≥ Tc (rad)", "pos_rmse": "position RMSE, whole run (m)",
+              "mean_reward": "validation return"}
+    fig, axes = plt.subplots(len(groups), len(metrics), figsize=(4.2 * len(metrics), 3.2 * len(groups)),
+                             squeeze=False)
+    for row, (name, runs) in enumerate(groups.items()):
+        for col, metric in enumerate(metrics):
+            ax = axes[row][col]
+            for k, run in enumerate(runs):
+                rows = read_eval_csv(Path(run) / "eval_metrics.csv")
+                if not rows:
+                    continue
+                steps = np.array([float(r["timesteps"]) for r in rows])
+                vals = np.array([float(r.get(metric) or "nan") for r in rows])
+                order = np.argsort(steps, kind="stable")
+                ax.plot(steps[order], vals[order], "o-", ms=3, lw=1, label=f"seed {k}")
+            if reference and metric in reference:
+                ax.axhline(reference[metric], color="k", ls="--", lw=1, label="M4")
+            ax.set_yscale("log")
+            ax.set_title(f"{name}: {labels.get(metric, metric)}", fontsize=9)
+            ax.set_xlabel("training steps (RL steps)")
+            ax.grid(alpha=0.3)
+            if col == 0:
+                ax.legend(fontsize=7)
+    fig.suptitle("Validation learning curves (field, validation seeds; every training seed)", fontsize=10)
+    fig.tight_layout()
+    out = Path(out_png)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

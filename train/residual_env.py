@@ -148,31 +148,44 @@ def _l1_error(eta: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
 
 
 class EpisodeStats:
-    """Per-environment running sums for ``info["episode_metrics"]``."""
+    """Per-environment running sums for ``info["episode_metrics"]``: position / attitude RMSE over the whole
+    episode and over the windows ``t >= start`` of ``windows`` (``{"tc": Tc, "ss": t_ss}``: keys
+    ``pos_rmse_tc``...), effort, saturated fraction, steps."""
 
-    def __init__(self, n: int, dt: float) -> None:
+    def __init__(self, n: int, dt: float, windows: dict[str, float] | None = None) -> None:
         self.dt = dt
-        self.e_p2 = np.zeros(n)
-        self.e_a2 = np.zeros(n)
+        self.windows = {"": 0.0, **{"_" + k: float(v) for k, v in (windows or {}).items()}}
+        self.sums = {w: np.zeros((3, n)) for w in self.windows}  # e_p^2, e_att^2, steps
         self.effort = np.zeros(n)
         self.sat = np.zeros(n)
         self.steps = np.zeros(n, dtype=np.int64)
 
-    def add(self, alive: np.ndarray, eta: np.ndarray, eta_d: np.ndarray, tau: np.ndarray, sat: np.ndarray) -> None:
+    def add(self, alive: np.ndarray, eta: np.ndarray, eta_d: np.ndarray, tau: np.ndarray, sat: np.ndarray,
+            t: np.ndarray) -> None:
         e = eta - eta_d
-        e_att = ssa(e[:, 3:])
-        self.e_p2 += np.where(alive, np.sum(e[:, :3] ** 2, axis=1), 0.0)
-        self.e_a2 += np.where(alive, np.sum(e_att**2, axis=1), 0.0)
+        ep2 = np.sum(e[:, :3] ** 2, axis=1)
+        ea2 = np.sum(ssa(e[:, 3:]) ** 2, axis=1)
+        for w, start in self.windows.items():
+            m = alive & (np.asarray(t) >= start - 1e-9)
+            acc = self.sums[w]
+            acc[0] += np.where(m, ep2, 0.0)
+            acc[1] += np.where(m, ea2, 0.0)
+            acc[2] += m
         self.effort += np.where(alive, np.sum(tau**2, axis=1) * self.dt, 0.0)
         self.sat += np.where(alive, sat, 0.0)
         self.steps += alive
 
     def pop(self, i: int) -> dict[str, float]:
         k = max(int(self.steps[i]), 1)
-        out = {"pos_rmse": float(np.sqrt(self.e_p2[i] / k)), "att_rmse": float(np.sqrt(self.e_a2[i] / k)),
-               "effort": float(self.effort[i]), "saturated_fraction": float(self.sat[i] / k),
-               "steps": int(self.steps[i])}
-        self.e_p2[i] = self.e_a2[i] = self.effort[i] = self.sat[i] = 0.0
+        out: dict[str, float] = {}
+        for w, acc in self.sums.items():
+            kw = acc[2, i]
+            out["pos_rmse" + w] = float(np.sqrt(acc[0, i] / kw)) if kw > 0 else float("nan")
+            out["att_rmse" + w] = float(np.sqrt(acc[1, i] / kw)) if kw > 0 else float("nan")
+            acc[:, i] = 0.0
+        out.update({"effort": float(self.effort[i]), "saturated_fraction": float(self.sat[i] / k),
+                    "steps": int(self.steps[i])})
+        self.effort[i] = self.sat[i] = 0.0
         self.steps[i] = 0
         return out
 
@@ -227,7 +240,8 @@ class ResidualBatch:
         self.config = self.stepper.config
         self.reward = reward if isinstance(reward, RewardShaping) else RewardShaping.from_dict(reward)
         self.n = venv.num_envs
-        self.stats = EpisodeStats(self.n, float(venv.dt))
+        sc = venv.scenario
+        self.stats = EpisodeStats(self.n, float(venv.dt), {"tc": float(sc.tc), "ss": float(sc.t_ss)})
         self.raw = np.zeros((self.n, OBS_DIM))
         self.reset_info: dict[str, Any] = {}
 
@@ -270,7 +284,7 @@ class ResidualBatch:
             raw, r, term, trunc, info = self.venv.step(stepper.act())
             self.raw = np.asarray(raw, dtype=float)
             total += np.where(alive, self.reward.step_reward(r, info), 0.0)
-            self.stats.add(alive, info["eta"], info["eta_d"], info["tau_applied"], info["saturated"])
+            self.stats.add(alive, info["eta"], info["eta_d"], info["tau_applied"], info["saturated"], info["t"])
             ended = alive & (term | trunc)
             if ended.any():
                 terminated |= ended & term

@@ -1,6 +1,6 @@
 """Copy a run's exported actor into ``agents/pretrained/`` with its provenance and measured figures.
 
-    python -m train.ship RUN_DIR [--which best|final] [--name m4_residual] [--compare report.json]
+    python -m train.ship RUN_DIR [--which best|final] [--name m4_residual] [--label M4+residual] [--dest DIR]
 
 Writes ``agents/pretrained/<name>.npz`` (the actor's weights) and ``<name>.json`` (format, residual config,
 training command, seed, steps, wall time, versions and, with ``--compare``, the figures of
@@ -16,7 +16,7 @@ from pathlib import Path
 
 
 def ship(run_dir: str | Path, which: str = "best", name: str = "m4_residual", compare: str | None = None,
-         dest: str | Path | None = None) -> Path:
+         dest: str | Path | None = None, label: str | None = None) -> Path:
     from agents.residual import PRETRAINED_DIR
 
     run = Path(run_dir)
@@ -29,6 +29,8 @@ def ship(run_dir: str | Path, which: str = "best", name: str = "m4_residual", co
     npz = out_dir / f"{name}.npz"
     shutil.copyfile(run / meta["weights"], npz)
     meta["weights"] = npz.name
+    if label:
+        meta["name"] = label
     run_cfg = json.loads((run / "config.json").read_text())
     meta["run"] = {"out": str(run), "num_timesteps": run_cfg["num_timesteps"], "wall_time_s": run_cfg["wall_time_s"],
                    "segments": run_cfg["segments"], "eval": run_cfg["eval"], "residual": run_cfg["residual"]}
@@ -48,8 +50,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--name", default="m4_residual")
     p.add_argument("--compare", default=None, help="JSON written by python -m train.compare --json")
     p.add_argument("--dest", default=None, help="destination directory (default agents/pretrained)")
+    p.add_argument("--label", default=None, help="the policy's name in tables (e.g. PPO)")
     args = p.parse_args(argv)
-    print(ship(args.run_dir, args.which, args.name, args.compare, args.dest))
+    print(ship(args.run_dir, args.which, args.name, args.compare, args.dest, args.label))
     return 0
 
 

@@ -1,0 +1,158 @@
+"""Training throughput in RL steps/s: env only, env + policy inference, env + training, per algorithm, in one run.
+
+    python benchmarks/bench_train.py [--n-envs 256] [--seconds 20] [--sim-threads 1] [--e2e-steps 1024000]
+
+Every figure is measured in this run, on the ``field`` scenario with M4 inside (one RL step = ``hold`` = 5
+control steps of 10 ms). The baseline is the residual env before batching (``ResidualEnv``, one environment,
+the N = 1 case of the batched core), and the old training default (16 environments, PPO with n_steps 400,
+batch 800, 10 epochs) is measured beside the new default (256 environments, PPO n_steps 400, batch 6400,
+8 epochs; SAC with one gradient step of 1024 per 32 transitions). The last row runs the default
+``python -m train`` command itself (PPO, validation on 50 validation episodes included) for ``--e2e-steps``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import shutil
+import tempfile
+import time
+from typing import Any
+
+import numpy as np
+
+
+def _rate(step: Any, n_per_call: int, seconds: float, min_calls: int = 3) -> float:
+    step()
+    calls, t0 = 0, time.perf_counter()
+    while calls < min_calls or time.perf_counter() - t0 < seconds:
+        step()
+        calls += 1
+    return calls * n_per_call / (time.perf_counter() - t0)
+
+
+def env_only_single(seconds: float) -> float:
+    from agents import make_policy
+    from agents.residual_features import ResidualConfig
+    from train.residual_env import ResidualEnv
+
+    env = ResidualEnv(base=lambda e: make_policy("M4", e), config=ResidualConfig(authority=(1.5, 1.5, 1.5, 0, 0, 0),
+                                                                                 base_state=True), scenario="field")
+    env.reset(seed=0)
+    zero = np.zeros(6, dtype=np.float32)
+
+    def step() -> None:
+        _, _, term, trunc, _ = env.step(zero)
+        if term or trunc:
+            env.reset()
+
+    return _rate(step, 1, seconds)
+
+
+def make_env(n_envs: int, base: str = "M4") -> Any:
+    from agents.residual_features import ResidualConfig
+    from train.__main__ import TRAIN_DEFAULTS
+    from train.envs import make_train_env
+    from train.residual_env import RewardShaping
+
+    d = TRAIN_DEFAULTS["none" if base == "none" else "M4"]
+    return make_train_env(n_envs, ResidualConfig(**d["residual"]), reward=RewardShaping(**d["reward"]), base=base)
+
+
+def env_only(n_envs: int, seconds: float) -> float:
+    env = make_env(n_envs)
+    env.reset()
+    zero = np.zeros((n_envs, 6), dtype=np.float32)
+    return _rate(lambda: env.step(zero), n_envs, seconds)
+
+
+def env_inference(algo: str, n_envs: int, seconds: float) -> float:
+    from train.algos import build_model, hyperparameters
+
+    env = make_env(n_envs)
+    model = build_model(algo, env, hyperparameters(algo, n_envs=n_envs), seed=0)
+    obs = [env.reset()]
+
+    def step() -> None:
+        action, _ = model.predict(obs[0], deterministic=False)
+        obs[0], *_ = env.step(action)
+
+    return _rate(step, n_envs, seconds)
+
+
+def env_training(algo: str, n_envs: int, steps: int, overrides: dict[str, Any] | None = None) -> float:
+    from train.algos import build_model, hyperparameters
+
+    env = make_env(n_envs)
+    model = build_model(algo, env, hyperparameters(algo, overrides, n_envs=n_envs), seed=0)
+    warm = n_envs * (overrides or {}).get("n_steps", 400) if algo == "ppo" else max(20_000, 4 * n_envs)
+    model.learn(warm)  # SAC: past learning_starts; PPO: one rollout + update
+    t0 = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    return steps / (time.perf_counter() - t0)
+
+
+def end_to_end(steps: int, out: str) -> tuple[float, float]:
+    from train.__main__ import main
+
+    t0 = time.perf_counter()
+    main(["--steps", str(steps), "--out", out, "--no-progress", "--verbose", "0", "--eval-freq", str(steps // 2),
+          "--checkpoint-freq", "0"])
+    wall = time.perf_counter() - t0
+    import json
+
+    done = json.load(open(os.path.join(out, "config.json")))["num_timesteps"]
+    return done / wall, wall
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--n-envs", type=int, default=256)
+    p.add_argument("--seconds", type=float, default=10.0, help="minimum seconds per env-only / inference figure")
+    p.add_argument("--train-steps", type=int, default=409_600, help="RL steps per env + training figure")
+    p.add_argument("--e2e-steps", type=int, default=1_024_000, help="RL steps of the end-to-end train command")
+    p.add_argument("--sim-threads", type=int, default=None, help="numba threads (default: numba's)")
+    args = p.parse_args(argv)
+    import numba
+    import torch
+
+    torch.set_num_threads(1)
+    if args.sim_threads:
+        numba.set_num_threads(args.sim_threads)
+    n = args.n_envs
+    print(f"# bench_train: {platform.node()} {os.cpu_count()} CPUs, numba threads {numba.get_num_threads()}, "
+          f"torch threads 1, {n} envs, field + M4, hold 5 (one RL step = 50 ms)", flush=True)
+    rows: list[tuple[str, float]] = []
+
+    def add(label: str, rate: float) -> None:
+        rows.append((label, rate))
+        print(f"  {label}: {rate:,.0f} RL steps/s", flush=True)
+
+    add("env only, ResidualEnv (1 env)", env_only_single(args.seconds))
+    add("env only, ResidualVecEnv, 16 envs", env_only(16, args.seconds))
+    add(f"env only, ResidualVecEnv, {n} envs", env_only(n, args.seconds))
+    for algo in ("ppo", "sac"):
+        add(f"env + {algo.upper()} inference, {n} envs", env_inference(algo, n, args.seconds))
+    old = {"n_steps": 400, "batch_size": 800, "n_epochs": 10}
+    add("env + PPO training, old default (16 envs, batch 800, 10 epochs)",
+        env_training("ppo", 16, args.train_steps // 4, old))
+    add(f"env + PPO training, default ({n} envs)", env_training("ppo", n, args.train_steps))
+    add(f"env + SAC training, default ({n} envs)", env_training("sac", n, args.train_steps // 4))
+    out = tempfile.mkdtemp(prefix="bench_train_")
+    try:
+        rate, wall = end_to_end(args.e2e_steps, os.path.join(out, "run"))
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+    add(f"default `python -m train` (PPO, {n} envs, validation included), {args.e2e_steps:,} steps in {wall:.0f} s",
+        rate)
+    base = rows[0][1]
+    old_rate = rows[5][1]
+    print("\n| configuration | RL steps/s | × ResidualEnv | × old PPO default |\n|---|---:|---:|---:|")
+    for label, rate in rows:
+        print(f"| {label} | {rate:,.0f} | {rate / base:.1f} | {rate / old_rate:.2f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,206 @@
+"""The learned-baselines table on the test seeds: ``python -m evaluate learned --out DIR`` (= ``make learned``).
+
+Runs, on the ``field`` scenario's ``test_seeds`` (never used for training, validation or selection; the same
+episodes for every policy): M1-M4, the classical fixes ``M4:leakage=1`` and ``M4`` with no adaptation on the
+position DOFs, the shipped ``M4+residual``, ``PPO`` and ``SAC``, and every shipped training seed of the learned
+ones. Writes into ``DIR`` (refused if it exists, unless ``--overwrite``):
+
+* ``learned.md`` / ``learned.csv``: per policy, diverged episodes, mean position and attitude RMSE over the whole
+  run, ``t >= Tc`` and ``t >= t_ss`` and effort, each with its paired per-episode difference against M4
+  (relative, 95 % Student-t CI over episodes); for the learned policies, across training seeds, the IQM of the
+  per-episode relative improvement over M4 with its stratified-bootstrap 95 % CI and the probability of
+  improvement over M4 (:mod:`evaluate.rl_stats`);
+* ``episodes.json``: every per-episode figure; ``config.json``: policies, seeds, versions, git revision,
+  command line, machine, wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evaluate.metrics import paired_difference_ci
+from evaluate.outputs import environment_info, git_revision, prepare_out_dir
+from evaluate.rl_stats import aggregate_with_ci, probability_of_improvement
+from evaluate.runner import RunSpec, run_many
+
+#: The classical rows: the paper's four, sigma-modification, and M4 without adaptation on x, y, z (both one-line
+#: changes of M4's options, the simplest classical fixes of its wind-up).
+CLASSICAL = ("M1", "M2", "M3", "M4", "M4:leakage=1", "M4:gamma=(0,0,0,1.6,1.6,1.6)")
+LEARNED = ("M4+residual", "PPO", "SAC")
+#: (column key, metric key of evaluate.runner, window role or None, label)
+COLUMNS = (
+    ("pos_whole", "rmse_position", "whole", "position RMSE, whole run (m)"),
+    ("pos_tc", "rmse_position", "tc", "position RMSE, t ≥ Tc (m)"),
+    ("pos_ss", "rmse_position", "ss", "position RMSE, t ≥ t_ss (m)"),
+    ("att_whole", "rmse_attitude", "whole", "attitude RMSE, whole run (rad)"),
+    ("att_tc", "rmse_attitude", "tc", "attitude RMSE, t ≥ Tc (rad)"),
+    ("att_ss", "rmse_attitude", "ss", "attitude RMSE, t ≥ t_ss (rad)"),
+    ("effort", "effort", None, "effort ∫‖τ‖² dt (N² s)"),
+)
+
+
+def shipped_seeds(name: str) -> list[int]:
+    """The training seeds shipped for a learned policy (``agents/pretrained/seeds``)."""
+    from agents.residual import PRETRAINED_DIR, SHIPPED
+
+    stem = SHIPPED[name].stem
+    return sorted(int(p.stem.rsplit("seed", 1)[1]) for p in (PRETRAINED_DIR / "seeds").glob(f"{stem}_seed*.json"))
+
+
+def per_episode(result: Any) -> dict[str, np.ndarray]:
+    """The table's per-episode columns of one :class:`~evaluate.runner.RunResult` (NaN where diverged)."""
+    out = {"diverged": np.asarray(result.metrics["diverged"], dtype=bool)}
+    for key, metric, role, _ in COLUMNS:
+        name = metric if role is None else f"{metric}[{result.window_roles[role]}]"
+        out[key] = np.asarray(result.metrics[name], dtype=float)
+    return out
+
+
+def compare(base: dict[str, np.ndarray], other: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    """Paired relative difference ``other / base - 1`` per column, over the episodes where neither diverged."""
+    ok = ~(base["diverged"] | other["diverged"])
+    out: dict[str, dict[str, float]] = {}
+    for key, *_ in COLUMNS:
+        a, b = base[key][ok], other[key][ok]
+        if len(a) < 2:
+            out[key] = {"relative": float("nan"), "low": float("nan"), "high": float("nan"), "n": int(len(a))}
+            continue
+        ci = paired_difference_ci(a, b)
+        mean_a = float(np.mean(a))
+        out[key] = {"relative": float(ci["relative"]), "low": float(ci["low"]) / mean_a,
+                    "high": float(ci["high"]) / mean_a, "n": int(ci["n"])}
+    return out
+
+
+def across_seeds(base: dict[str, np.ndarray], runs: Sequence[dict[str, np.ndarray]]) -> dict[str, Any]:
+    """IQM (stratified-bootstrap 95 % CI) of the per-episode relative improvement over ``base`` and the probability
+    of improvement over ``base`` per column, across training seeds (tasks = test episodes where none diverged)."""
+    ok = ~base["diverged"]
+    for r in runs:
+        ok &= ~r["diverged"]
+    out: dict[str, Any] = {"n_runs": len(runs), "n_tasks": int(ok.sum())}
+    if len(runs) == 0 or ok.sum() < 2:
+        return out
+    for key, *_ in COLUMNS:
+        b = base[key][ok]
+        x = np.stack([r[key][ok] for r in runs])
+        out[key] = {"improvement": aggregate_with_ci((b - x) / b),
+                    "prob_improvement": probability_of_improvement(-x, -b[None])}
+    return out
+
+
+def _fmt(v: float, rel: dict[str, float] | None = None) -> str:
+    text = f"{v:.4g}"
+    if rel is not None and np.isfinite(rel["relative"]):
+        text += f" ({100 * rel['relative']:+.1f} % [{100 * rel['low']:+.1f}, {100 * rel['high']:+.1f}])"
+    return text
+
+
+def write_tables(rows: dict[str, dict[str, Any]], seeds_stats: dict[str, dict[str, Any]], out: Path,
+                 meta: dict[str, Any]) -> None:
+    """``learned.md`` and ``learned.csv`` from the per-policy summaries."""
+    head = ["policy", "diverged"] + [c[3] for c in COLUMNS]
+    lines = [f"# Learned baselines on `field`, {meta['n_episodes']} test episodes (seeds {meta['seeds']})", "",
+             "Mean over episodes; in brackets the paired per-episode difference against M4 (relative, 95 % CI over "
+             "episodes). Windows: whole run, t ≥ Tc = {tc:g} s, t ≥ t_ss = {tss:g} s.".format(**meta), "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    csv = [",".join(["policy", "diverged"] + [c[0] for c in COLUMNS] + [f"{c[0]}_rel{s}" for c in COLUMNS
+                                                                          for s in ("", "_low", "_high")])]
+    for label, row in rows.items():
+        cells = [label, f"{row['diverged']} / {row['n']}"]
+        cells += [_fmt(row["mean"][c[0]], None if label == "M4" else row["vs_m4"][c[0]]) for c in COLUMNS]
+        lines.append("| " + " | ".join(cells) + " |")
+        rel = [row["vs_m4"][c[0]].get(k, float("nan")) if label != "M4" else 0.0
+               for c in COLUMNS for k in ("relative", "low", "high")]
+        csv.append(",".join([label, str(row["diverged"])] + [f"{row['mean'][c[0]]:.6g}" for c in COLUMNS]
+                            + [f"{v:.6g}" for v in rel]))
+    if seeds_stats:
+        lines += ["", "## Across training seeds", "",
+                  "Per test episode, the relative improvement over M4 `(M4 - policy) / M4` (positive: better); its "
+                  "interquartile mean over all (training seed, episode) pairs with a stratified-bootstrap 95 % CI, "
+                  "and the probability that a training seed's policy beats M4 on an episode, with its 95 % CI.", "",
+                  "| policy | training seeds | " + " | ".join(c[3] for c in COLUMNS) + " |",
+                  "|" + "---|" * (len(COLUMNS) + 2)]
+        for label, st in seeds_stats.items():
+            cells = [label, str(st["n_runs"])]
+            for c in COLUMNS:
+                s = st.get(c[0])
+                if s is None:
+                    cells.append("–")
+                    continue
+                im, pi = s["improvement"], s["prob_improvement"]
+                cells.append(f"IQM {100 * im['iqm']:+.1f} % [{100 * im['iqm_low']:+.1f}, {100 * im['iqm_high']:+.1f}]"
+                             f"; P(better) {pi['value']:.2f} [{pi['low']:.2f}, {pi['high']:.2f}]")
+            lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", f"Wall time {meta['wall_time_s']:.0f} s ({meta['command']})."]
+    (out / "learned.md").write_text("\n".join(lines) + "\n")
+    (out / "learned.csv").write_text("\n".join(csv) + "\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m evaluate learned", description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", required=True, help="output directory (refused if it exists, unless --overwrite)")
+    p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--episodes", type=int, default=None, help="first N test seeds (default all)")
+    p.add_argument("--workers", type=int, default=None, help="processes (default min(2, CPUs))")
+    p.add_argument("--policies", nargs="+", default=None, help="override the policy list")
+    p.add_argument("--no-seeds", action="store_true", help="skip the per-training-seed runs")
+    p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import os
+
+    from rov_gym import get_scenario
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    out = Path(args.out)
+    prepare_out_dir(out, args.overwrite)
+    sc = get_scenario("field")
+    seeds = list(sc.test_seeds[:args.episodes] if args.episodes else sc.test_seeds)
+    policies = list(args.policies or (*CLASSICAL, *LEARNED))
+    seed_runs = {} if args.no_seeds else {name: shipped_seeds(name) for name in LEARNED if name in policies}
+    labels = policies + [f"{n}:seed={k}" for n, ks in seed_runs.items() for k in ks]
+    specs = [RunSpec("field", lab, seeds=seeds, label=lab, decimate=100, experiment="learned") for lab in labels]
+    workers = max(1, args.workers if args.workers is not None else min(2, os.cpu_count() or 1))
+    t0 = time.perf_counter()
+    results = run_many(specs, workers=workers, progress=not args.no_progress, desc="learned")
+    wall = time.perf_counter() - t0
+    eps = {lab: per_episode(r) for lab, r in zip(labels, results, strict=True)}
+    if "M4" not in eps:
+        raise SystemExit("the table compares against M4: keep it in --policies")
+    base = eps["M4"]
+    rows = {lab: {"n": len(seeds), "diverged": int(eps[lab]["diverged"].sum()),
+                  "mean": {c[0]: float(np.nanmean(eps[lab][c[0]])) for c in COLUMNS},
+                  "vs_m4": compare(base, eps[lab])} for lab in policies}
+    seeds_stats = {n: across_seeds(base, [eps[f"{n}:seed={k}"] for k in ks]) for n, ks in seed_runs.items() if ks}
+    command = "python -m evaluate learned " + " ".join(shlex.quote(a) for a in argv)
+    meta = {"n_episodes": len(seeds), "seeds": f"{seeds[0]}..{seeds[-1]}", "tc": sc.tc, "tss": sc.t_ss,
+            "wall_time_s": wall, "command": command}
+    write_tables(rows, seeds_stats, out, meta)
+    (out / "episodes.json").write_text(json.dumps(
+        {lab: {k: [None if not np.isfinite(v) else float(v) for v in np.asarray(a, dtype=float)]
+               for k, a in e.items()} for lab, e in eps.items()}, indent=0))
+    config = {"scenario": "field", "seeds": seeds, "policies": labels, "summary": rows, "across_seeds": seeds_stats,
+              "versions": environment_info(), "git": git_revision(), "command": command,
+              "machine": {"node": platform.node(), "cpus": os.cpu_count()}, "wall_time_s": round(wall, 1),
+              "policy_params": {lab: r.policy for lab, r in zip(labels, results, strict=True)}}
+    (out / "config.json").write_text(json.dumps(config, indent=1, default=str))
+    print((out / "learned.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

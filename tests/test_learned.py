@@ -1,0 +1,56 @@
+"""Seed discipline, the statistics across training seeds, and the learned-baselines table's helpers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from evaluate.rl_stats import aggregate_with_ci, iqm, probability_of_improvement, stratified_bootstrap_ci
+from rov_gym.scenarios import SCENARIOS, get_scenario
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_published_seed_sets_are_disjoint(name):
+    sc = SCENARIOS[name]
+    sets = [set(sc.train_seeds), set(sc.validation_seeds), set(sc.test_seeds)]
+    assert not (sets[0] & sets[1]) and not (sets[0] & sets[2]) and not (sets[1] & sets[2])
+
+
+def test_field_publishes_all_three_seed_sets():
+    sc = get_scenario("field")
+    assert len(sc.train_seeds) >= 1000 and len(sc.validation_seeds) >= 50 and len(sc.test_seeds) >= 100
+    assert sc.eval_seeds == sc.validation_seeds  # the former name
+
+
+def test_overlapping_seed_sets_are_refused():
+    with pytest.raises(ValueError, match="validation_seeds and test_seeds must be disjoint"):
+        get_scenario("field", test_seeds=(100_000, 7_000_000))
+
+
+def test_iqm_trims_a_quarter_each_side():
+    x = np.array([[0.0, 1.0, 2.0, 3.0], [4.0, 5.0, 6.0, 100.0]])  # 8 scores: the middle 4 are 2..5
+    assert iqm(x) == pytest.approx(3.5)
+    lo, hi = stratified_bootstrap_ci(x, reps=500)
+    assert lo <= iqm(x) <= hi
+
+
+def test_stratified_bootstrap_keeps_tasks():
+    # every task's runs are equal: any resampling within tasks gives the same matrix, so the CI collapses
+    x = np.tile(np.arange(5.0), (3, 1))
+    assert stratified_bootstrap_ci(x, lambda m: float(m.mean()), reps=200) == pytest.approx((2.0, 2.0))
+
+
+def test_probability_of_improvement():
+    base = np.array([[1.0, 2.0, 3.0]])
+    better = base + np.array([[0.1], [0.2], [0.3]])
+    assert probability_of_improvement(better, base)["value"] == 1.0
+    assert probability_of_improvement(base, better)["value"] == 0.0
+    assert probability_of_improvement(base, base)["value"] == 0.5
+    mixed = np.array([[2.0, 1.0, 4.0]])
+    p = probability_of_improvement(mixed, base)
+    assert p["value"] == pytest.approx(2 / 3) and p["low"] <= p["value"] <= p["high"]
+
+
+def test_aggregate_reports_runs_and_tasks():
+    agg = aggregate_with_ci(np.random.default_rng(0).normal(1.0, 0.1, (3, 50)), reps=200)
+    assert agg["n_runs"] == 3 and agg["n_tasks"] == 50 and agg["iqm_low"] < 1.0 < agg["iqm_high"]
