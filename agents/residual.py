@@ -143,7 +143,8 @@ class ResidualPolicy:
         from agents import make_policy
 
         cfg = config if isinstance(config, ResidualConfig) else ResidualConfig.from_dict(config)
-        return cls(make_policy(base, env, **base_kwargs), NumpyActor.zeros(cfg.feature_dim), cfg,
+        actor = NumpyActor.zeros(cfg.feature_dim, out_dim=cfg.action_dim)
+        return cls(make_policy(base, env, **base_kwargs), actor, cfg,
                    dt=_env_dt(env), name=f"{base}+zero-residual")
 
     @classmethod
@@ -244,7 +245,7 @@ class ResidualPolicy:
         if due.any():
             idx = np.flatnonzero(due)
             # float32 as SB3 hands actions to the environment during training
-            raw = np.asarray(self.actor(self.stepper.features(idx))).astype(np.float32).reshape(len(idx), 6)
+            raw = np.asarray(self.actor(self.stepper.features(idx))).astype(np.float32).reshape(len(idx), -1)
             self.stepper.hold(raw, idx)
         action = self.stepper.act()
         return (action[0] if single else action), state

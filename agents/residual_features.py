@@ -126,6 +126,29 @@ class ResidualConfig:
         return np.broadcast_to(np.asarray(self.authority, dtype=float), (6,)).copy()
 
     @property
+    def active_dofs(self) -> np.ndarray:
+        """The DOFs with authority > 0: the learner's action has one entry per active DOF."""
+        return np.flatnonzero(self.authority_vector > 0)
+
+    @property
+    def action_dim(self) -> int:
+        """The learner's action size (the number of :attr:`active_dofs`)."""
+        return int(self.active_dofs.size)
+
+    def expand(self, residual: np.ndarray) -> np.ndarray:
+        """A learner's action ``(n, action_dim)`` (or ``(n, 6)``) as the 6-DOF residual ``(n, 6)``, 0 where inactive."""
+        r = np.asarray(residual, dtype=float)
+        r = r.reshape(-1, r.shape[-1]) if r.ndim else r.reshape(1, 1)
+        if r.shape[-1] == 6:
+            return r
+        if r.shape[-1] != self.action_dim:
+            raise ValueError(f"residual must have {self.action_dim} (active DOFs {self.active_dofs.tolist()}) or 6 "
+                             f"entries per environment, got shape {np.shape(residual)}")
+        out = np.zeros((r.shape[0], 6))
+        out[:, self.active_dofs] = r
+        return out
+
+    @property
     def feature_names(self) -> tuple[str, ...]:
         """The names of the features this configuration produces, in order."""
         return FEATURE_NAMES + (BASE_STATE_NAMES if self.base_state else ())
@@ -323,8 +346,9 @@ class ResidualStepper:
         return out
 
     def hold(self, residual: np.ndarray, index: np.ndarray | slice = slice(None)) -> None:
-        """Hold ``residual`` (clipped to ``[-1, 1]``) in the environments ``index`` from this control step on."""
-        self.residual[index] = np.clip(np.asarray(residual, dtype=float), -1.0, 1.0)
+        """Hold ``residual`` (``(m, 6)`` or ``(m, action_dim)``, clipped to ``[-1, 1]``) in the environments ``index``
+        from this control step on."""
+        self.residual[index] = np.clip(self.config.expand(residual), -1.0, 1.0)
 
     def act(self) -> np.ndarray:
         """This control step's ``float32`` ``(n, 6)`` action :func:`combine_actions` (base, held residual)."""

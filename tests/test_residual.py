@@ -12,9 +12,11 @@ pytest.importorskip("stable_baselines3")
 from agents import make_policy  # noqa: E402
 from agents.residual import NumpyActor, ResidualPolicy  # noqa: E402
 from agents.residual_features import (  # noqa: E402
+    BASE_STATE_NAMES,
     FEATURE_DIM,
     FEATURE_NAMES,
     ResidualConfig,
+    base_state_features,
     combine_actions,
     residual_features,
 )
@@ -237,3 +239,44 @@ def test_import_blocker_blocks():
     proc = subprocess.run([sys.executable, "-c", BLOCKER + "import train.residual_env"], capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode != 0 and "blocked import" in proc.stderr
+
+
+def test_zero_residual_with_m4_state_features_reproduces_m4_exactly():
+    """With M4's state in the features and per-DOF authority (the training default), r = 0 is still M4."""
+    n = len(SEEDS)
+    cfg = ResidualConfig(authority=(1.5, 1.5, 1.5, 0.0, 0.0, 0.0), base_state=True)
+    env_a = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
+    env_b = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
+    base, policy = m4(env_a), ResidualPolicy.zero(env_b, cfg)
+    assert policy.actor.layers[0][0].shape[1] == cfg.feature_dim == FEATURE_DIM + len(BASE_STATE_NAMES)
+    obs_a, _ = env_a.reset(seed=SEEDS)
+    obs_b, _ = env_b.reset(seed=SEEDS)
+    start = np.ones(n, dtype=bool)
+    for _ in range(env_a.n_steps):
+        a, _ = base.predict(obs_a, episode_start=start)
+        b, _ = policy.predict(obs_b, episode_start=start)
+        assert np.array_equal(a, b)
+        start = np.zeros(n, dtype=bool)
+        obs_a, *_ = env_a.step(a)
+        obs_b, *_ = env_b.step(b)
+
+
+def test_no_fuzzy_delta_is_m4_without_its_adaptive_term():
+    """base + no_fuzzy_delta = M4's command with zero fuzzy weights, for M4's wound-up weights mid-episode."""
+    n = len(SEEDS)
+    env = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
+    ctrl = m4(env)
+    obs, _ = env.reset(seed=SEEDS)
+    start = np.ones(n, dtype=bool)
+    for _ in range(60):
+        a, _ = ctrl.predict(obs, episode_start=start)
+        start[:] = False
+        obs, *_ = env.step(a)
+    weights = ctrl.weights
+    assert np.abs(weights).max() > 1e-3  # wound up
+    state = base_state_features(ctrl, obs, weights)
+    scale = np.asarray(env.action_scale)
+    with_w = np.clip(ctrl.control_terms(obs, weights)["tau"] / scale, -1, 1)
+    without = np.clip(ctrl.control_terms(obs, np.zeros_like(weights))["tau"] / scale, -1, 1)
+    assert np.allclose(with_w + state[:, :6], without, atol=1e-9)
+    assert np.abs(state[:, :6]).max() > 1e-3

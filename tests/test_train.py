@@ -11,7 +11,7 @@ pytest.importorskip("stable_baselines3")
 torch = pytest.importorskip("torch")
 
 from agents.residual import NumpyActor, ResidualPolicy  # noqa: E402
-from agents.residual_features import FEATURE_DIM, ResidualConfig  # noqa: E402
+from agents.residual_features import FEATURE_DIM, ResidualConfig, residual_features  # noqa: E402
 from train.__main__ import build_parser, main, run  # noqa: E402
 from train.algos import ALGORITHMS, build_model, hyperparameters  # noqa: E402
 from train.envs import make_train_env  # noqa: E402
@@ -100,3 +100,22 @@ def test_output_dir_not_overwritten(tmp_path):
         main(cli("sac", tmp_path / "missing", 400, "--resume"))
     main(cli("ppo", out, 200, "--overwrite", "--eval-freq", "0", "--checkpoint-freq", "0"))
     assert not (out / "keep.txt").exists() and (out / "model.zip").exists()
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_from_scratch_run_exports_a_numpy_policy(algo, tmp_path):
+    """``--base none``: no base controller; the exported actor is the whole policy (named after the algorithm)."""
+    from rov_gym.vector_env import ROVTrackVectorEnv
+
+    out = tmp_path / algo
+    argv = cli(algo, out, 400, "--base", "none", "--eval-freq", "0", "--checkpoint-freq", "0")
+    config, model = run(build_parser().parse_args(argv), argv)
+    assert config["base"] == "none" and config["residual"]["base_state"] is False
+    env = ROVTrackVectorEnv(2, scenario="field", duration=0.2)
+    policy = ResidualPolicy.load(out / "policy_final.json", env)
+    assert policy.name == algo.upper() and isinstance(policy.actor, NumpyActor)
+    obs, _ = env.reset(seed=[0, 1])
+    a, _ = policy.predict(obs)
+    feats = residual_features(obs, np.zeros((2, 6)), np.zeros((2, 6)), policy.config)
+    expected, _ = model.predict(feats, deterministic=True)
+    assert np.allclose(a, np.clip(expected, -1, 1), atol=1e-5) and np.abs(a).max() > 0

@@ -1,22 +1,21 @@
-"""SB3 algorithms for the residual on M4: documented default hyper-parameters and the zero-residual start.
+"""SB3 algorithms for the residual on M4 and for policies from scratch: default hyper-parameters, zero start.
 
-Defaults for this task (``field`` scenario, RL step = ``hold`` x 10 ms = 50 ms, residual in [-1, 1]^6 scaled by
-the residual authority):
+Defaults, sized for the batched residual env with hundreds of environments (``python -m train`` runs 256 on
+``field``; one RL step = ``hold`` x 10 ms = 50 ms; a 40 s episode is 800 RL steps):
 
-* **SAC** (the default): ``lr 3e-4``, replay buffer 300k, ``batch 512``, ``tau 0.005``, ``gamma 0.98`` (a horizon of
-  ~50 RL steps = 2.5 s, the span of the approach transient), ``learning_starts 5000`` (uniform random residuals),
-  one training call per vector step with ``gradient_steps = n_envs // 4`` (0.25 updates per transition: on a
-  2-core CPU an SAC update costs milliseconds of fixed overhead, so fewer, larger batches learn more per second),
-  entropy coefficient auto-tuned from 0.1 (target entropy -6), actor ``[128, 128]`` (small enough to ship),
-  critics ``[128, 128]`` (4x cheaper updates than ``[256, 256]`` on a 2-core CPU), ReLU; the actor's log-std
-  head starts at -1 (exploration std ~0.37 before tanh).
+* **PPO** (the default): ``n_steps 400`` per env (102,400 transitions per update), ``batch 6400``, ``n_epochs 8``,
+  ``lr 3e-4``, ``gamma 0.99``, ``gae_lambda 0.95``, ``clip 0.2``, no entropy bonus, ``max_grad_norm 0.5``, state-
+  independent ``log_std`` starting at -1.6, policy ``[128, 128]`` and value ``[256, 256]``, Tanh; generalised
+  state-dependent exploration (``use_sde``, noise drawn once per rollout with ``sde_sample_freq -1``) is an option.
+  ``python -m train``'s shipped commands override some of these (recorded in each run's ``config.json``).
+* **SAC**: ``lr 3e-4``, replay buffer 1M, ``batch 1024``, ``tau 0.005``, ``gamma 0.98``, ``learning_starts 10000``,
+  one training call per vector step with ``gradient_steps = n_envs // 32`` (one update of 1024 per 32 transitions:
+  on a 2-core CPU an update costs milliseconds, so fewer, larger batches keep the learner near the env's speed),
+  entropy coefficient auto-tuned from 0.1, actor and critics ``[128, 128]``, ReLU; the actor's log-std head
+  starts at -1.
 * **TD3**: ``lr 3e-4``, replay 300k, ``batch 512``, ``tau 0.005``, ``gamma 0.98``, ``learning_starts 5000``,
-  Gaussian exploration noise ``sigma 0.1`` (in residual units), target policy noise 0.1 clipped at 0.3,
-  ``policy_delay 2``, ``gradient_steps = n_envs // 4``, actor ``[128, 128]``, critics ``[128, 128]``.
-* **PPO**: ``n_steps 400`` per env (one whole 20 s training episode: the environments run synchronised, so a
-  shorter rollout would alternate between all-transient and all-tail batches), ``batch 800``, ``n_epochs 10``,
-  ``lr 3e-4``, ``gamma 0.98``, ``gae_lambda 0.95``, ``clip 0.2``, no entropy bonus, ``max_grad_norm 0.5``,
-  state-independent ``log_std`` starting at -1.6 (std 0.2), policy ``[128, 128]`` and value ``[256, 256]``, Tanh.
+  Gaussian exploration noise ``sigma 0.1``, target policy noise 0.1 clipped at 0.3, ``policy_delay 2``,
+  ``gradient_steps = n_envs // 32``, actor and critics ``[128, 128]``.
 
 :func:`zero_init_actor` zeroes the actor's output layer so that the deterministic residual is exactly zero at
 the start (training starts at M4): SAC's mean head (weights and bias; the log-std head keeps only a bias),
@@ -54,6 +53,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "learning_rate": 3e-4, "n_steps": 400, "batch_size": 6400, "n_epochs": 8, "gamma": 0.99, "gae_lambda": 0.95,
         "clip_range": 0.2, "ent_coef": 0.0, "vf_coef": 0.5, "max_grad_norm": 0.5,
         "net_arch": {"pi": [128, 128], "vf": [256, 256]}, "activation": "tanh", "log_std_init": -1.6,
+        "use_sde": False, "sde_sample_freq": -1,
     },
 }
 

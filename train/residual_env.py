@@ -69,9 +69,9 @@ def feature_space(config: ResidualConfig) -> spaces.Box:
     return spaces.Box(-c, c, shape=(config.feature_dim,), dtype=np.float32)
 
 
-def residual_action_space() -> spaces.Box:
-    """The learner's action space: the residual in ``[-1, 1]^6``."""
-    return spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+def residual_action_space(config: ResidualConfig) -> spaces.Box:
+    """The learner's action space: the residual of the active DOFs (authority > 0) in ``[-1, 1]``."""
+    return spaces.Box(-1.0, 1.0, shape=(config.action_dim,), dtype=np.float32)
 
 
 def _resolve_base(base: Any, env: Any) -> Any:
@@ -269,7 +269,7 @@ class ResidualBatch:
         environment).
         """
         n, cfg, stepper = self.n, self.config, self.stepper
-        stepper.hold(np.asarray(residual, dtype=float).reshape(n, 6))
+        stepper.hold(np.asarray(residual, dtype=float).reshape(n, -1))
         alive = np.ones(n, dtype=bool)
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
@@ -337,7 +337,7 @@ class ResidualEnv(ScenarioAttributes, gym.Env):
         self.inner = self.batch.venv
         self.config = self.batch.config
         self.observation_space = feature_space(self.config)
-        self.action_space = residual_action_space()
+        self.action_space = residual_action_space(self.config)
         self._seeds = SeedList(seeds, shuffle)
         self._seeded = False
         self._needs_reset = True
@@ -374,7 +374,7 @@ class ResidualEnv(ScenarioAttributes, gym.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
             raise RuntimeError("call reset() before step() (and after an episode ends)")
-        out = self.batch.step(np.asarray(action, dtype=float).reshape(1, 6))
+        out = self.batch.step(np.asarray(action, dtype=float).reshape(1, -1))
         info = {k: v[0] for k, v in out["info"].items() if not k.startswith("_")}
         features = out["features"][0]
         if out["done"][0]:
@@ -424,7 +424,7 @@ class ResidualVecEnv(SharedSimulatorVecEnvMethods, _SB3VecEnv):  # type: ignore[
         self.batch = ResidualBatch(venv, base, config, reward)
         self.venv = venv
         self.config = self.batch.config
-        super().__init__(venv.num_envs, feature_space(self.config), residual_action_space())
+        super().__init__(venv.num_envs, feature_space(self.config), residual_action_space(self.config))
         self._seed_list = SeedList(seeds, shuffle)
         self._episode_seeds: list[int | None] = [None] * venv.num_envs
         self._ended_seeds: list[int | None] = []
@@ -472,7 +472,7 @@ class ResidualVecEnv(SharedSimulatorVecEnvMethods, _SB3VecEnv):  # type: ignore[
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        out = self.batch.step(np.asarray(self._actions, dtype=float).reshape(self.num_envs, 6), self._next_seeds)
+        out = self.batch.step(np.asarray(self._actions, dtype=float).reshape(self.num_envs, -1), self._next_seeds)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         for j, i in enumerate(np.flatnonzero(out["done"])):
             infos[i] = {"terminal_observation": out["terminal_features"][j],
