@@ -144,7 +144,8 @@ def _list() -> int:
 
 def _evaluate(args: argparse.Namespace, command: list[str]) -> int:
     from evaluate import outputs
-    from evaluate.runner import RunSpec, run_many
+    from evaluate.runner import RunSpec
+    from evaluate.tasks import run_many
 
     outputs.prepare_out_dir(args.out, args.overwrite)
     sets = parse_sets(args.sets)

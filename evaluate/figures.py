@@ -16,9 +16,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from evaluate.runner import DOF, RunResult  # noqa: E402
+from evaluate.runner import RunResult  # noqa: E402
+from rov_gym.spaces import DOF_NAMES as DOF  # noqa: E402
+from rov_gym.spaces import WRENCH_NAMES as WRENCH  # noqa: E402
 
-WRENCH = ("X", "Y", "Z", "K", "M", "N")
 DOF_UNIT = ("m", "m", "m", "deg", "deg", "deg")
 WRENCH_UNIT = ("N", "N", "N", "N·m", "N·m", "N·m")
 DPI = 110
@@ -203,7 +204,7 @@ def convergence_sweep(runs: Sequence[RunResult], path: Path, title: str = "") ->
             t = r.series["t"]
             e = np.abs(_to_plot_units(r.series["error"][0])[:, j])
             k = _end_index(r)
-            tc = float(r.scenario["tc"])
+            tc = float(r.tc)
             ax.plot(t[:k], np.maximum(e[:k], 1e-9), color=c, lw=1.0, label=f"Tc = {tc:g} s")
             ax.axvline(tc, color=c, ls="--", lw=0.8)
             settle = float(np.asarray(r.metrics["settling"])[0, j])

@@ -1,6 +1,8 @@
 """Tracking and control metrics on recorded time series (SPEC §6).
 
-Pure NumPy (plus ``scipy.stats.t`` for confidence intervals); no simulation code.
+The one metrics module of the project: ``evaluate``'s runner and reports, the robustness study,
+``train.compare`` and the residual environment's episode statistics all use it. Pure NumPy (plus
+``scipy.stats.t`` for confidence intervals); no simulation code.
 
 Conventions
 -----------
@@ -21,11 +23,13 @@ The DOF count is not hard-coded: any trailing size ``D`` works and is returned a
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 from scipy import stats
+
+from rov_gym.kinematics import ssa
 
 __all__ = [
     "T_START_RTOL",
@@ -39,9 +43,12 @@ __all__ = [
     "chattering_total",
     "saturated_fraction",
     "max_abs",
+    "CVAR_LEVEL",
     "summarize",
     "paired_difference_ci",
-    "compute_episode_metrics",
+    "tracking_error",
+    "metric_windows",
+    "episode_metrics",
 ]
 
 
@@ -226,8 +233,13 @@ def max_abs(tau: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------------------------------
 # statistics over episodes / seeds
 # --------------------------------------------------------------------------------------------------
-def summarize(values: np.ndarray, axis: int = 0, cvar_level: float = 0.9) -> dict[str, np.ndarray]:
-    """Summary over episodes along ``axis`` (larger values are taken as worse).
+#: Level of the CVaR reported by :func:`summarize` (the mean of the worst 10 % of the episodes).
+CVAR_LEVEL = 0.9
+
+
+def summarize(values: np.ndarray, axis: int = 0, cvar_level: float = CVAR_LEVEL, *, omit_nonfinite: bool = False,
+              confidence: float = 0.95) -> dict[str, np.ndarray]:
+    """The one summary over episodes along ``axis`` (larger values are taken as worse).
 
     Returns a dict of arrays (the shape of ``values`` with ``axis`` removed):
 
@@ -236,29 +248,53 @@ def summarize(values: np.ndarray, axis: int = 0, cvar_level: float = 0.9) -> dic
     * ``"worst"``: the maximum;
     * ``"cvar90"``: the 90 % CVaR, mean of the ``k = max(1, ceil(n * (1 - cvar_level)))`` largest
       values (the worst 10 %, at least one sample); the key is ``f"cvar{round(100 * cvar_level)}"``;
-    * ``"n"``: the number of episodes.
+    * ``"ci_low"``, ``"ci_high"``: Student-t ``confidence`` interval of the mean (NaN when ``n < 2``);
+    * ``"n"``: the number of episodes summarised.
 
-    NaNs (e.g. never-settled convergence times) propagate into every statistic of that entry;
-    handle them before calling if another policy is wanted.
+    With ``omit_nonfinite=False`` NaNs (e.g. never-settled convergence times) propagate into every
+    statistic of that entry. With ``omit_nonfinite=True`` non-finite entries (diverged episodes) are left
+    out entry by entry: ``n`` counts the finite ones and an entry with none is NaN.
     """
     v = np.moveaxis(np.asarray(values, dtype=float), axis, 0)
-    n = v.shape[0]
-    if n == 0:
+    if v.shape[0] == 0:
         raise ValueError("'values' is empty along the summary axis")
     if not 0.0 <= cvar_level < 1.0:
         raise ValueError(f"'cvar_level' must be in [0, 1) (got {cvar_level})")
-    k = max(1, math.ceil(round(n * (1.0 - cvar_level), 9)))
-    mean = v.mean(axis=0)
-    std = v.std(axis=0, ddof=1) if n > 1 else np.zeros_like(mean)
-    # sort ascending; NaN sorts last, so give the tail NaN if any entry is NaN
-    tail = np.sort(v, axis=0)[n - k :]
-    cvar = tail.mean(axis=0)
-    cvar = np.where(np.isnan(v).any(axis=0), np.nan, cvar)
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"'confidence' must be in (0, 1) (got {confidence})")
+    if omit_nonfinite:
+        finite = np.isfinite(v)
+        v = np.where(finite, v, np.nan)
+        n = finite.sum(axis=0)
+    else:
+        finite = np.ones(v.shape, dtype=bool)
+        n = np.full(v.shape[1:], v.shape[0])
+    cvar_key = f"cvar{round(100 * cvar_level)}"
+    with np.errstate(invalid="ignore", divide="ignore"):
+        total = np.where(finite, v, 0.0).sum(axis=0) if omit_nonfinite else v.sum(axis=0)
+        mean = np.where(n > 0, total / np.maximum(n, 1), np.nan)
+        dev = np.where(finite, v - mean, 0.0) if omit_nonfinite else v - mean
+        std = np.where(n > 1, np.sqrt(np.sum(dev**2, axis=0) / np.maximum(n - 1, 1)), 0.0)
+        std = np.where(n > 0, std, np.nan)
+        worst = np.max(np.where(finite, v, -np.inf), axis=0) if omit_nonfinite else v.max(axis=0)
+        worst = np.where(n > 0, worst, np.nan)
+        # CVaR: sort ascending (NaN last), average the k largest of the n summarised values
+        k = np.maximum(1, np.ceil(np.round(n * (1.0 - cvar_level), 9))).astype(int)
+        srt = np.sort(v, axis=0)
+        rank = np.arange(v.shape[0]).reshape((-1,) + (1,) * (v.ndim - 1))
+        tail = (rank >= n - k) & (rank < n)
+        cvar = np.where(n > 0, np.where(tail, srt, 0.0).sum(axis=0) / k, np.nan)
+        if not omit_nonfinite:
+            cvar = np.where(np.isnan(v).any(axis=0), np.nan, cvar)
+        half = stats.t.ppf(0.5 * (1.0 + confidence), df=np.maximum(n - 1, 1)) * std / np.sqrt(np.maximum(n, 1))
+        half = np.where(n > 1, half, np.nan)
     return {
         "mean": np.asarray(mean),
         "std": np.asarray(std),
-        "worst": np.asarray(v.max(axis=0)),
-        f"cvar{round(100 * cvar_level)}": np.asarray(cvar),
+        "worst": np.asarray(worst),
+        cvar_key: np.asarray(cvar),
+        "ci_low": np.asarray(mean - half),
+        "ci_high": np.asarray(mean + half),
         "n": np.asarray(n),
     }
 
@@ -304,65 +340,75 @@ def paired_difference_ci(a: np.ndarray, b: np.ndarray, confidence: float = 0.95)
 
 
 # --------------------------------------------------------------------------------------------------
-# convenience
+# one episode batch: the tracking error, the windows, every metric
 # --------------------------------------------------------------------------------------------------
-def compute_episode_metrics(
-    t: np.ndarray,
-    e: np.ndarray,
-    tau: np.ndarray,
-    saturated: np.ndarray | None = None,
-    t_windows: Mapping[str, float] | None = None,
-    rel_band: float = 0.02,
-    abs_band: float = 1e-3,
-) -> dict[str, Any]:
-    """All SPEC §6 metrics for one episode (``e``, ``tau``: ``(T, 6)``) or a batch (``(n, T, 6)``).
+def tracking_error(eta: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
+    """``e = eta - eta_d`` with the angle errors as smallest signed angles (SPEC §1, :func:`rov_gym.kinematics.ssa`)."""
+    e = np.asarray(eta, dtype=float) - np.asarray(eta_d, dtype=float)
+    e[..., 3:] = ssa(e[..., 3:])
+    return e
 
-    Parameters
-    ----------
-    t_windows:
-        Mapping ``label -> t_start`` of RMSE windows. Use explicit labels (see :func:`window_label`,
-        e.g. ``{"t>=0.0s": 0.0, "t>=20.0s": 20.0}``). Default: the whole run, ``{"t>=0.0s": 0.0}``.
-    saturated:
-        Optional saturation flags; when ``None`` the ``"saturated_fraction"`` key is omitted.
 
-    Returns
-    -------
-    dict with keys
+def metric_windows(duration: float, tc: float, t_ss: float,
+                   extra: Sequence[float] = ()) -> tuple[dict[str, float], dict[str, str]]:
+    """RMSE windows (``label -> t_start``) and their roles (``"whole"``, ``"tc"``, ``"ss"``, ``"extra<i>"`` -> label).
 
-    * ``"rmse[<label>]"`` for each window: ``(..., 6)``;
-    * ``"windows"``: the ``label -> t_start`` mapping used;
-    * ``"convergence"``: ``{"first_entry": (..., 6), "settling": (..., 6), "rel_band": float, "abs_band": float}``;
-    * ``"control_effort"``: ``(...)``, ``"control_effort_per_dof"``: ``(..., 6)``;
-    * ``"chattering"``: ``(..., 6)``, ``"chattering_total"``: ``(...)``;
-    * ``"max_abs_tau"``: ``(..., 6)``;
-    * ``"saturated_fraction"``: ``(...)`` (if ``saturated`` is given).
+    Windows are the whole run, ``t >= Tc``, ``t >= t_ss`` and the extras; one that starts at or after
+    the end of the run is left out (with its role). Two roles may share a window (``Tc == t_ss``).
     """
-    ee = _series(e, "e")
-    tu = _series(tau, "tau")
-    tt = _times(t, ee.shape[-2], "e")
-    if tu.shape[:-1] != ee.shape[:-1]:
-        raise ValueError(f"'tau' batch/time shape {tu.shape[:-1]} does not match 'e' {ee.shape[:-1]}")
-    windows = dict(t_windows) if t_windows is not None else {window_label(0.0): 0.0}
+    starts = {"whole": 0.0, "tc": float(tc), "ss": float(t_ss)}
+    starts.update({f"extra{i}": float(s) for i, s in enumerate(extra)})
+    windows: dict[str, float] = {}
+    roles: dict[str, str] = {}
+    for role, s in starts.items():
+        if s == 0.0 or s < duration * (1.0 - 1e-9):
+            label = window_label(s)
+            windows.setdefault(label, s)
+            roles[role] = label
+    return windows, roles
 
-    out: dict[str, Any] = {}
-    for label, t_start in windows.items():
-        out[f"rmse[{label}]"] = rmse(ee, tt, t_start)
-    out["windows"] = {label: float(ts) for label, ts in windows.items()}
-    first_entry, settling = convergence_times(ee, tt, rel_band=rel_band, abs_band=abs_band)
-    out["convergence"] = {
-        "first_entry": first_entry,
-        "settling": settling,
-        "rel_band": float(rel_band),
-        "abs_band": float(abs_band),
-    }
-    out["control_effort_per_dof"] = control_effort_per_dof(tu, tt)
-    out["control_effort"] = out["control_effort_per_dof"].sum(axis=-1)
-    out["chattering"] = chattering(tu)
+
+def episode_metrics(t: np.ndarray, e: np.ndarray, tau_request: np.ndarray, tau_applied: np.ndarray,
+                    saturated: np.ndarray, windows: Mapping[str, float], rel_band: float = 0.02,
+                    abs_band: float = 1e-3) -> dict[str, np.ndarray]:
+    """Every SPEC §6 metric of a batch of full-rate records.
+
+    Sample alignment (control period ``dt``): sample ``k`` is ``t_k``; ``tau_request[k]`` is the request
+    held over ``[t_k, t_k+1)`` (the last row starts no interval and is ignored); ``tau_applied[k]`` the
+    applied wrench at ``t_k``; ``saturated[k]`` whether a thruster saturated over ``[t_k, t_k+1)``.
+
+    Args:
+        t: ``(T+1,)`` sample times. e: ``(n, T+1, 6)`` tracking error (angles wrapped, :func:`tracking_error`).
+        tau_request: ``(n, T+1, 6)``. tau_applied: ``(n, T+1, 6)``. saturated: ``(n, T+1)``.
+        windows: ``label -> t_start`` (:func:`metric_windows`).
+
+    Returns:
+        ``rmse[<window>]`` ``(n, 6)`` per window; ``rmse_position[<window>]``, ``rmse_attitude[<window>]``
+        ``(n,)`` (root of the summed per-DOF mean squares of x, y, z / phi, theta, psi);
+        ``first_entry``, ``settling`` ``(n, 6)`` and ``settling_max`` ``(n,)``;
+        ``effort`` ``(n,)`` = ``∫ ||tau_request||² dt``, ``effort_per_dof`` ``(n, 6)``, ``effort_applied`` ``(n,)``;
+        ``chattering`` ``(n, 6)`` (total variation of the request), ``chattering_total`` ``(n,)``,
+        ``chattering_applied_total`` ``(n,)``; ``max_abs_tau``, ``max_abs_tau_applied`` ``(n, 6)``;
+        ``saturated_fraction`` ``(n,)``.
+    """
+    out: dict[str, np.ndarray] = {}
+    for label, start in windows.items():
+        r = rmse(e, t, start)
+        out[f"rmse[{label}]"] = r
+        out[f"rmse_position[{label}]"] = np.sqrt(np.sum(r[..., :3] ** 2, axis=-1))
+        out[f"rmse_attitude[{label}]"] = np.sqrt(np.sum(r[..., 3:] ** 2, axis=-1))
+    first, settle = convergence_times(e, t, rel_band=rel_band, abs_band=abs_band)
+    out["first_entry"] = first
+    out["settling"] = settle
+    out["settling_max"] = np.max(settle, axis=-1)  # NaN if any DOF never settles
+    tr = tau_request[..., :-1, :]
+    out["effort_per_dof"] = control_effort_per_dof(tau_request, t)  # ZOH: last row starts no interval
+    out["effort"] = out["effort_per_dof"].sum(axis=-1)
+    out["effort_applied"] = control_effort(tau_applied, t)
+    out["chattering"] = chattering(tr)
     out["chattering_total"] = out["chattering"].sum(axis=-1)
-    out["max_abs_tau"] = max_abs(tu)
-    if saturated is not None:
-        sat = np.asarray(saturated)
-        if sat.shape != ee.shape[:-1]:
-            raise ValueError(f"'saturated' shape {sat.shape} does not match 'e' batch/time shape {ee.shape[:-1]}")
-        out["saturated_fraction"] = saturated_fraction(sat)
+    out["chattering_applied_total"] = chattering_total(tau_applied)
+    out["max_abs_tau"] = max_abs(tr)
+    out["max_abs_tau_applied"] = max_abs(tau_applied)
+    out["saturated_fraction"] = saturated_fraction(saturated[..., :-1])
     return out

@@ -3,14 +3,10 @@
 from __future__ import annotations
 
 import json
-import platform
 import re
 import shutil
-import subprocess
-import sys
 import time
 from collections.abc import Mapping, Sequence
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +15,7 @@ import numpy as np
 from evaluate import paper as P
 from evaluate import tables
 from evaluate.policies import jsonable
+from evaluate.provenance import provenance
 from evaluate.runner import RunResult, check_identical_episodes
 
 
@@ -48,36 +45,6 @@ def clear_out_dir(out: Path) -> None:
     out.mkdir(parents=True)
 
 
-def git_revision(path: Path | None = None) -> dict[str, Any] | None:
-    """``{"commit": sha, "dirty": bool}`` of the repository holding this package, or ``None``."""
-    root = Path(path or Path(__file__).resolve().parents[1])
-    try:
-        sha = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
-                             timeout=10, check=True).stdout.strip()
-        status = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                                capture_output=True, text=True, timeout=10, check=True).stdout
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return {"commit": sha, "dirty": bool(status.strip())} if sha else None
-
-
-def environment_info() -> dict[str, Any]:
-    import gymnasium
-    import scipy
-
-    import rov_gym
-
-    info = {"rovtrack": rov_gym.__version__, "python": sys.version.split()[0], "platform": platform.platform(),
-            "numpy": np.__version__, "scipy": scipy.__version__, "gymnasium": gymnasium.__version__}
-    try:
-        import numba
-
-        info["numba"] = numba.__version__
-    except ImportError:  # pragma: no cover
-        pass
-    return info
-
-
 def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.+=-]+", "_", text).strip("_") or "run"
 
@@ -88,15 +55,12 @@ def build_config(results: Sequence[RunResult], command: Sequence[str], extra: Ma
     for r in results:
         scenarios.setdefault(f"{r.spec.experiment}/{r.spec.variant_name}", r.scenario)
     cfg = {
-        "command": " ".join(command),
-        "argv": list(command),
-        "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
-        "versions": environment_info(),
-        "git": git_revision(),
+        **provenance(command),
         "scenarios": scenarios,
         "runs": [{"key": r.key, "experiment": r.spec.experiment, "variant": r.spec.variant_name,
                   "scenario": r.scenario["name"], "overrides": dict(r.spec.overrides), "policy": r.policy,
-                  "seeds": r.seeds, "windows": r.windows, "window_roles": r.window_roles,
+                  "seeds": r.seeds, "tc": r.tc, "tc_source": r.tc_source, "windows": r.windows,
+                  "window_roles": r.window_roles,
                   "convergence_band": {"rel": r.spec.rel_band, "abs": r.spec.abs_band},
                   "decimate": int(round((r.series["t"][1] - r.series["t"][0]) / r.scenario["dt"]))
                   if r.series["t"].size > 1 else 1,
@@ -137,7 +101,8 @@ def make_figures(results: Sequence[RunResult], out: Path) -> dict[tuple[str, str
                                                        f"Example 1, {var}: M4 tracking error per DOF for each Tc")
         else:
             title = f"{exp} / {var} (scenario {sc['name']}, actuator {sc['actuator']})"
-            zoom = float(sc["tc"]) if float(sc["tc"]) < float(sc["duration"]) else 0.0
+            tc = max(float(r.tc) for r in rs)  # the runs' own Tc: zoom in after the slowest
+            zoom = tc if tc < float(sc["duration"]) else 0.0
             entry["trajectory"] = F.trajectory_3d(rs, d / f"{stem}_trajectory3d.png", title)
             entry["tracking"] = F.tracking(rs, d / f"{stem}_tracking.png", title, zoom_start=zoom)
             zooms = [z for z in dict.fromkeys([zoom, float(sc["t_ss"])]) if 0.0 < z < float(sc["duration"])] or [0.0]

@@ -65,7 +65,7 @@ def named_policies() -> list[str]:
     return list(pol) if pol else list(DEFAULT_POLICY_NAMES)
 
 
-def _split_top_level(text: str, sep: str = ",") -> list[str]:
+def split_top_level(text: str, sep: str = ",") -> list[str]:
     """Split on ``sep`` outside brackets and quotes: ``"a=(1,2),b=3" -> ["a=(1,2)", "b=3"]``."""
     parts, depth, quote, cur = [], 0, "", []
     for ch in text:
@@ -110,7 +110,7 @@ def parse_overrides(text: str | Mapping[str, Any] | None) -> dict[str, Any]:
     if isinstance(text, Mapping):
         return dict(text)
     out: dict[str, Any] = {}
-    for item in _split_top_level(text):
+    for item in split_top_level(text):
         key, eq, value = item.partition("=")
         key = key.strip()
         if not eq or not _IDENT_RE.match(key):
@@ -270,6 +270,8 @@ def _resolve_mapping(spec: Mapping[str, Any], env: Any) -> ResolvedPolicy:
         if ":" in str(name):
             module, _, cls_name = str(name).partition(":")
             return _relabel(_resolve_class(module, cls_name, spec, env, {"name": name, **spec}), label)
+        if name == RESIDUAL_NAME:
+            return _relabel(_resolve_residual(spec, env, {"name": name, **spec}), label)
         if name not in named_policies():
             raise ValueError(f"unknown policy {name!r}; {_policy_forms()}")
         return _relabel(_resolve_named(name, spec, env, {"name": name, **spec}), label)

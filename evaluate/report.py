@@ -16,14 +16,16 @@ import numpy as np
 
 from evaluate import paper as P
 from evaluate import tables
-from evaluate.runner import DOF, RunResult, summarize_metric
+from evaluate.metrics import summarize
+from evaluate.runner import RunResult
+from rov_gym.spaces import DOF_NAMES as DOF
 
 ROLES = ("whole", "tc", "ss")
 ROLE_TEXT = {"whole": "whole run", "tc": "t ≥ Tc", "ss": "t ≥ t_ss"}
 
 
 def _mean(r: RunResult, key: str) -> np.ndarray:
-    return np.asarray(summarize_metric(r.metrics[key])["mean"], dtype=float)
+    return np.asarray(summarize(r.metrics[key], omit_nonfinite=True)["mean"], dtype=float)
 
 
 def _published(x: float) -> str:
@@ -48,7 +50,7 @@ def _join(items: Sequence[str]) -> str:
 
 
 def _md(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    return tables._md_table(header, rows)
+    return tables.markdown_table(header, rows)
 
 
 def _fig(path: Path | None, out_dir: Path, caption: str) -> str:
@@ -83,7 +85,7 @@ def analyse_example2(results: Sequence[RunResult]) -> dict[str, Any]:
     for v in out.values():
         runs: dict[str, RunResult] = v["runs"]
         r0 = next(iter(runs.values()))
-        v["tc"] = float(r0.scenario["tc"])
+        v["tc"] = float(r0.tc)
         v["t_ss"] = float(r0.scenario["t_ss"])
         v["windows"] = {role: r0.window_roles[role] for role in ROLES if role in r0.window_roles}
         v["rmse"] = {role: {name: _mean(r, f"rmse[{lab}]") for name, r in runs.items()}
@@ -160,7 +162,7 @@ def _bound(r: RunResult) -> float:
     try:
         from agents import m4_bound
 
-        tc = float(r.scenario["tc"])
+        tc = float(r.tc)
         return float(m4_bound(p.get("tcs") or tc, p.get("tcr") or tc, p.get("sigma1", 1.0), p.get("sigma2", 1.0),
                               p.get("sigma3", 1.0)))
     except Exception:  # noqa: BLE001 - the bound is optional information
@@ -175,7 +177,7 @@ def analyse_example1(results: Sequence[RunResult]) -> dict[str, Any]:
             continue
         v = out.setdefault(r.spec.variant_name, {"rows": [], "scenario": r.scenario, "policy": r.policy})
         settle = _mean(r, "settling")
-        tc = float(r.scenario["tc"])
+        tc = float(r.tc)
         duration = float(r.scenario["duration"])
         bound = _bound(r)
         v["rows"].append({

@@ -47,12 +47,11 @@ from pathlib import Path
 from typing import Any
 
 from evaluate.ray_backend import add_backend_arguments, backend_kwargs, run_specs
+from evaluate.robustness_report import EXP_EX2, EXP_FIELD
 from evaluate.runner import RunResult, RunSpec
 
 FIELD_SCENARIO = "field"
 EX2_SCENARIO = "paper-example-2"
-EXP_FIELD = "robustness-field"
-EXP_EX2 = "robustness-ex2"
 RESIDUAL_POLICY = {"name": "agents.residual:ResidualPolicy", "label": "M4+residual"}
 FIELD_POLICIES: tuple[Any, ...] = ("M1", "M2", "M3", "M4", RESIDUAL_POLICY)
 #: Fresh seeds of part A (disjoint from field's train_seeds 0..999 and eval_seeds 100000..100099).

@@ -8,12 +8,9 @@ episodes (a diverged one counts as not converged).
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 from collections.abc import Mapping, Sequence
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -21,9 +18,14 @@ import numpy as np
 
 from evaluate import metrics as m
 from evaluate.policies import jsonable
-from evaluate.runner import DOF, RunResult, check_identical_episodes
+from evaluate.provenance import provenance
+from evaluate.runner import RunResult, check_identical_episodes
+from evaluate.tables import csv_text, markdown_table
+from rov_gym.spaces import DOF_NAMES as DOF
 
-CVAR = 0.9
+#: Experiment names of the study's two parts (RunSpec.experiment).
+EXP_FIELD = "robustness-field"
+EXP_EX2 = "robustness-ex2"
 #: Tolerance of "within Tc" (one sample of the metrics is exact to the control period).
 TC_TOL = 1e-9
 
@@ -32,14 +34,9 @@ TC_TOL = 1e-9
 # statistics
 # --------------------------------------------------------------------------------------------------
 def stats(values: np.ndarray) -> dict[str, Any]:
-    """``mean, std, worst, cvar90, n`` over the finite entries of a 1-D array (NaN entries are diverged)."""
-    v = np.asarray(values, dtype=float).reshape(-1)
-    v = v[np.isfinite(v)]
-    if v.size == 0:
-        return {"mean": math.nan, "std": math.nan, "worst": math.nan, "cvar90": math.nan, "n": 0}
-    s = m.summarize(v, cvar_level=CVAR)
-    return {"mean": float(s["mean"]), "std": float(s["std"]), "worst": float(s["worst"]),
-            "cvar90": float(s["cvar90"]), "n": int(s["n"])}
+    """:func:`evaluate.metrics.summarize` of the finite entries of a 1-D array (NaN entries are diverged), as floats."""
+    s = m.summarize(np.asarray(values, dtype=float).reshape(-1), omit_nonfinite=True)
+    return {k: (int(v) if k == "n" else float(v)) for k, v in s.items()}
 
 
 def _cat(results: Sequence[RunResult], key: str) -> np.ndarray:
@@ -61,7 +58,7 @@ def _role_key(results: Sequence[RunResult], base: str, role: str) -> str:
 
 def cell_summary(results: Sequence[RunResult]) -> dict[str, Any]:
     """Every reported statistic of the episodes of ``results`` (runs of one controller or one cell)."""
-    tc = {float(r.scenario["tc"]) for r in results}
+    tc = {float(r.tc) for r in results}
     if len(tc) != 1:
         raise ValueError(f"runs of one cell have different Tc: {tc}")
     tc_v = tc.pop()
@@ -98,7 +95,6 @@ def cell_summary(results: Sequence[RunResult]) -> dict[str, Any]:
 
 
 def split_parts(results: Sequence[RunResult]) -> tuple[list[RunResult], list[RunResult]]:
-    from evaluate.robustness import EXP_EX2, EXP_FIELD
 
     return ([r for r in results if r.spec.experiment == EXP_FIELD],
             [r for r in results if r.spec.experiment == EXP_EX2])
@@ -147,17 +143,6 @@ def episode_rows(results: Sequence[RunResult]) -> list[dict[str, Any]]:
     return rows
 
 
-def to_csv(rows: Sequence[Mapping[str, Any]]) -> str:
-    if not rows:
-        return ""
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
-    w.writeheader()
-    for row in rows:
-        w.writerow({k: ("" if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()})
-    return buf.getvalue()
-
-
 # --------------------------------------------------------------------------------------------------
 # tables
 # --------------------------------------------------------------------------------------------------
@@ -175,9 +160,7 @@ def pct(x: Any) -> str:
 
 
 def _md(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(lines) + "\n"
+    return markdown_table(header, rows) + "\n"
 
 
 def _msd(s: Mapping[str, Any]) -> str:
@@ -414,27 +397,12 @@ def grid_figure(grid: Sequence[Mapping[str, Any]], path: Path) -> Path:
 # --------------------------------------------------------------------------------------------------
 # the results directory
 # --------------------------------------------------------------------------------------------------
-def _versions() -> dict[str, Any]:
-    from evaluate.outputs import environment_info
-
-    info = environment_info()
-    try:
-        import ray
-
-        info["ray"] = ray.__version__
-    except ImportError:
-        pass
-    return info
-
-
 def write_study(results: Sequence[RunResult], cfg: Any, out: Path, *, command: Sequence[str], wall_time: float,
                 backend_stats: Mapping[str, Any] | None = None, figures: bool = True) -> dict[str, Path]:
     """Write the study's results directory (which must have passed ``evaluate.outputs.prepare_out_dir``)."""
-    import os
-    import platform
     import time
 
-    from evaluate.outputs import clear_out_dir, git_revision
+    from evaluate.outputs import clear_out_dir
 
     t0 = time.perf_counter()
     out = Path(out)
@@ -449,30 +417,28 @@ def write_study(results: Sequence[RunResult], cfg: Any, out: Path, *, command: S
     figs: dict[str, Path] = {}
     if field_rs:
         (out / "tables" / "field.md").write_text(field_markdown(field_s))
-        (out / "tables" / "field.csv").write_text(to_csv(summary_rows(field_s, ["controller"])))
+        (out / "tables" / "field.csv").write_text(csv_text(summary_rows(field_s, ["controller"])))
         (out / "tables" / "field.json").write_text(json.dumps(jsonable(field_s), indent=1))
-        (out / "episodes_field.csv").write_text(to_csv(episode_rows(field_rs)))
+        (out / "episodes_field.csv").write_text(csv_text(episode_rows(field_rs)))
         if figures:
             figs["field"] = field_figure(field_rs, out / "figures" / "field_rmse_distribution.png")
     if ex2_rs:
         (out / "tables" / "ex2_grid.md").write_text(grid_markdown(grid_s))
-        (out / "tables" / "ex2_grid.csv").write_text(to_csv(summary_rows(grid_s, ["speed", "param_error"])))
+        (out / "tables" / "ex2_grid.csv").write_text(csv_text(summary_rows(grid_s, ["speed", "param_error"])))
         (out / "tables" / "ex2_grid.json").write_text(json.dumps(jsonable(grid_s), indent=1))
-        (out / "episodes_ex2.csv").write_text(to_csv(episode_rows(ex2_rs)))
+        (out / "episodes_ex2.csv").write_text(csv_text(episode_rows(ex2_rs)))
         if figures:
             figs["ex2"] = grid_figure(grid_s, out / "figures" / "ex2_heatmaps.png")
     identical = check_identical_episodes(field_rs) if field_rs else {"all": True, "groups": {}}
-    from evaluate.robustness import EXP_EX2, EXP_FIELD
 
     busy = dict((backend_stats or {}).get("task_seconds") or {})
     cpu_field = float(busy.get(EXP_FIELD, 0.0))
     cpu_ex2 = float(busy.get(EXP_EX2, 0.0))
-    git = git_revision()
+    prov = provenance(command, packages=["ray"])
+    git = prov["git"]
     config = {
-        "command": " ".join(command), "argv": list(command),
-        "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
-        "study": cfg.as_dict(), "versions": _versions(), "git": git,
-        "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+        **prov,
+        "study": cfg.as_dict(),
         "backend": dict(backend_stats or {}),
         "wall_time_s": round(wall_time, 2),
         "task_time_s": {"field": round(cpu_field, 2), "ex2": round(cpu_ex2, 2)},
@@ -490,7 +456,7 @@ def write_study(results: Sequence[RunResult], cfg: Any, out: Path, *, command: S
     v = config["versions"]
     lines = ["# ROVTrack robustness study", "",
              f"Generated by `{config['command']}` on {config['created_utc']} — rovtrack {v.get('rovtrack')}, "
-             f"git {rev}, Python {v.get('python')}, {os.cpu_count()} CPUs, backend "
+             f"git {rev}, Python {v.get('python')}, {config['machine']['cpus']} CPUs, backend "
              f"`{(backend_stats or {}).get('backend', '?')}`.",
              f"Wall time of the simulation: **{wall_time:.1f} s** for {config['episodes']['field']} + "
              f"{config['episodes']['ex2']} episodes ({config['control_steps']:,} control steps; "

@@ -9,7 +9,8 @@ episode's *fingerprint* (a hash of its first observation, plant parameters, curr
 scenarios, its noise samples) lets the caller check it.
 
 Metrics are computed at the full control rate; the stored time series are decimated.
-:func:`run_many` runs several specs, in worker processes when ``workers > 1``, with one progress bar.
+:func:`evaluate.tasks.run_many` runs several specs, in worker processes when ``workers > 1``, with one
+progress bar.
 
 Sample alignment (control period ``dt``, ``T = n_steps``): sample ``k`` is time ``t_k = k dt``,
 ``k = 0..T``. ``eta[k]``, ``eta_d[k]`` are the true pose and the reference at ``t_k``;
@@ -20,12 +21,11 @@ Sample alignment (control period ``dt``, ``T = n_steps``): sample ``k`` is time 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
-import multiprocessing as mp
 import time
-import traceback
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -42,7 +42,6 @@ DEFAULT_STORE_RATE = 100.0
 #: Steps between progress updates.
 PROGRESS_EVERY = 1000
 
-DOF = ("x", "y", "z", "phi", "theta", "psi")
 
 
 @dataclass
@@ -77,6 +76,13 @@ class RunSpec:
     t_ss: float | None = None
     extra_windows: Sequence[float] = ()
     tags: Mapping[str, Any] = field(default_factory=dict)
+
+    @functools.cached_property
+    def built_scenario(self) -> Any:
+        """The :class:`rov_gym.Scenario` of this spec (scenario name with the overrides), built once."""
+        from rov_gym import get_scenario
+
+        return get_scenario(self.scenario, **dict(self.overrides))
 
     @property
     def variant_name(self) -> str:
@@ -114,6 +120,10 @@ class RunResult:
             plant parameters) and ``current`` (current parameters), leading axis = episode.
         wall_time: Seconds spent (construction, simulation, metrics).
         steps: Control steps simulated (summed over episodes).
+        tc: The predefined time ``Tc`` (s) of this run: the policy's own (:func:`policy_tc`), else the
+            scenario's. It starts the "t ≥ Tc" window and ends the before-Tc saturation fraction; the report's
+            bound and the figures' zoom use it too.
+        tc_source: Where ``tc`` came from (``"policy M4 (tcs=7, tcr=7)"`` or ``"scenario"``).
     """
 
     spec: RunSpec
@@ -129,6 +139,8 @@ class RunResult:
     wall_time: float
     steps: int
     episodes: dict[str, np.ndarray] = field(default_factory=dict)
+    tc: float = math.nan
+    tc_source: str = "scenario"
 
     @property
     def key(self) -> str:
@@ -140,79 +152,29 @@ class RunResult:
 
 
 # --------------------------------------------------------------------------------------------------
-# metrics of recorded full-rate arrays
-# --------------------------------------------------------------------------------------------------
-def tracking_error(eta: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
-    """``e = eta - eta_d`` with the angle errors as smallest signed angles (SPEC §1)."""
-    e = np.asarray(eta, dtype=float) - np.asarray(eta_d, dtype=float)
-    e[..., 3:] = (e[..., 3:] + np.pi) % (2.0 * np.pi) - np.pi
-    return e
-
-
-def metric_windows(duration: float, tc: float, t_ss: float,
-                   extra: Sequence[float] = ()) -> tuple[dict[str, float], dict[str, str]]:
-    """RMSE windows (``label -> t_start``) and their roles (``"whole"``, ``"tc"``, ``"ss"``, ``"extra<i>"`` -> label).
-
-    Windows are the whole run, ``t >= Tc``, ``t >= t_ss`` and the extras; one that starts at or after
-    the end of the run is left out (with its role). Two roles may share a window (``Tc == t_ss``).
-    """
-    starts = {"whole": 0.0, "tc": float(tc), "ss": float(t_ss)}
-    starts.update({f"extra{i}": float(s) for i, s in enumerate(extra)})
-    windows: dict[str, float] = {}
-    roles: dict[str, str] = {}
-    for role, s in starts.items():
-        if s == 0.0 or s < duration * (1.0 - 1e-9):
-            label = m.window_label(s)
-            windows.setdefault(label, s)
-            roles[role] = label
-    return windows, roles
-
-
-def episode_metrics(t: np.ndarray, e: np.ndarray, tau_request: np.ndarray, tau_applied: np.ndarray,
-                    saturated: np.ndarray, windows: Mapping[str, float], rel_band: float = 0.02,
-                    abs_band: float = 1e-3) -> dict[str, np.ndarray]:
-    """Every SPEC §6 metric of a batch of full-rate records (alignment in the module docstring).
-
-    Args:
-        t: ``(T+1,)`` sample times. e: ``(n, T+1, 6)`` tracking error (angles wrapped).
-        tau_request: ``(n, T+1, 6)`` (the last row is not a control interval and is ignored).
-        tau_applied: ``(n, T+1, 6)``. saturated: ``(n, T+1)`` (the last entry is ignored).
-
-    Returns:
-        ``rmse[<window>]`` ``(n, 6)`` per window; ``rmse_position[<window>]``, ``rmse_attitude[<window>]``
-        ``(n,)`` (root of the summed per-DOF mean squares of x, y, z / phi, theta, psi);
-        ``first_entry``, ``settling`` ``(n, 6)`` and ``settling_max`` ``(n,)``;
-        ``effort`` ``(n,)`` = ``∫ ||tau_request||² dt``, ``effort_per_dof`` ``(n, 6)``, ``effort_applied`` ``(n,)``;
-        ``chattering`` ``(n, 6)`` (total variation of the request), ``chattering_total`` ``(n,)``,
-        ``chattering_applied_total`` ``(n,)``; ``max_abs_tau``, ``max_abs_tau_applied`` ``(n, 6)``;
-        ``saturated_fraction`` ``(n,)``.
-    """
-    out: dict[str, np.ndarray] = {}
-    for label, start in windows.items():
-        r = m.rmse(e, t, start)
-        out[f"rmse[{label}]"] = r
-        out[f"rmse_position[{label}]"] = np.sqrt(np.sum(r[..., :3] ** 2, axis=-1))
-        out[f"rmse_attitude[{label}]"] = np.sqrt(np.sum(r[..., 3:] ** 2, axis=-1))
-    first, settle = m.convergence_times(e, t, rel_band=rel_band, abs_band=abs_band)
-    out["first_entry"] = first
-    out["settling"] = settle
-    out["settling_max"] = np.max(settle, axis=-1)  # NaN if any DOF never settles
-    tr = tau_request[..., :-1, :]
-    out["effort_per_dof"] = m.control_effort_per_dof(tau_request, t)  # ZOH: last row starts no interval
-    out["effort"] = out["effort_per_dof"].sum(axis=-1)
-    out["effort_applied"] = m.control_effort(tau_applied, t)
-    out["chattering"] = m.chattering(tr)
-    out["chattering_total"] = out["chattering"].sum(axis=-1)
-    out["chattering_applied_total"] = m.chattering_total(tau_applied)
-    out["max_abs_tau"] = m.max_abs(tr)
-    out["max_abs_tau_applied"] = m.max_abs(tau_applied)
-    out["saturated_fraction"] = m.saturated_fraction(saturated[..., :-1])
-    return out
-
-
-# --------------------------------------------------------------------------------------------------
 # running: one policy instance per "stream", several runs stepped in lockstep
 # --------------------------------------------------------------------------------------------------
+def policy_tc(policy: Any, scenario_tc: float) -> tuple[float, str]:
+    """The predefined time a policy runs with, and where it came from.
+
+    A controller with a sliding and a reaching time (M4's ``tcs``, ``tcr``) converges by ``max(tcs, tcr)``
+    at the earliest Tc the user can mean; one with a single predefined time (M3's ``tc``, recognised by a
+    ``*_bound`` method) has that; a residual policy has its base controller's. Any other policy (M1, M2,
+    learned, user classes) has the scenario's ``Tc``.
+    """
+    for obj in (policy, getattr(policy, "base", None)):
+        if obj is None:
+            continue
+        tcs, tcr = getattr(obj, "tcs", None), getattr(obj, "tcr", None)
+        name = getattr(obj, "name", type(obj).__name__)
+        if tcs is not None and tcr is not None:
+            return max(float(tcs), float(tcr)), f"policy {name} (tcs={float(tcs):g}, tcr={float(tcr):g})"
+        if getattr(obj, "tc", None) is not None and any(
+                callable(getattr(obj, m, None)) for m in ("settling_time_bound", "reaching_time_bound")):
+            return float(obj.tc), f"policy {name} (tc={float(obj.tc):g})"
+    return float(scenario_tc), "scenario"
+
+
 def default_decimation(dt: float, rate: float = DEFAULT_STORE_RATE) -> int:
     return max(1, int(round(1.0 / (rate * dt))))
 
@@ -306,8 +268,9 @@ class _Member:
             self.done |= terminated | truncated
         return obs
 
-    def finish(self, policy: dict[str, Any], label: str) -> RunResult:
+    def finish(self, policy: dict[str, Any], label: str, tc: tuple[float, str]) -> RunResult:
         spec, sc, T, n = self.spec, self.sc, self.T, self.n
+        tc_value, tc_source = tc
         last = self.steps_done  # rows 0..last of the states, 0..last-1 of the requests are recorded
         if last < T:  # every episode ended early (diverged): hold the last sample so that arrays stay finite
             for arr in (self.eta, self.eta_d, self.tau_app):
@@ -315,17 +278,17 @@ class _Member:
             self.sat[:, last:] = False
         self.tau_req[:, last:] = self.tau_req[:, last - 1:last]
         t = np.arange(T + 1) * self.dt
-        e = tracking_error(self.eta, self.eta_d)
-        windows, roles = metric_windows(sc.duration, sc.tc, sc.t_ss if spec.t_ss is None else spec.t_ss,
+        e = m.tracking_error(self.eta, self.eta_d)
+        windows, roles = m.metric_windows(sc.duration, tc_value, sc.t_ss if spec.t_ss is None else spec.t_ss,
                                         spec.extra_windows)
-        met = episode_metrics(t, e, self.tau_req, self.tau_app, self.sat, windows, spec.rel_band, spec.abs_band)
+        met = m.episode_metrics(t, e, self.tau_req, self.tau_app, self.sat, windows, spec.rel_band, spec.abs_band)
         # a diverged episode has no meaningful tracking metrics: NaN them (the flags and times say why)
         if self.diverged.any():
             for key, arr in met.items():
                 arr = np.asarray(arr, dtype=float)
                 arr[self.diverged] = np.nan
                 met[key] = arr
-        before_tc = t[:-1] < float(sc.tc) - 1e-9
+        before_tc = t[:-1] < tc_value - 1e-9
         met["saturated_fraction_before_tc"] = (self.sat[:, :-1][:, before_tc].mean(axis=1) if before_tc.any()
                                                else np.full(n, np.nan))
         if self.diverged.any():
@@ -353,7 +316,8 @@ class _Member:
                          windows=windows, window_roles=roles, metrics=met, series=series, fingerprints=fps,
                          wall_time=time.perf_counter() - self.t_start, steps=int(self.steps_done * n),
                          episodes={k: v for k, v in (("obs0", self.obs0), ("plant", self.plant),
-                                                     ("current", self.current)) if v is not None})
+                                                     ("current", self.current)) if v is not None},
+                         tc=tc_value, tc_source=tc_source)
 
 
 def _run_lockstep(parts: Sequence[tuple[RunSpec, list[int]]], progress: Callable[[int], None] | None,
@@ -407,24 +371,27 @@ def _run_lockstep(parts: Sequence[tuple[RunSpec, list[int]]], progress: Callable
     results: list[RunResult | None] = [None] * len(members)
     for rp, idx in streams:
         for i in idx:
-            results[i] = members[i].finish(rp.describe(), members[i].spec.label or rp.label)
+            results[i] = members[i].finish(rp.describe(), members[i].spec.label or rp.label,
+                                           policy_tc(rp.policy, members[i].sc.tc))
     return results  # type: ignore[return-value]
 
 
 def _batches(spec: RunSpec) -> list[list[int]]:
     """The spec's seeds split into batches that fit :data:`MEMORY_BUDGET`."""
-    from rov_gym import get_scenario
-
     seeds = [int(s) for s in spec.seeds]
     if not seeds:
         raise ValueError(f"{spec.key}: a run needs at least one seed")
-    n_steps = get_scenario(spec.scenario, **dict(spec.overrides)).n_steps
-    per_episode = 4 * (n_steps + 1) * 6 * 8 + 2 * (n_steps + 1)
-    size = max(1, int(MEMORY_BUDGET // per_episode))
+    size = max(1, int(MEMORY_BUDGET // episode_record_bytes(spec.built_scenario.n_steps)))
     return [seeds[i:i + size] for i in range(0, len(seeds), size)]
 
 
-def _merge(parts: Sequence[RunResult]) -> RunResult:
+def episode_record_bytes(n_steps: int) -> int:
+    """Memory of one episode's full-rate records (four ``(T+1, 6)`` float arrays and two flag rows)."""
+    return 4 * (n_steps + 1) * 6 * 8 + 2 * (n_steps + 1)
+
+
+def merge_parts(parts: Sequence[RunResult]) -> RunResult:
+    """One result from the batches of one run, in order (written into the first part)."""
     res = parts[0]
     if len(parts) > 1:
         res.seeds = [s for p in parts for s in p.seeds]
@@ -449,7 +416,7 @@ def run_group(specs: Sequence[RunSpec], progress: Callable[[int], None] | None =
         for (i, _, _), res in zip(todo, _run_lockstep([(s, seeds) for _, s, seeds in todo], progress, share),
                                   strict=True):
             out[i].append(res)
-    results = [_merge(parts) for parts in out]
+    results = [merge_parts(parts) for parts in out]
     if len(specs) == 1:
         results[0].wall_time = time.perf_counter() - t0
     return results
@@ -461,40 +428,11 @@ def run(spec: RunSpec, progress: Callable[[int], None] | None = None) -> RunResu
 
 
 # --------------------------------------------------------------------------------------------------
-# many runs: grouped, in parallel, one progress bar
+# grouping runs
 # --------------------------------------------------------------------------------------------------
-_COUNTER: Any = None
-
-
-def _init_worker(counter: Any) -> None:
-    global _COUNTER
-    _COUNTER = counter
-
-
-def _count(n: int) -> None:
-    with _COUNTER.get_lock():
-        _COUNTER.value += n
-
-
-def _worker(specs: list[RunSpec], share: bool) -> tuple[list[RunResult] | None, str | None]:
-    try:
-        return run_group(specs, progress=_count, share=share), None
-    except Exception as exc:  # noqa: BLE001 - reported by the parent with the runs' keys
-        keys = ", ".join(s.key for s in specs)
-        return None, f"{keys}: {type(exc).__name__}: {exc}\n{traceback.format_exc()}"
-
-
-def expected_steps(spec: RunSpec) -> int:
-    from rov_gym import get_scenario
-
-    return get_scenario(spec.scenario, **dict(spec.overrides)).n_steps * len(spec.seeds)
-
-
 def _view_proxy(spec: RunSpec) -> str:
     """What determines :func:`policy_view` of a spec's environment, from the scenario alone (no env built)."""
-    from rov_gym import get_scenario
-
-    sc = get_scenario(spec.scenario, **dict(spec.overrides))
+    sc = spec.built_scenario
     box = sc.wrench_limit if sc.actuator == "ideal" else None
     return json.dumps(jsonable([sc.vehicle, sc.actuator, box, sc.dt, sc.tc]))
 
@@ -505,86 +443,17 @@ def plan_groups(specs: Sequence[RunSpec], share: bool = True) -> list[list[int]]
     dt, Tc). :func:`_run_lockstep` checks the view again on the built environments. Without ``share``
     every spec is its own group.
     """
-    from rov_gym import get_scenario
-
     if not share:
         return [[i] for i in range(len(specs))]
     groups_: dict[tuple[str, int, str], list[int]] = {}
     for i, s in enumerate(specs):
-        n_steps = get_scenario(s.scenario, **dict(s.overrides)).n_steps
+        n_steps = s.built_scenario.n_steps
         groups_.setdefault((_spec_identity(s), n_steps, _view_proxy(s)), []).append(i)
     return list(groups_.values())
 
 
 class RunError(RuntimeError):
     """A run failed (the message names the run)."""
-
-
-def run_many(specs: Sequence[RunSpec], workers: int = 1, progress: bool = True, desc: str = "evaluate",
-             share: bool = True) -> list[RunResult]:
-    """Run every spec; results in the order of ``specs``.
-
-    Specs with the same policy spec and step count are grouped (:func:`plan_groups`); ``workers > 1``
-    runs the groups in that many spawned processes, longest first; one tqdm bar counts the control
-    steps of all of them.
-    """
-    from tqdm.auto import tqdm
-
-    specs = list(specs)
-    plan = plan_groups(specs, share)
-    total = sum(expected_steps(s) for s in specs)
-    # a group costs about one predict call per step (rows are cheap) plus an environment step per run
-    cost = [max(expected_steps(specs[i]) / max(len(specs[i].seeds), 1) for i in g) * (1 + 0.1 * len(g))
-            for g in plan]
-    bar = tqdm(total=total, desc=desc, unit="step", unit_scale=True, disable=not progress, smoothing=0.1,
-               dynamic_ncols=True)
-    results: list[RunResult | None] = [None] * len(specs)
-    try:
-        if workers <= 1 or len(plan) == 1:
-            for g in plan:
-                bar.set_postfix_str(specs[g[0]].key, refresh=False)
-                for i, res in zip(g, run_group([specs[i] for i in g], progress=bar.update, share=share),
-                                  strict=True):
-                    results[i] = res
-        else:
-            ctx = mp.get_context("spawn")
-            counter = ctx.Value("q", 0)
-            order = sorted(range(len(plan)), key=lambda j: -cost[j])
-            with ctx.Pool(min(workers, len(plan)), initializer=_init_worker, initargs=(counter,)) as pool:
-                pending = {j: pool.apply_async(_worker, ([specs[i] for i in plan[j]], share)) for j in order}
-                shown = 0
-                while pending:
-                    time.sleep(0.2)
-                    for j in [j for j, r in pending.items() if r.ready()]:
-                        res, err = pending.pop(j).get()
-                        if err is not None:
-                            pool.terminate()
-                            raise RunError(err)
-                        for i, r in zip(plan[j], res, strict=True):
-                            results[i] = r
-                    value = counter.value
-                    bar.update(value - shown)
-                    shown = value
-    finally:
-        bar.close()
-    return [r for r in results if r is not None]
-
-
-def summarize_metric(values: np.ndarray) -> dict[str, np.ndarray]:
-    """Mean, std (ddof 1), worst (max) and n over episodes, ignoring diverged (NaN) episodes.
-
-    ``n`` counts the finite episodes; an entry with none is NaN.
-    """
-    v = np.asarray(values, dtype=float)
-    finite = np.isfinite(v)
-    n = finite.sum(axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = np.where(n > 0, np.nansum(np.where(finite, v, 0.0), axis=0) / np.maximum(n, 1), np.nan)
-        dev = np.where(finite, v - mean, 0.0)
-        std = np.where(n > 1, np.sqrt(np.sum(dev**2, axis=0) / np.maximum(n - 1, 1)), 0.0)
-        std = np.where(n > 0, std, np.nan)
-        worst = np.where(n > 0, np.max(np.where(finite, v, -np.inf), axis=0), np.nan)
-    return {"mean": mean, "std": std, "worst": worst, "n": n}
 
 
 def check_identical_episodes(results: Sequence[RunResult]) -> dict[str, Any]:

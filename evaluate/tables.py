@@ -10,15 +10,16 @@ from __future__ import annotations
 import csv
 import io
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+from evaluate.metrics import summarize
 from evaluate.policies import jsonable
-from evaluate.runner import DOF, RunResult, summarize_metric
-
-WRENCH = ("X", "Y", "Z", "K", "M", "N")
+from evaluate.runner import RunResult
+from rov_gym.spaces import DOF_NAMES as DOF
+from rov_gym.spaces import WRENCH_NAMES as WRENCH
 
 #: metric key -> (description, unit, per-DOF?)
 METRIC_INFO: dict[str, tuple[str, str, bool]] = {
@@ -74,7 +75,7 @@ def summary(r: RunResult) -> dict[str, dict[str, np.ndarray]]:
     for key, vals in r.metrics.items():
         if key in ("diverged", "pitch_singular", "t_end"):
             continue
-        out[key] = summarize_metric(vals)
+        out[key] = summarize(vals, omit_nonfinite=True)
     return out
 
 
@@ -107,7 +108,8 @@ def groups(results: Iterable[RunResult]) -> dict[tuple[str, str], list[RunResult
     return out
 
 
-def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """The project's one Markdown table writer (no trailing newline)."""
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     return "\n".join(lines)
@@ -167,12 +169,12 @@ def markdown_group(rs: Sequence[RunResult], heading_level: int = 3) -> str:
             rows.append([r.label] + [cell(s[f"rmse[{label}]"], j) for j in range(6)]
                         + [cell(s[f"rmse_position[{label}]"]), cell(s[f"rmse_attitude[{label}]"])])
         parts.append(f"{h} RMSE, window {role_title(role, rs)}\n\nUnits: m (x, y, z), rad (phi, theta, psi).\n\n"
-                     + _md_table(["Policy", *(f"E_{d}" for d in DOF), "position", "attitude"], rows))
+                     + markdown_table(["Policy", *(f"E_{d}" for d in DOF), "position", "attitude"], rows))
         if n_ep > 1:
             rows = [[r.label] + ([fmt(s[f"rmse[{r.window_roles[role]}]"]["worst"][j]) for j in range(6)]
                                  if role in r.window_roles else ["—"] * 6) for r, s in zip(rs, stats, strict=True)]
             parts.append(f"Worst case over seeds, window {role_title(role, rs)}:\n\n"
-                         + _md_table(["Policy", *DOF], rows))
+                         + markdown_table(["Policy", *DOF], rows))
     band = r0.spec
     rows = []
     for r, s in zip(rs, stats, strict=True):
@@ -180,7 +182,7 @@ def markdown_group(rs: Sequence[RunResult], heading_level: int = 3) -> str:
                     + [cell(s["settling_max"], time=True)])
     parts.append(f"{h} Convergence time (s)\n\nLast exit from the band |e| ≤ max({band.rel_band:g}·|e(0)|, "
                  f"{band.abs_band:g}) per DOF (\"not settled\": outside the band at the end).\n\n"
-                 + _md_table(["Policy", *DOF, "slowest"], rows))
+                 + markdown_table(["Policy", *DOF, "slowest"], rows))
     rows = []
     for r, s in zip(rs, stats, strict=True):
         rows.append([r.label, cell(s["effort"]), cell(s["effort_applied"]), cell(s["chattering_total"]),
@@ -190,7 +192,7 @@ def markdown_group(rs: Sequence[RunResult], heading_level: int = 3) -> str:
     parts.append(f"{h} Control\n\nEffort ∫‖τ‖² dt, chattering = total variation Σ|Δτ| over all DOFs "
                  "(requested and applied wrench), saturated = fraction of control periods with a thruster at "
                  "its limit, max |τ_request| per DOF (X/Y/Z in N, K/M/N in N·m).\n\n"
-                 + _md_table(["Policy", "effort (req.)", "effort (applied)", "TV(τ req.)", "TV(τ applied)",
+                 + markdown_table(["Policy", "effort (req.)", "effort (applied)", "TV(τ req.)", "TV(τ applied)",
                               "saturated", "max |τ| X/Y/Z/K/M/N", "diverged"], rows))
     return "\n\n".join(parts)
 
@@ -240,13 +242,23 @@ def _num(x: Any) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def to_csv(results: Sequence[RunResult]) -> str:
+def csv_text(rows: Sequence[Mapping[str, Any]], fields: Sequence[str] | None = None) -> str:
+    """The project's one CSV writer: ``fields`` (default: the first row's keys) as the header; ``None`` and
+    non-finite floats are written as empty cells. No rows and no fields give an empty string."""
+    fields = list(fields) if fields is not None else (list(rows[0]) if rows else [])
+    if not fields:
+        return ""
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=CSV_FIELDS, lineterminator="\n")
+    w = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
     w.writeheader()
-    for row in rows_long(results):
-        w.writerow({k: ("" if v is None else v) for k, v in row.items()})
+    for row in rows:
+        w.writerow({k: ("" if v is None or (isinstance(v, float) and not math.isfinite(v)) else v)
+                    for k, v in row.items()})
     return buf.getvalue()
+
+
+def to_csv(results: Sequence[RunResult]) -> str:
+    return csv_text(rows_long(results), CSV_FIELDS)
 
 
 def to_json(results: Sequence[RunResult], extra: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -257,7 +269,8 @@ def to_json(results: Sequence[RunResult], extra: dict[str, Any] | None = None) -
             "key": r.key, "experiment": r.spec.experiment, "variant": r.spec.variant_name,
             "scenario": r.scenario["name"], "policy": r.label, "policy_spec": jsonable(r.spec.policy),
             "overrides": jsonable(dict(r.spec.overrides)), "tags": jsonable(dict(r.spec.tags)),
-            "seeds": r.seeds, "windows": r.windows, "window_roles": r.window_roles, "fingerprints": r.fingerprints,
+            "seeds": r.seeds, "tc": r.tc, "tc_source": r.tc_source, "windows": r.windows,
+            "window_roles": r.window_roles, "fingerprints": r.fingerprints,
             "convergence_band": {"rel": r.spec.rel_band, "abs": r.spec.abs_band},
             "wall_time_s": round(r.wall_time, 3), "steps": r.steps,
             "summary": {k: {st: _nullify(v) for st, v in s.items()} for k, s in summary(r).items()},

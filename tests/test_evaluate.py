@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 
 from evaluate import cli, runner
+from evaluate.metrics import metric_windows
 from evaluate.policies import ResolvedPolicy, parse_overrides, resolve_policy
-from evaluate.runner import RunSpec, check_identical_episodes, metric_windows, run, run_many
+from evaluate.runner import RunSpec, check_identical_episodes, run
+from evaluate.tasks import run_many
 
 THIS = Path(__file__).resolve()
 SHORT = {"duration": 0.3}
@@ -319,3 +321,24 @@ def test_residual_policy_by_name_matches_m4_start_and_runs():
     a_m4, _ = m4.policy.predict(obs, episode_start=start)
     assert a_res.shape == (2, 6) and np.all(np.abs(a_res) <= 1)
     assert np.abs(a_res - a_m4).max() > 0
+
+
+def test_tc_window_follows_the_controllers_own_tc() -> None:
+    """Tc has one owner: ``M4:tc=7`` runs with Tcs = Tcr = 7 s, so its "t ≥ Tc" window and its before-Tc
+    saturation start/end at 7 s; M1 (no predefined time) keeps the scenario's Tc = 5 s."""
+    over = {"duration": 9.0}
+    m4 = run(RunSpec("paper-example-1", "M4:tc=7", seeds=[0], overrides=over))
+    m4_tcs = run(RunSpec("paper-example-1", "M4:tcs=6,tcr=8", seeds=[0], overrides=over))
+    m1 = run(RunSpec("paper-example-1", "M1", seeds=[0], overrides=over))
+    assert (m4.tc, m4.window_roles["tc"]) == (7.0, "t>=7.0s")
+    assert m4.tc_source == "policy M4 (tcs=7, tcr=7)"
+    assert (m4_tcs.tc, m4_tcs.window_roles["tc"]) == (8.0, "t>=8.0s")
+    assert (m1.tc, m1.tc_source, m1.window_roles["tc"]) == (5.0, "scenario", "t>=5.0s")
+    # the same controller with Tc owned by the scenario instead: every Tc-dependent figure must agree
+    over = {"duration": 9.0, "actuator": "benzon"}  # thrusters that saturate before Tc
+    own = run(RunSpec("paper-example-1", "M4:tc=7", seeds=[0], overrides=over))
+    scen = run(RunSpec("paper-example-1", "M4", seeds=[0], overrides={**over, "tc": 7.0}))
+    assert own.window_roles == scen.window_roles and own.tc == scen.tc == 7.0
+    before = own.metrics["saturated_fraction_before_tc"][0]
+    assert 0.0 < before < 1.0 and before == scen.metrics["saturated_fraction_before_tc"][0]
+    np.testing.assert_array_equal(own.metrics["rmse[t>=7.0s]"], scen.metrics["rmse[t>=7.0s]"])

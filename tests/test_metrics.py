@@ -245,45 +245,52 @@ def test_window_label() -> None:
 
 
 @pytest.mark.parametrize("batched", [False, True])
-def test_compute_episode_metrics_matches_components(batched: bool) -> None:
+def test_episode_metrics_matches_components(batched: bool) -> None:
     rng = np.random.default_rng(0)
     t = _t(10.0, dt=0.05)
     shape = (3, t.size, 6) if batched else (t.size, 6)
     e = rng.normal(size=shape) * np.exp(-t)[:, None]
-    tau = rng.normal(size=shape)
+    tau_req = rng.normal(size=shape)
+    tau_app = rng.normal(size=shape)
     sat = rng.random(shape[:-1]) < 0.3
     windows = {m.window_label(0.0): 0.0, m.window_label(5.0): 5.0}
-    out = m.compute_episode_metrics(t, e, tau, sat, windows, rel_band=0.05, abs_band=1e-2)
+    out = m.episode_metrics(t, e, tau_req, tau_app, sat, windows, rel_band=0.05, abs_band=1e-2)
     batch = shape[:-2]
-    assert set(out) >= {
-        "rmse[t>=0.0s]",
-        "rmse[t>=5.0s]",
-        "windows",
-        "convergence",
-        "control_effort",
-        "control_effort_per_dof",
-        "chattering",
-        "chattering_total",
-        "max_abs_tau",
-        "saturated_fraction",
-    }
     assert out["rmse[t>=5.0s]"].shape == batch + (6,)
     np.testing.assert_allclose(out["rmse[t>=5.0s]"], m.rmse(e, t, 5.0))
     assert np.all(out["rmse[t>=5.0s]"] < out["rmse[t>=0.0s]"])
+    np.testing.assert_allclose(out["rmse_position[t>=0.0s]"], np.linalg.norm(m.rmse(e, t)[..., :3], axis=-1))
+    np.testing.assert_allclose(out["rmse_attitude[t>=0.0s]"], np.linalg.norm(m.rmse(e, t)[..., 3:], axis=-1))
     first, settle = m.convergence_times(e, t, 0.05, 1e-2)
-    np.testing.assert_array_equal(out["convergence"]["first_entry"], first)
-    np.testing.assert_array_equal(out["convergence"]["settling"], settle)
-    assert out["convergence"]["rel_band"] == 0.05
-    np.testing.assert_allclose(out["control_effort"], m.control_effort(tau, t))
-    assert out["control_effort"].shape == batch
-    np.testing.assert_allclose(out["chattering_total"], m.chattering_total(tau))
-    np.testing.assert_allclose(out["saturated_fraction"], m.saturated_fraction(sat))
-    assert out["windows"] == {"t>=0.0s": 0.0, "t>=5.0s": 5.0}
+    np.testing.assert_array_equal(out["first_entry"], first)
+    np.testing.assert_array_equal(out["settling"], settle)
+    # zero-order hold: the last request starts no interval
+    np.testing.assert_allclose(out["effort"], m.control_effort(tau_req, t))
+    np.testing.assert_allclose(out["effort_applied"], m.control_effort(tau_app, t))
+    assert out["effort"].shape == batch
+    np.testing.assert_allclose(out["chattering_total"], m.chattering_total(tau_req[..., :-1, :]))
+    np.testing.assert_allclose(out["saturated_fraction"], m.saturated_fraction(sat[..., :-1]))
 
 
-def test_compute_episode_metrics_default_window_and_no_saturation() -> None:
-    t = _t(1.0)
-    e = np.ones((t.size, 6))
-    out = m.compute_episode_metrics(t, e, np.zeros((t.size, 6)))
-    assert "rmse[t>=0.0s]" in out and "saturated_fraction" not in out
-    np.testing.assert_allclose(out["rmse[t>=0.0s]"], 1.0)
+def test_tracking_error_wraps_angles_only() -> None:
+    eta = np.array([[1.0, 2.0, 3.0, 3.0, -3.0, 6.0]])
+    eta_d = np.array([[0.5, 2.0, 1.0, -3.0, 3.0, 0.0]])
+    e = m.tracking_error(eta, eta_d)
+    np.testing.assert_allclose(e[0, :3], [0.5, 0.0, 2.0])
+    np.testing.assert_allclose(e[0, 3:], [6.0 - 2 * np.pi, -6.0 + 2 * np.pi, 6.0 - 2 * np.pi])
+
+
+def test_summarize_omit_nonfinite_per_entry_and_ci() -> None:
+    v = np.array([[1.0, np.nan], [2.0, 4.0], [3.0, np.inf], [np.nan, 6.0]])
+    s = m.summarize(v, omit_nonfinite=True)
+    np.testing.assert_array_equal(s["n"], [3, 2])
+    np.testing.assert_allclose(s["mean"], [2.0, 5.0])
+    np.testing.assert_allclose(s["worst"], [3.0, 6.0])
+    np.testing.assert_allclose(s["cvar90"], [3.0, 6.0])
+    np.testing.assert_allclose(s["std"], [1.0, math.sqrt(2.0)])
+    half = 4.302652729911275 * 1.0 / math.sqrt(3)  # t_{0.975, 2}
+    assert s["ci_low"][0] == pytest.approx(2.0 - half) and s["ci_high"][0] == pytest.approx(2.0 + half)
+    none = m.summarize(np.array([np.nan, np.inf]), omit_nonfinite=True)
+    assert int(none["n"]) == 0 and np.isnan(none["mean"]) and np.isnan(none["cvar90"])
+    # without omission a NaN propagates
+    assert np.isnan(m.summarize(v)["mean"]).all()

@@ -17,8 +17,9 @@ import pytest
 
 ray = pytest.importorskip("ray", reason="ray is not installed (pip install 'rovtrack[ray]')")
 
-from evaluate.ray_backend import CrashOnce, merge_results, plan_tasks, run_many_ray, run_many_tasks  # noqa: E402
-from evaluate.runner import RunError, RunSpec, run_many  # noqa: E402
+from evaluate.ray_backend import run_many_ray  # noqa: E402
+from evaluate.runner import RunError, RunSpec  # noqa: E402
+from evaluate.tasks import CrashOnce, merge_results, plan_tasks, run_many  # noqa: E402
 
 SEEDS = list(range(100_000, 100_006))
 SHORT = {"duration": 0.5}
@@ -70,7 +71,7 @@ def test_plan_tasks_covers_every_episode_once():
 def test_merge_drops_a_duplicate_and_refuses_a_missing_episode(local_results):
     sp = specs()[:1]
     tasks = plan_tasks(sp, batch_size=2)
-    res = {t.index: run_many_tasks([RunSpec(sp[0].scenario, sp[0].policy, seeds=t.parts[0][1], overrides=SHORT,
+    res = {t.index: run_many([RunSpec(sp[0].scenario, sp[0].policy, seeds=t.parts[0][1], overrides=SHORT,
                                             variant="field")], progress=False, workers=1) for t in tasks}
     dup_tasks = [*tasks, type(tasks[0])(len(tasks), tasks[0].parts)]  # task 0's episodes delivered twice
     res[len(tasks)] = res[0]
@@ -87,7 +88,7 @@ def test_ray_backend_equals_local_backend(cluster, local_results):
     assert stats["tasks"] >= 4 and stats["cluster_cpus"] == 2 and stats["duplicates_dropped"] == 0
     assert_same(got, local_results)
     # the same task plan without Ray, in two spawned processes
-    assert_same(run_many_tasks(specs(), workers=2, batch_size=3, progress=False), local_results)
+    assert_same(run_many(specs(), workers=2, batch_size=3, progress=False), local_results)
 
 
 def test_killed_task_is_retried_and_every_episode_is_kept_once(cluster, local_results, tmp_path):

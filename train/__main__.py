@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import re
 import shlex
 import shutil
@@ -82,16 +81,9 @@ TRAIN_RESIDUAL_DEFAULTS = {"authority": 0.3, "hold": 5, "reward_scale": 0.1, "ef
 
 
 def versions() -> dict[str, str]:
-    import gymnasium
-    import numpy
-    import stable_baselines3
-    import torch
+    from evaluate.provenance import package_versions
 
-    import rov_gym
-
-    return {"python": platform.python_version(), "platform": platform.platform(), "numpy": numpy.__version__,
-            "torch": torch.__version__, "stable_baselines3": stable_baselines3.__version__,
-            "gymnasium": gymnasium.__version__, "rovtrack": rov_gym.__version__}
+    return package_versions(["torch", "stable_baselines3"])
 
 
 def _parse_hp(items: list[str]) -> dict[str, Any]:

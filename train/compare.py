@@ -3,9 +3,8 @@
     python -m train.compare                                   # the shipped policy, all 100 field eval seeds
     python -m train.compare --policy runs/sac/policy_best.json --json out.json
 
-Both controllers run the same episodes: environment ``i`` of a batch is reset with the same eval seed for
-both (same plant, current, noise and initial pose). Per episode it records the true state at every control
-step (``t = 0, dt, ..., T``) and the applied wrench, and computes (with :mod:`evaluate.metrics`):
+Both controllers run the same episodes through :mod:`evaluate`'s runner (same seeds: same plant, current,
+noise and initial pose; checked by the episodes' fingerprints), and the metrics are :mod:`evaluate.metrics`':
 
 * total position RMSE ``sqrt(mean_t |p - p_d|^2)`` (= ``sqrt(E_x^2 + E_y^2 + E_z^2)`` of the per-DOF RMSEs) over
   the whole run, and over the scenario's steady-state window ``t >= t_ss`` (same windows for both methods);
@@ -27,62 +26,20 @@ from typing import Any
 import numpy as np
 
 from rov_gym.scenarios import get_scenario
-from rov_gym.vector_env import ROVTrackVectorEnv
 
 
-def rollout(make_policy: Any, seeds: list[int], scenario: str = "field", batch: int = 100) -> dict[str, np.ndarray]:
-    """Run ``make_policy(env)`` on the episodes ``seeds``; returns errors ``(n, T+1, 6)``, wrench ``(n, T+1, 6)``,
-    saturation ``(n, T+1)``, ``t (T+1,)`` and ``diverged (n,)`` (a diverged episode keeps its last state)."""
-    out: dict[str, list[np.ndarray]] = {"e": [], "tau": [], "sat": [], "diverged": []}
-    t = None
-    for start in range(0, len(seeds), batch):
-        chunk = seeds[start:start + batch]
-        env = ROVTrackVectorEnv(len(chunk), scenario=scenario, autoreset_mode="disabled")
-        policy = make_policy(env)
-        obs, info = env.reset(seed=list(chunk))
-        n, T = len(chunk), env.n_steps
-        e = np.zeros((n, T + 1, 6))
-        tau = np.zeros((n, T + 1, 6))
-        sat = np.zeros((n, T + 1), dtype=bool)
-        e[:, 0] = info["eta"] - info["eta_d"]
-        alive = np.ones(n, dtype=bool)
-        start_flags = np.ones(n, dtype=bool)
-        for k in range(1, T + 1):
-            action, _ = policy.predict(obs, episode_start=start_flags, deterministic=True)
-            start_flags = np.zeros(n, dtype=bool)
-            obs, _, term, trunc, info = env.step(action)
-            e[alive, k] = (info["eta"] - info["eta_d"])[alive]
-            tau[alive, k] = info["tau_applied"][alive]
-            sat[alive, k] = info["saturated"][alive]
-            if (~alive).any():  # hold a diverged episode at its last error
-                e[~alive, k] = e[~alive, k - 1]
-            alive &= ~term
-        out["e"].append(e)
-        out["tau"].append(tau)
-        out["sat"].append(sat)
-        out["diverged"].append(~alive)
-        t = np.arange(T + 1) * env.dt
-    res = {k: np.concatenate(v) for k, v in out.items()}
-    e = res["e"]
-    e[..., 3:] = (e[..., 3:] + np.pi) % (2 * np.pi) - np.pi
-    res["t"] = t
-    return res
-
-
-def episode_metrics(run: dict[str, np.ndarray], t_ss: float) -> dict[str, np.ndarray]:
-    from evaluate.metrics import control_effort, rmse
-
-    t, e, tau = run["t"], run["e"], run["tau"]
-    r_all = rmse(e, t, 0.0)
-    r_ss = rmse(e, t, t_ss)
+def episode_metrics(result: Any) -> dict[str, np.ndarray]:
+    """The figures this comparison reports, per episode, from an :class:`evaluate.runner.RunResult`."""
+    met, roles = result.metrics, result.window_roles
+    whole, ss = roles["whole"], roles.get("ss", roles["whole"])
     return {
-        "pos_rmse": np.sqrt(np.sum(r_all[:, :3] ** 2, axis=1)),
-        "pos_rmse_ss": np.sqrt(np.sum(r_ss[:, :3] ** 2, axis=1)),
-        "att_rmse": np.sqrt(np.sum(r_all[:, 3:] ** 2, axis=1)),
-        "rmse_dof": r_all,
-        "effort": control_effort(tau, t),
-        "saturated_fraction": run["sat"][:, 1:].mean(axis=1),
-        "diverged": run["diverged"].astype(float),
+        "pos_rmse": met[f"rmse_position[{whole}]"],
+        "pos_rmse_ss": met[f"rmse_position[{ss}]"],
+        "att_rmse": met[f"rmse_attitude[{whole}]"],
+        "rmse_dof": met[f"rmse[{whole}]"],
+        "effort": met["effort_applied"],
+        "saturated_fraction": met["saturated_fraction"],
+        "diverged": np.asarray(met["diverged"], dtype=float),
     }
 
 
@@ -98,27 +55,34 @@ def paired(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
 
 def compare(policy_path: str | None = None, scenario: str = "field", episodes: int = 100, batch: int = 100,
             exclude_first: int = 20) -> dict[str, Any]:
-    from agents import make_policy
-    from agents.residual import PRETRAINED, ResidualPolicy
+    from agents.residual import PRETRAINED
+    from evaluate.runner import RunSpec, check_identical_episodes
+    from evaluate.tasks import run_many
 
     sc = get_scenario(scenario)
     seeds = list(sc.eval_seeds[:episodes])
     if len(seeds) < episodes:
         raise SystemExit(f"scenario {scenario!r} has only {len(sc.eval_seeds)} eval seeds")
     path = policy_path or str(PRETRAINED)
-    t0 = time.time()
-    base_run = rollout(lambda env: make_policy("M4", env), seeds, scenario, batch)
-    t1 = time.time()
-    res_run = rollout(lambda env: ResidualPolicy.load(path, env), seeds, scenario, batch)
-    t2 = time.time()
-    mb, mr = episode_metrics(base_run, sc.t_ss), episode_metrics(res_run, sc.t_ss)
+    runs = {"m4": RunSpec(scenario, "M4", seeds=seeds, label="M4", experiment="compare"),
+            "residual": RunSpec(scenario, {"name": "M4+residual", "path": path}, seeds=seeds, label="M4+residual",
+                                experiment="compare")}
+    wall: dict[str, float] = {}
+    results = {}
+    for key, spec in runs.items():
+        t0 = time.time()
+        (results[key],) = run_many([spec], progress=False, batch_size=batch)
+        wall[key] = round(time.time() - t0, 1)
+    if not check_identical_episodes(list(results.values()))["all"]:
+        raise RuntimeError("M4 and M4 + residual did not see identical episodes")
+    mb, mr = episode_metrics(results["m4"]), episode_metrics(results["residual"])
     keys = ("pos_rmse", "pos_rmse_ss", "att_rmse", "effort", "saturated_fraction")
     report: dict[str, Any] = {
         "policy": path, "scenario": scenario, "seeds": f"eval_seeds[0:{episodes}] ({seeds[0]}..{seeds[-1]})",
-        "t_ss": sc.t_ss, "wall_time_s": {"m4": round(t1 - t0, 1), "residual": round(t2 - t1, 1)},
+        "t_ss": sc.t_ss, "wall_time_s": wall,
         "diverged": {"m4": int(mb["diverged"].sum()), "residual": int(mr["diverged"].sum())},
         "all": {k: paired(mb[k], mr[k]) for k in keys},
-        "rmse_dof": {"m4": mb["rmse_dof"].mean(0).tolist(), "residual": mr["rmse_dof"].mean(0).tolist()},
+        "rmse_dof": {"m4": np.nanmean(mb["rmse_dof"], 0).tolist(), "residual": np.nanmean(mr["rmse_dof"], 0).tolist()},
     }
     if 0 < exclude_first < episodes - 1:
         sl = slice(exclude_first, None)

@@ -50,7 +50,7 @@ METRIC = "select_pos_rmse"
 # --------------------------------------------------------------------------------------------------
 def parse_grid(items: list[str]) -> dict[str, list[Any]]:
     """``["learning_rate=3e-4,1e-4", "hold=5"] -> {"learning_rate": [3e-4, 1e-4], "hold": [5]}``."""
-    from evaluate.policies import _split_top_level, parse_value
+    from evaluate.policies import parse_value, split_top_level
 
     grid: dict[str, list[Any]] = {}
     for item in items:
@@ -60,7 +60,7 @@ def parse_grid(items: list[str]) -> dict[str, list[Any]]:
             raise ValueError(f"bad --grid {item!r}: expected key=value1,value2,...")
         if key in grid:
             raise ValueError(f"grid key {key!r} given twice")
-        grid[key] = [parse_value(v) for v in _split_top_level(values)]
+        grid[key] = [parse_value(v) for v in split_top_level(values)]
     return grid
 
 
@@ -206,16 +206,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _versions() -> dict[str, Any]:
-    from train.__main__ import versions
+    from evaluate.provenance import package_versions
 
-    out = versions()
-    try:
-        import ray
-
-        out["ray"] = ray.__version__
-    except ImportError:  # pragma: no cover
-        pass
-    return out
+    return package_versions(["torch", "stable_baselines3", "ray"])
 
 
 def plot_curves(rows: list[dict[str, Any]], path: Path) -> Path | None:
@@ -249,7 +242,7 @@ def sweep(args: argparse.Namespace, train_args: list[str], argv: list[str]) -> d
     """Run the sweep; returns the summary written to ``sweep.json``."""
     import numpy as np
 
-    from evaluate.outputs import git_revision
+    from evaluate.provenance import git_revision
     from evaluate.ray_backend import connect
     from evaluate.runner import RunSpec, run
     from rov_gym import get_scenario
