@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from rov_gym._vecenv_common import SharedSimulatorVecEnvMethods
+from rov_gym.vecenv_common import SharedSimulatorVecEnvMethods
 from rov_gym.vector_env import ROVTrackVectorEnv
 
 #: Per-step info keys copied into each environment's info dict (cheap scalars and small arrays).
