@@ -291,7 +291,8 @@ def _control_range(lo, hi, active, action, scale, pinv_t, u_min, u_max, state, u
         # reward on the true tracking error, angles as smallest signed angles
         ep, ea = 0.0, 0.0
         for j in range(3):
-            d = state[i, j] - ref_table[row, j]
+            # |d| <= max_position_error except on the step that diverges: the clip keeps its reward finite
+            d = min(max(state[i, j] - ref_table[row, j], -limits[0]), limits[0])
             ep += d * d
         for j in range(3, 6):
             d = state[i, j] - ref_table[row, j]

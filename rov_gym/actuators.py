@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rov_gym import validation
+
 #: BlueROV2 Heavy thruster allocation (rows X, Y, Z, K, M, N; columns T1..T8), SPEC.md §2.
 HEAVY_ALLOCATION = np.array([
     [0.7071, 0.7071, -0.7071, -0.7071, 0.0, 0.0, 0.0, 0.0],
@@ -145,10 +147,9 @@ def make_actuator(name: str, *, wrench_limit: np.ndarray | float | None = None) 
             default ``[200, 200, 200, 50, 50, 50]``.
     """
     if name == "ideal":
-        lim = np.broadcast_to(np.asarray(
-            [200.0, 200.0, 200.0, 50.0, 50.0, 50.0] if wrench_limit is None else wrench_limit, dtype=float), (6,))
-        if np.any(~np.isfinite(lim)) or np.any(lim <= 0):
-            raise ValueError(f"wrench_limit must be finite and > 0 in every DOF, got {lim}")
+        lim = validation.finite_vector([200.0, 200.0, 200.0, 50.0, 50.0, 50.0] if wrench_limit is None else
+                                       wrench_limit, "wrench_limit", 6, broadcast_scalar=True, minimum=0.0,
+                                       strict_minimum=True)
         return Actuator("ideal", np.eye(6), -lim.copy(), lim.copy(), np.zeros((0, 0)), np.zeros(0), np.zeros(0), 1.0)
     if wrench_limit is not None:
         raise ValueError(f"wrench_limit applies only to the 'ideal' actuator, not {name!r}")

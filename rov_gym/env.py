@@ -32,6 +32,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from rov_gym import validation
 from rov_gym.params import VehicleParams
 from rov_gym.scenarios import Scenario, get_scenario
 from rov_gym.simulator import BatchSimulator
@@ -54,11 +55,8 @@ def build_simulator(scenario: str | Scenario, num_envs: int, trajectory: Traject
 
 
 def check_reset_options(options: dict[str, Any] | None, allowed: Sequence[str] = RESET_OPTIONS) -> dict[str, Any]:
-    options = {} if options is None else dict(options)
-    unknown = sorted(set(options) - set(allowed))
-    if unknown:
-        raise ValueError(f"unknown reset option(s) {unknown}; valid options: {list(allowed)}")
-    return options
+    """``reset``'s ``options``: ``None`` or a dict with keys from ``allowed`` (a copy)."""
+    return validation.option_dict(options, allowed, "reset options")
 
 
 class ScenarioAttributes:
@@ -158,7 +156,7 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
+        super().reset(seed=validation.seed(seed))
         options = check_reset_options(options)
         self._rngs = [self.np_random]
         self.sim.reset_envs(np.array([0]), self._rngs, eta0=options.get("eta0"), nu0=options.get("nu0"))
@@ -170,9 +168,7 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
         return self.sim.observe()[0], info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        a = np.asarray(action, dtype=float)
-        if a.shape != (6,):
-            raise ValueError(f"action must have shape (6,), got {a.shape}")
+        a = validation.real_array(action, "action", (6,))
         sim = self.sim
         diverged, pitch = sim.step(a[None], self._rngs)
         terminated = bool(diverged[0])

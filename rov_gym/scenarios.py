@@ -7,9 +7,13 @@ takes one by name and lets any field be overridden (``dt=0.01``, ``tc=7.0``, ...
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+
+from rov_gym import validation
 
 
 @dataclass(frozen=True)
@@ -26,6 +30,11 @@ class Randomization:
         initial_position, initial_attitude: Half-widths of a uniform offset of ``eta0`` (m, rad).
         noise_position, noise_angle, noise_velocity, noise_angular_rate: Sensor noise
             standard deviations (m, rad, m/s, rad/s) added to the observation.
+
+    Every field is a finite number ``>= 0`` (``current_period > 0``; the three relative half-widths
+    below 1, so that every perturbed coefficient stays positive), checked here, at construction.
+    A ``randomization={...}`` override of a scenario changes only the keys it names (the others
+    keep the scenario's values, e.g. ``field``'s noise), see :meth:`Scenario.replace`.
     """
 
     damping_rel: float = 0.0
@@ -43,6 +52,18 @@ class Randomization:
     noise_velocity: float = 0.0
     noise_angular_rate: float = 0.0
 
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            name = f"randomization.{f.name}"
+            value = getattr(self, f.name)
+            if f.name in _RELATIVE_HALF_WIDTHS:
+                v = validation.real_number(value, name, minimum=0.0, maximum=1.0, strict_maximum=True)
+            elif f.name == "current_period":
+                v = validation.real_number(value, name, minimum=0.0, strict_minimum=True)
+            else:
+                v = validation.real_number(value, name, minimum=0.0)
+            object.__setattr__(self, f.name, v)
+
     @property
     def has_noise(self) -> bool:
         return any(v > 0 for v in (self.noise_position, self.noise_angle, self.noise_velocity,
@@ -57,12 +78,48 @@ class Randomization:
 @dataclass(frozen=True)
 class RewardConfig:
     """``r = -(w_position |e_p|^2 + w_attitude |ssa(e_Theta)|^2) - w_effort |a|^2``, and
-    ``divergence_penalty`` once on divergence. ``e`` is the true (noise-free) tracking error."""
+    ``divergence_penalty`` once on divergence. ``e`` is the true (noise-free) tracking error.
+
+    Every weight is a finite number ``>= 0`` (checked here), so the reward is never positive; with the
+    position error clipped to the scenario's ``max_position_error`` (it is larger only on the step
+    that diverges) the reward is bounded below, hence always finite (:class:`Scenario` checks the bound).
+    """
 
     w_position: float = 1.0
     w_attitude: float = 1.0
     w_effort: float = 0.01
     divergence_penalty: float = 100.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, validation.real_number(getattr(self, f.name), f"reward.{f.name}",
+                                                                     minimum=0.0))
+
+    def worst_reward(self, max_position_error: float) -> float:
+        """The lowest reward a step can give: position error ``max_position_error`` per axis, attitude
+        error ``pi`` per angle, ``|a_i| = 1``, and the divergence penalty."""
+        return -(self.w_position * 3.0 * max_position_error**2 + self.w_attitude * 3.0 * np.pi**2
+                 + self.w_effort * 6.0 + self.divergence_penalty)
+
+
+#: Randomization fields that scale a coefficient by ``1 + U(-rel, rel)``: must stay below 1.
+_RELATIVE_HALF_WIDTHS = ("damping_rel", "added_mass_rel", "mass_rel")
+
+
+def _as_config(cls: type, value: Any, name: str, base: Any = None) -> Any:
+    """A :class:`RewardConfig` / :class:`Randomization` from an instance or a dict of its fields.
+
+    A dict changes the given keys of ``base`` (the scenario's current configuration), or of the
+    class defaults when there is none; unknown keys raise ``ValueError`` listing the valid ones.
+    """
+    if isinstance(value, cls):
+        return value
+    keys = [f.name for f in dataclasses.fields(cls)]
+    if not isinstance(value, Mapping):
+        raise TypeError(f"{name} must be a {cls.__name__} or a dict with keys from {sorted(keys)}, got "
+                        f"{validation.describe(value)}")
+    changes = validation.mapping(value, name, keys)
+    return dataclasses.replace(base, **changes) if base is not None else cls(**changes)
 
 
 @dataclass(frozen=True)
@@ -86,6 +143,10 @@ class Scenario:
         t_ss: Start of the steady-state window for metrics (s).
         max_position_error, max_speed, max_pitch: Divergence limits (m, m/s or rad/s, rad).
         train_seeds, eval_seeds: Published seed lists (randomised scenarios).
+
+    Every field is validated at construction (types, ranges, sizes; ``duration / dt`` at most
+    :data:`rov_gym.validation.MAX_EPISODE_STEPS` steps); the errors name the field, the value and
+    the allowed range. ``reward`` and ``randomization`` also accept a dict of their fields.
     """
 
     name: str
@@ -112,25 +173,41 @@ class Scenario:
     eval_seeds: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
-        def positive(key: str) -> None:
-            v = getattr(self, key)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{key} must be > 0, got {v}")
-
+        set_ = object.__setattr__  # frozen: normalise the validated values in place
+        for key in ("name", "description", "vehicle", "actuator", "trajectory"):
+            if not isinstance(getattr(self, key), str):
+                raise TypeError(f"{key} must be a string, got {validation.describe(getattr(self, key))}")
         for key in ("duration", "dt", "tc", "max_position_error", "max_speed"):
-            positive(key)
-        if not (0 < self.max_pitch < np.pi / 2):
-            raise ValueError(f"max_pitch must be in (0, pi/2) rad, got {self.max_pitch}")
-        if int(self.substeps) != self.substeps or self.substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1, got {self.substeps}")
+            set_(self, key, validation.real_number(getattr(self, key), key, minimum=0.0, strict_minimum=True))
+        set_(self, "max_pitch", validation.real_number(self.max_pitch, "max_pitch", minimum=0.0, maximum=np.pi / 2,
+                                                       strict_minimum=True, strict_maximum=True))
+        set_(self, "substeps", validation.integer(self.substeps, "substeps", minimum=1, maximum=10_000))
+        set_(self, "t_ss", validation.real_number(self.t_ss, "t_ss", minimum=0.0))
         if self.dt > self.duration:
             raise ValueError(f"dt ({self.dt}) must not exceed duration ({self.duration})")
+        validation.check_size("duration / dt", self.duration / self.dt, validation.MAX_EPISODE_STEPS,
+                              "control steps per episode", f"raise dt (got {self.dt:g} s) or shorten duration "
+                              f"(got {self.duration:g} s)")
         for key, n in (("eta0", 6), ("nu0", 6), ("current_ned", 3)):
-            arr = np.asarray(getattr(self, key), dtype=float)
-            if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-                raise ValueError(f"{key} must be {n} finite values, got {getattr(self, key)}")
-        if self.t_ss < 0:
-            raise ValueError(f"t_ss must be >= 0, got {self.t_ss}")
+            set_(self, key, tuple(validation.finite_vector(getattr(self, key), key, n).tolist()))
+        if self.wrench_limit is not None:
+            set_(self, "wrench_limit", tuple(validation.finite_vector(
+                self.wrench_limit, "wrench_limit", 6, broadcast_scalar=True, minimum=0.0, strict_minimum=True
+            ).tolist()))
+        if not isinstance(self.trajectory_kwargs, Mapping):
+            raise TypeError(f"trajectory_kwargs must be a dict, got {validation.describe(self.trajectory_kwargs)}")
+        if self.randomization is not None:
+            set_(self, "randomization", _as_config(Randomization, self.randomization, "randomization"))
+        set_(self, "reward", _as_config(RewardConfig, self.reward, "reward"))
+        if not np.isfinite(self.reward.worst_reward(self.max_position_error)):
+            raise ValueError(f"reward weights {dataclasses.asdict(self.reward)} with max_position_error "
+                             f"{self.max_position_error:g} m give an unbounded (infinite) worst-case reward; "
+                             "lower the weights")
+        for key in ("train_seeds", "eval_seeds"):
+            seeds = tuple(getattr(self, key))
+            for i, s in enumerate(seeds):
+                validation.seed(s, f"{key}[{i}]")
+            set_(self, key, seeds)
 
     @property
     def n_steps(self) -> int:
@@ -138,11 +215,22 @@ class Scenario:
         return int(round(self.duration / self.dt))
 
     def replace(self, **changes: object) -> Scenario:
-        """A copy with fields overridden (validated); unknown names raise ``ValueError``."""
+        """A copy with fields overridden (validated); unknown names raise ``ValueError``.
+
+        ``reward`` and ``randomization`` given as dicts change only the keys they name:
+        ``field.replace(randomization={"noise_position": 0.05})`` keeps ``field``'s other noise and
+        plant randomisation (a :class:`Randomization` object replaces the whole configuration,
+        ``randomization=None`` switches it off).
+        """
         names = {f.name for f in dataclasses.fields(self)}
         unknown = sorted(set(changes) - names)
         if unknown:
             raise ValueError(f"unknown scenario field(s) {unknown}; valid fields: {sorted(names)}")
+        if "reward" in changes:
+            changes["reward"] = _as_config(RewardConfig, changes["reward"], "reward", self.reward)
+        if changes.get("randomization") is not None:
+            changes["randomization"] = _as_config(Randomization, changes["randomization"], "randomization",
+                                                  self.randomization)
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict:
@@ -213,12 +301,11 @@ def get_scenario(scenario: str | Scenario, **overrides: object) -> Scenario:
     """A bundled scenario by name (or a given :class:`Scenario`), with fields overridden."""
     if isinstance(scenario, Scenario):
         base = scenario
-    elif scenario in SCENARIOS:
+    elif isinstance(scenario, str) and scenario in SCENARIOS:
         base = SCENARIOS[scenario]
+    elif not isinstance(scenario, str):
+        raise TypeError(f"scenario must be a name from {available_scenarios()} or a Scenario, got "
+                        f"{validation.describe(scenario)}")
     else:
         raise ValueError(f"unknown scenario {scenario!r}; valid names: {available_scenarios()}")
-    if isinstance(overrides.get("randomization"), dict):
-        overrides["randomization"] = Randomization(**overrides["randomization"])
-    if isinstance(overrides.get("reward"), dict):
-        overrides["reward"] = RewardConfig(**overrides["reward"])
     return base.replace(**overrides) if overrides else base

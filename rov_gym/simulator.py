@@ -18,11 +18,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from rov_gym import _kernels
+from rov_gym import _kernels, validation
 from rov_gym.actuators import Actuator, make_actuator
 from rov_gym.kinetics import pack_params
 from rov_gym.params import VehicleParams, load_vehicle
-from rov_gym.scenarios import Scenario
+from rov_gym.scenarios import Randomization, Scenario
 from rov_gym.spaces import OBS_DIM
 from rov_gym.trajectories import Trajectory, make_trajectory
 
@@ -34,12 +34,24 @@ PARALLEL_THRESHOLD = 64
 def _as_batch(value: np.ndarray | Sequence[float] | None, n: int, name: str) -> np.ndarray | None:
     if value is None:
         return None
-    arr = np.asarray(value, dtype=float)
+    arr = validation.real_array(value, name)
     if arr.shape == (6,):
         arr = np.broadcast_to(arr, (n, 6))
-    if arr.shape != (n, 6) or not np.all(np.isfinite(arr)):
+    if arr.shape != (n, 6):
         raise ValueError(f"{name} must be 6 finite values or an array of shape ({n}, 6), got shape {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be 6 finite values or an array of shape ({n}, 6), got "
+                         f"{validation.describe(value)}")
     return arr
+
+
+def _check_randomization(rnd: Randomization, vehicle: VehicleParams) -> None:
+    """Refuse (at construction, not at the first reset) a W - B shift that can make the buoyancy negative."""
+    lowest = vehicle.buoyancy * (1.0 - rnd.mass_rel)
+    if rnd.weight_minus_buoyancy > lowest:
+        raise ValueError(f"randomization.weight_minus_buoyancy must be in [0, {lowest:g}] N for vehicle "
+                         f"{vehicle.name!r} (buoyancy {vehicle.buoyancy:g} N, mass_rel {rnd.mass_rel:g}), got "
+                         f"{rnd.weight_minus_buoyancy:g}: a larger shift can make the buoyancy negative")
 
 
 class BatchSimulator:
@@ -54,17 +66,24 @@ class BatchSimulator:
 
     def __init__(self, scenario: Scenario, num_envs: int, *, trajectory: Trajectory | None = None,
                  vehicle: VehicleParams | None = None) -> None:
-        if int(num_envs) != num_envs or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs}")
+        self.n = validation.integer(num_envs, "num_envs", minimum=1)
         self.scenario = scenario
-        self.n = int(num_envs)
         self.vehicle = vehicle if vehicle is not None else load_vehicle(scenario.vehicle)
+        if scenario.randomization is not None:
+            _check_randomization(scenario.randomization, self.vehicle)
         self.actuator: Actuator = make_actuator(
             scenario.actuator, **({"wrench_limit": scenario.wrench_limit} if scenario.actuator == "ideal" else {}))
         self.trajectory = make_trajectory(trajectory) if trajectory is not None else make_trajectory(
             scenario.trajectory, **scenario.trajectory_kwargs)
         self.dt = float(scenario.dt)
         self.n_steps = scenario.n_steps
+        # Refuse before allocating: per env the noise block and a few copies of state and observation.
+        rnd = scenario.randomization
+        noise_floats = NOISE_BLOCK * 12 if rnd is not None and rnd.has_noise else 0
+        per_env = 8 * (noise_floats + 4 * (_kernels.NAV_STATES + self.actuator.n_states) + 4 * OBS_DIM + 128)
+        validation.check_size("num_envs", self.n * per_env + 8 * 18 * (self.n_steps + 1),
+                              validation.MAX_ALLOCATION_BYTES, "bytes of simulator state",
+                              f"use fewer environments than {self.n} or shorter episodes")
         self.action_scale = self.actuator.wrench_limits
         # The reference depends on time only, and time is step * dt: tabulate it once.
         ref = self.trajectory.evaluate(np.arange(self.n_steps + 1) * self.dt)
@@ -138,7 +157,7 @@ class BatchSimulator:
         self.saturated[idx] = False
         self.step_count[idx] = 0
 
-    def _draw_plant(self, rng: np.random.Generator, rnd: object) -> VehicleParams:
+    def _draw_plant(self, rng: np.random.Generator, rnd: Randomization) -> VehicleParams:
         v = self.vehicle
         lin = v.linear_damping * (1 + rng.uniform(-1, 1, 6) * rnd.damping_rel)
         quad = v.quadratic_damping * (1 + rng.uniform(-1, 1, 6) * rnd.damping_rel)
@@ -179,7 +198,7 @@ class BatchSimulator:
         Returns ``(diverged, pitch_singular)`` boolean arrays; diverged environments keep
         their pre-step state so that nothing non-finite leaves the simulator.
         """
-        action = np.asarray(action, dtype=float)
+        action = validation.real_array(action, "action")
         if action.shape != (self.n, 6):
             if self.n == 1 and action.shape == (6,):
                 action = action[None]

@@ -28,6 +28,7 @@ from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import batch_space
 from gymnasium.vector.vector_env import AutoresetMode
 
+from rov_gym import validation
 from rov_gym.env import (
     RESET_OPTIONS,
     ScenarioAttributes,
@@ -90,12 +91,8 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
         n = self.num_envs
         if seed is None:
             seeds: list[int | None] = [None] * n
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(n)]
         else:
-            seeds = list(seed)
-            if len(seeds) != n:
-                raise ValueError(f"seed must be an int or a sequence of {n} seeds, got {len(seeds)} seeds")
+            seeds = self._seed_list(seed)
         if self._rngs is None or seed is not None:
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
 
@@ -129,10 +126,22 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
         self.sim.last_obs[idx] = self.sim.observe(idx)
         return self.sim.last_obs.copy(), self._infos()
 
+    def _seed_list(self, seed: int | Sequence[int | None]) -> list[int | None]:
+        """One seed per environment: ``seed + i`` for an int, else the sequence (checked: ``None`` or ints >= 0)."""
+        n = self.num_envs
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+            return [validation.seed(seed) + i for i in range(n)]
+        if isinstance(seed, (str, bytes)) or not isinstance(seed, Sequence | np.ndarray):
+            raise TypeError(f"seed must be an int or a sequence of {n} seeds, got {validation.describe(seed)}")
+        seeds = [validation.seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
+        if len(seeds) != n:
+            raise ValueError(f"seed must be an int or a sequence of {n} seeds, got {len(seeds)} seeds")
+        return seeds
+
     def _seed_masked(self, seed: int | Sequence[int | None], mask: np.ndarray) -> None:
         if self._rngs is None:
             self._seed(None)
-        seeds = [int(seed) + i for i in range(self.num_envs)] if isinstance(seed, (int, np.integer)) else list(seed)
+        seeds = self._seed_list(seed)
         for i in np.flatnonzero(mask):
             self._rngs[i] = seeding.np_random(seeds[i])[0]
 
@@ -141,9 +150,7 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
         if self._rngs is None:
             raise RuntimeError("call reset() before step()")
         sim = self.sim
-        actions = np.asarray(actions, dtype=float)
-        if actions.shape != (self.num_envs, 6):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 6), got {actions.shape}")
+        actions = validation.real_array(actions, "actions", (self.num_envs, 6))
         restart = self._needs_reset
         if self.autoreset_mode == AutoresetMode.NEXT_STEP and restart.any():
             # Environments that finished last step are reset instead of stepped.

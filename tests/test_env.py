@@ -121,9 +121,9 @@ def test_pitch_singularity_terminates():
 def test_bad_input_errors_name_the_parameter():
     with pytest.raises(ValueError, match=r"unknown scenario 'nope'; valid names: \['field', 'paper-example-1'"):
         ROVTrackEnv("nope")
-    with pytest.raises(ValueError, match="dt must be > 0"):
+    with pytest.raises(ValueError, match="dt must be finite and > 0"):
         ROVTrackEnv("paper-example-2", dt=0.0)
-    with pytest.raises(ValueError, match="duration must be > 0"):
+    with pytest.raises(ValueError, match="duration must be finite and > 0"):
         ROVTrackEnv("paper-example-2", duration=-1.0)
     with pytest.raises(ValueError, match="unknown scenario field"):
         ROVTrackEnv("paper-example-2", time_step=0.1)
