@@ -33,6 +33,7 @@ import numpy as np
 from gymnasium import spaces
 
 from rov_gym import validation
+from rov_gym.kinematics import ssa
 from rov_gym.params import VehicleParams
 from rov_gym.scenarios import Scenario, get_scenario
 from rov_gym.simulator import BatchSimulator
@@ -245,7 +246,7 @@ class _Renderer:
         ax.invert_zaxis()
         ax.legend(loc="upper left", fontsize=7)
         err = eta - ref
-        err[:, 3:] = (err[:, 3:] + np.pi) % (2 * np.pi) - np.pi
+        err[:, 3:] = ssa(err[:, 3:])
         for i, name in enumerate(DOF_NAMES):
             ae.plot(t, err[:, i], lw=1, label=name)
         ae.set_xlabel("t (s)")

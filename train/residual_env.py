@@ -42,11 +42,11 @@ from gymnasium import spaces
 from gymnasium.vector.vector_env import AutoresetMode
 
 from agents.residual_features import FEATURE_DIM, ResidualConfig, ResidualStepper, residual_features
-from rov_gym.vecenv_common import SharedSimulatorVecEnvMethods
 from rov_gym.env import ScenarioAttributes
 from rov_gym.kinematics import ssa
 from rov_gym.scenarios import Scenario
 from rov_gym.spaces import OBS_DIM
+from rov_gym.vecenv_common import SharedSimulatorVecEnvMethods
 from rov_gym.vector_env import ROVTrackVectorEnv
 
 BaseFactory = Callable[[Any], Any]
