@@ -74,14 +74,16 @@ def _check_seeds(spec: RunSpec) -> list[int]:
 
 
 def plan_tasks(specs: Sequence[RunSpec], batch_size: int | None = None, share: bool = True, n_cpus: int = 1,
-               memory_budget: float = MEMORY_BUDGET, whole_groups: bool = False) -> list[Task]:
+               memory_budget: float = MEMORY_BUDGET) -> list[Task]:
     """Split the specs' episodes into tasks.
 
     Specs are first grouped as :func:`evaluate.runner.plan_groups` does. In a group, each spec's seeds are cut
     into batches of at most ``batch_size`` episodes and consecutive batches are packed into tasks of at most
     ``batch_size`` episodes (so small runs of one group still share a policy instance). ``batch_size`` is capped
-    by ``memory_budget`` (full-rate records of one task); by default it is the group's episode count divided by
-    ``BATCHES_PER_CPU * n_cpus`` (rounded up), or the whole group with ``whole_groups``.
+    by ``memory_budget`` (full-rate records of one task). By default a group is one task on one CPU; on
+    ``n_cpus > 1`` each group is cut into ``k = ceil(BATCHES_PER_CPU * n_cpus / n_groups)`` batches, so that the
+    whole plan holds about :data:`BATCHES_PER_CPU` tasks per CPU (load balance) and no more (a batch of fewer
+    episodes costs the same ``predict`` calls per step as a large one).
 
     Raises:
         ValueError: for a spec without seeds or with a seed given twice, or ``batch_size < 1``.
@@ -94,13 +96,15 @@ def plan_tasks(specs: Sequence[RunSpec], batch_size: int | None = None, share: b
     if dup:
         raise ValueError(f"run keys must be unique (experiment/variant/label), got duplicates {dup}")
     tasks: list[Task] = []
-    for group in plan_groups(specs, share):
+    groups = plan_groups(specs, share)
+    cuts = 1 if n_cpus <= 1 else math.ceil(BATCHES_PER_CPU * n_cpus / len(groups))
+    for group in groups:
         total = sum(len(seeds[i]) for i in group)
         cap = max(1, int(memory_budget // episode_bytes(specs[group[0]])))
         if batch_size is not None:
             size = int(batch_size)
         else:
-            size = total if whole_groups else math.ceil(total / (BATCHES_PER_CPU * max(1, n_cpus)))
+            size = math.ceil(total / cuts)
         size = max(1, min(size, cap))
         current: list[tuple[int, list[int]]] = []
         filled = 0
@@ -308,9 +312,9 @@ def run_many(specs: Sequence[RunSpec], workers: int = 1, progress: bool = True, 
     """Run every spec on this machine; results in the order of ``specs``.
 
     The task plan is :func:`plan_tasks` (``batch_size=None``: each lockstep group is one task within the
-    memory budget when it runs in this process; split into about :data:`BATCHES_PER_CPU` batches per worker
-    otherwise). ``workers > 1`` runs the tasks in that many spawned processes (one numba thread each),
-    longest first. One tqdm bar counts the control steps of all of them. ``stats``, if given, receives the
+    memory budget when it runs in this process; about :data:`BATCHES_PER_CPU` tasks per worker otherwise).
+    ``workers > 1`` runs the tasks in that many spawned processes (one numba thread each), longest first.
+    One tqdm bar counts the control steps of all of them. ``stats``, if given, receives the
     merge's bookkeeping (:func:`merge_results`), the wall time and the batch sizes.
     """
     from tqdm.auto import tqdm
@@ -318,7 +322,7 @@ def run_many(specs: Sequence[RunSpec], workers: int = 1, progress: bool = True, 
     specs = list(specs)
     t0 = time.perf_counter()
     workers = max(1, int(workers))
-    tasks = plan_tasks(specs, batch_size, share, n_cpus=workers, whole_groups=workers == 1)
+    tasks = plan_tasks(specs, batch_size, share, n_cpus=workers)
     if workers > 1 and len(tasks) == 1:
         workers = 1
     bar = tqdm(total=sum(expected_steps(s) for s in specs), desc=desc, unit="step", unit_scale=True,
