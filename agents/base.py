@@ -21,7 +21,7 @@ adaptation by ``dt`` per call.
 
 from __future__ import annotations
 
-import math
+import inspect
 import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
@@ -30,9 +30,10 @@ from typing import Any, Self
 import numpy as np
 
 from agents.nominal import NominalModel
+from rov_gym import validation
 from rov_gym.kinematics import kinematic_terms, ssa
 from rov_gym.params import VehicleParams, as_vehicle
-from rov_gym.spaces import OBS_DIM, split_observation
+from rov_gym.spaces import OBS_DIM, OBS_SLICES, split_observation
 
 #: Switching functions offered for the discontinuous term of the sliding-mode controllers.
 SWITCHING_FUNCTIONS = ("sign", "boundary_layer")
@@ -50,6 +51,37 @@ def episode_start_mask(episode_start: np.ndarray | None, n: int) -> np.ndarray |
         raise ValueError(f"episode_start must have {n} entries (one per observation), got shape "
                          f"{np.shape(episode_start)}")
     return mask
+
+
+def observation_batch(observation: Any) -> np.ndarray:
+    """A ``(31,)`` or ``(n, 31)`` observation as a float64 ``(n, 31)`` array, checked (the one check of every agent).
+
+    A controller given a non-finite measurement would return NaN actions and, for M4, integrate NaN
+    into its fuzzy weights for the rest of the episode; so a non-finite value is refused here, before
+    anything is computed or any state changes. ``ROVTrack-v0`` never emits one (a diverging step ends
+    the episode with the last finite state).
+
+    Raises:
+        TypeError: for values that are not real numbers (strings, complex, dicts).
+        ValueError: for a wrong shape, or a NaN/inf entry, naming the observation slice(s)
+            (``eta``, ``nu``, ...) and the environment rows holding it.
+    """
+    if isinstance(observation, Mapping):
+        raise TypeError("dict observations are not supported: ROVTrack-v0 observations are flat (31,) arrays")
+    obs = validation.real_array(observation, "observation")
+    if obs.ndim == 1:
+        obs = obs[None]
+    if obs.ndim != 2 or obs.shape[1] != OBS_DIM:
+        raise ValueError(f"observation must have shape ({OBS_DIM},) or (n_envs, {OBS_DIM}), got "
+                         f"{np.shape(observation)}")
+    if not np.isfinite(obs).all():
+        bad = ~np.isfinite(obs)
+        parts = [f"{name} [{sl.start}:{sl.stop}]" for name, sl in OBS_SLICES.items() if bad[:, sl].any()]
+        rows = np.flatnonzero(bad.any(axis=1))
+        raise ValueError(f"observation holds non-finite values (NaN or inf) in {', '.join(parts)} of environment "
+                         f"row(s) {rows[:10].tolist()}{' ...' if rows.size > 10 else ''}: a controller cannot act on "
+                         "a non-finite measurement (its state is left unchanged)")
+    return obs
 
 
 def sig(x: np.ndarray, power: float | np.ndarray) -> np.ndarray:
@@ -78,14 +110,11 @@ def as_gain(value: float | np.ndarray, name: str, *, minimum: float = 0.0, stric
     """A scalar or per-DOF gain as a read-only ``(6,)`` array, checked against its allowed range.
 
     Raises:
-        ValueError: naming ``name`` and the allowed range when a value is outside it or not finite.
+        TypeError: naming ``name`` for a value that is not a real number (a string, a complex number).
+        ValueError: naming ``name`` and the allowed range when a value is outside it, not finite, or not
+            1 or 6 values.
     """
-    try:
-        arr = np.array(np.broadcast_to(np.asarray(value, dtype=float), (6,)))
-    except (ValueError, TypeError) as exc:
-        raise ValueError(f"{name} must be a number or 6 per-DOF values, got {value!r}") from exc
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
+    arr = validation.finite_vector(value, name, 6, broadcast_scalar=True)
     low_ok = arr > minimum if strict else arr >= minimum
     high_ok = np.ones(6, dtype=bool) if maximum is None else (arr < maximum if strict_maximum else arr <= maximum)
     if not (np.all(low_ok) and np.all(high_ok)):
@@ -94,13 +123,6 @@ def as_gain(value: float | np.ndarray, name: str, *, minimum: float = 0.0, stric
         raise ValueError(f"{name} must satisfy {lo}{hi}, got {value!r}")
     arr.setflags(write=False)
     return arr
-
-
-def _positive_scalar(value: float, name: str) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-    return v
 
 
 def _read_env_attribute(env: Any, name: str) -> Any:
@@ -161,14 +183,28 @@ class Controller(ABC):
     name: str = "controller"
 
     def __init__(self, vehicle: VehicleParams | str | None = None, *, dt: float = 1e-3, tc: float = 5.0,
-                 action_scale: np.ndarray | None = None, include_restoring: bool = False) -> None:
+                 action_scale: np.ndarray | None = None, include_restoring: bool = False, **unknown: Any) -> None:
+        if unknown:
+            raise ValueError(f"unknown {type(self).__name__} ({self.name}) parameter(s) {sorted(unknown)}; valid "
+                             f"parameters: {self.parameter_names()}")
         self.vehicle = as_vehicle(vehicle)
         self.nominal = NominalModel(self.vehicle, include_restoring=include_restoring)
-        self.dt = _positive_scalar(dt, "dt")
-        self.tc = _positive_scalar(tc, "tc")
+        self.dt = validation.real_number(dt, "dt", minimum=0.0, strict_minimum=True)
+        self.tc = validation.real_number(tc, "tc", minimum=0.0, strict_minimum=True)
         self.action_scale = None if action_scale is None else as_gain(action_scale, "action_scale")
 
     # ------------------------------------------------------------------ construction
+    @classmethod
+    def parameter_names(cls) -> list[str]:
+        """The constructor's parameter names, from every class of the hierarchy (for error messages)."""
+        names: set[str] = set()
+        for klass in cls.__mro__:
+            init = klass.__dict__.get("__init__")
+            if init is not None and klass is not object:
+                names.update(p.name for p in inspect.signature(init).parameters.values()
+                             if p.name != "self" and p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL))
+        return sorted(names)
+
     @classmethod
     def from_env(cls, env: Any, **params: Any) -> Self:
         """A controller configured from an environment (see :func:`env_parameters`); ``params`` override."""
@@ -186,16 +222,14 @@ class Controller(ABC):
         return f"{type(self).__name__}({self.name}, vehicle={self.vehicle.name!r}, dt={self.dt:g}, tc={self.tc:g})"
 
     # ------------------------------------------------------------------ errors
-    @staticmethod
-    def as_batch(observation: np.ndarray) -> np.ndarray:
-        """A ``(31,)`` or ``(n, 31)`` observation as a float64 ``(n, 31)`` array (validated)."""
-        obs = np.asarray(observation, dtype=float)
-        if obs.ndim == 1:
-            obs = obs[None]
-        if obs.ndim != 2 or obs.shape[1] != OBS_DIM:
-            raise ValueError(f"observation must have shape ({OBS_DIM},) or (n_envs, {OBS_DIM}), got "
-                             f"{np.shape(observation)}")
-        return obs
+    #: The batch :meth:`predict` has checked, while it runs (the inner calls need not check it again).
+    _checked_batch: np.ndarray | None = None
+
+    def as_batch(self, observation: np.ndarray) -> np.ndarray:
+        """A ``(31,)`` or ``(n, 31)`` observation as a float64 ``(n, 31)`` array, checked (see observation_batch)."""
+        if observation is self._checked_batch:
+            return observation
+        return observation_batch(observation)
 
     def tracking_errors(self, observation: np.ndarray) -> dict[str, np.ndarray]:
         """Parts of a batch of observations and the errors every controller uses.
@@ -257,16 +291,18 @@ class Controller(ABC):
             ``(action, state)``: ``float32`` actions in ``[-1, 1]``, shape ``(6,)`` or ``(n_envs, 6)``.
         """
         del deterministic
-        if isinstance(observation, Mapping):
-            raise ValueError("dict observations are not supported: ROVTrack-v0 observations are flat (31,) arrays")
+        obs = observation_batch(observation)
         single = np.ndim(observation) == 1
-        obs = self.as_batch(observation)
         n = obs.shape[0]
-        self._prepare_batch(n)
         mask = episode_start_mask(episode_start, n)
+        self._prepare_batch(n)
         if mask is not None and mask.any():
             self.reset(mask)
-        action = self.wrench_to_action(self.compute_wrench(obs))
+        self._checked_batch = obs
+        try:
+            action = self.wrench_to_action(self.compute_wrench(obs))
+        finally:
+            self._checked_batch = None
         return (action[0] if single else action), state
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:

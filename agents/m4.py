@@ -47,6 +47,7 @@ import numpy as np
 
 from agents.base import Controller, as_gain, check_switching, sig, switching_function, warn_reallocation
 from agents.predefined_time import ell, m4_bound, settling_time, settling_time_bound, validate_lemma1
+from rov_gym import validation
 
 #: Centres of the paper's five Gaussian fuzzy sets (rad or rad/s, also used for m and m/s).
 DEFAULT_CENTRES = (-math.pi / 6.0, -math.pi / 12.0, 0.0, math.pi / 12.0, math.pi / 6.0)
@@ -141,8 +142,8 @@ class PredefinedTimeFuzzySMC(Controller):
         validate_lemma1(alpha, sigma1, sigma2, sigma3)
         self.leakage = as_gain(leakage, "leakage", strict=False)
         self.alpha, self.sigma1, self.sigma2, self.sigma3 = float(alpha), float(sigma1), float(sigma2), float(sigma3)
-        self.tcs = self.tc if tcs is None else float(tcs)
-        self.tcr = self.tc if tcr is None else float(tcr)
+        self.tcs = self.tc if tcs is None else validation.real_number(tcs, "tcs")
+        self.tcr = self.tc if tcr is None else validation.real_number(tcr, "tcr")
         validate_lemma1(tc=self.tcs, tc_name="tcs")
         validate_lemma1(tc=self.tcr, tc_name="tcr")
         self.chi = as_gain(chi, "chi", strict=False)
@@ -155,12 +156,11 @@ class PredefinedTimeFuzzySMC(Controller):
         self.sigma21_variant = sigma21_variant
         self.rules = rules
         self.switching, self.boundary_width = check_switching(switching, boundary_width)
-        c = np.asarray(centres, dtype=float)
+        c = validation.real_array(centres, "centres")
         if c.ndim != 1 or c.size < 2 or not np.all(np.isfinite(c)):
             raise ValueError(f"centres must be at least 2 finite values, got {centres!r}")
-        if not (math.isfinite(float(width)) and float(width) > 0):
-            raise ValueError(f"width (of the Gaussian fuzzy sets) must be finite and > 0, got {width!r}")
-        self.centres, self.width = c, float(width)
+        width = validation.real_number(width, "width (of the Gaussian fuzzy sets)", minimum=0.0, strict_minimum=True)
+        self.centres, self.width = c.copy(), width
         self.centres.setflags(write=False)
         self.ell = ell(self.alpha, self.sigma1, self.sigma2, self.sigma3)
         exponent = (1.0 - self.alpha) / 2.0 if sigma21_variant == "proof" else (self.alpha - 1.0) / 2.0

@@ -24,6 +24,8 @@ import math
 
 import numpy as np
 
+from rov_gym import validation
+
 
 def validate_lemma1(alpha: float | None = None, sigma1: float | None = None, sigma2: float | None = None,
                     sigma3: float | None = None, tc: float | None = None, *, tc_name: str = "tc") -> None:
@@ -35,10 +37,7 @@ def validate_lemma1(alpha: float | None = None, sigma1: float | None = None, sig
     """
 
     def finite(name: str, value: float) -> float:
-        v = float(value)
-        if not math.isfinite(v):
-            raise ValueError(f"{name} must be finite, got {value}")
-        return v
+        return validation.real_number(value, name)
 
     if alpha is not None:
         a = finite("alpha", alpha)

@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import episode_start_mask
+from agents.base import episode_start_mask, observation_batch
 from rov_gym.residual import ResidualConfig, combine_actions, residual_features
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
@@ -217,9 +217,8 @@ class ResidualPolicy:
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """Normalised actions ``float32`` ``(6,)`` / ``(n, 6)`` (see the module docstring); ``state`` passes through."""
-        obs = np.asarray(observation, dtype=float)
-        single = obs.ndim == 1
-        obs = np.atleast_2d(obs)
+        obs = observation_batch(observation)  # checked before any state changes
+        single = np.ndim(observation) == 1
         n = obs.shape[0]
         self._prepare(n)
         start = episode_start_mask(episode_start, n)
