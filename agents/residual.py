@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import episode_start_mask
+from agents.base import episode_start_mask, observation_batch
 from agents.residual_features import ResidualConfig, ResidualStepper, ZeroPolicy
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
@@ -235,9 +235,8 @@ class ResidualPolicy:
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """Normalised actions ``float32`` ``(6,)`` / ``(n, 6)`` (see the module docstring); ``state`` passes through."""
-        obs = np.asarray(observation, dtype=float)
-        single = obs.ndim == 1
-        obs = np.atleast_2d(obs)
+        obs = observation_batch(observation)  # checked before any state changes
+        single = np.ndim(observation) == 1
         start = episode_start_mask(episode_start, obs.shape[0])
         if start is None:  # an episode starts at t = 0 (the stepper also starts every episode on its first call)
             start = obs[:, 30] < 0.5 * self.dt if self.dt > 0 else np.zeros(obs.shape[0], dtype=bool)

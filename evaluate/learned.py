@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import shlex
 import sys
 import time
@@ -29,9 +28,11 @@ from typing import Any
 import numpy as np
 
 from evaluate.metrics import paired_difference_ci
-from evaluate.outputs import environment_info, git_revision, prepare_out_dir
+from evaluate.outputs import prepare_out_dir
+from evaluate.provenance import provenance
 from evaluate.rl_stats import aggregate_with_ci, probability_of_improvement
-from evaluate.runner import RunSpec, run_many
+from evaluate.runner import RunSpec
+from evaluate.tasks import run_many
 
 #: The classical rows: the paper's four, sigma-modification, and M4 without adaptation on x, y, z (both one-line
 #: changes of M4's options, the simplest classical fixes of its wind-up).
@@ -194,8 +195,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         {lab: {k: [None if not np.isfinite(v) else float(v) for v in np.asarray(a, dtype=float)]
                for k, a in e.items()} for lab, e in eps.items()}, indent=0))
     config = {"scenario": "field", "seeds": seeds, "policies": labels, "summary": rows, "across_seeds": seeds_stats,
-              "versions": environment_info(), "git": git_revision(), "command": command,
-              "machine": {"node": platform.node(), "cpus": os.cpu_count()}, "wall_time_s": round(wall, 1),
+              **provenance(["python -m evaluate learned", *argv]), "wall_time_s": round(wall, 1),
               "policy_params": {lab: r.policy for lab, r in zip(labels, results, strict=True)}}
     (out / "config.json").write_text(json.dumps(config, indent=1, default=str))
     print((out / "learned.md").read_text())
