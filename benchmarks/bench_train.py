@@ -5,8 +5,8 @@
 Every figure is measured in this run, on the ``field`` scenario with M4 inside (one RL step = ``hold`` = 5
 control steps of 10 ms). The baseline is the residual env before batching (``ResidualEnv``, one environment,
 the N = 1 case of the batched core), and the old training default (16 environments, PPO with n_steps 400,
-batch 800, 10 epochs) is measured beside the new default (256 environments, PPO n_steps 400, batch 6400,
-8 epochs; SAC with one gradient step of 1024 per 32 transitions). The last row runs the default
+batch 800, 10 epochs) is measured beside the new default (256 environments, PPO n_steps 100, batch 6400,
+5 epochs; SAC with one gradient step of 1024 per 32 transitions). The last row runs the default
 ``python -m train`` command itself (PPO, validation on 50 validation episodes included) for ``--e2e-steps``.
 """
 
@@ -86,7 +86,7 @@ def env_training(algo: str, n_envs: int, steps: int, overrides: dict[str, Any] |
 
     env = make_env(n_envs)
     model = build_model(algo, env, hyperparameters(algo, overrides, n_envs=n_envs), seed=0)
-    warm = n_envs * (overrides or {}).get("n_steps", 400) if algo == "ppo" else max(20_000, 4 * n_envs)
+    warm = n_envs * (overrides or {}).get("n_steps", 100) if algo == "ppo" else max(20_000, 4 * n_envs)
     model.learn(warm)  # SAC: past learning_starts; PPO: one rollout + update
     t0 = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)

@@ -53,6 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--algo", choices=("sac", "td3", "ppo"), default="ppo")
     p.add_argument("--base", default="M4",
                    help="base controller (a name of agents.make_policy, e.g. M4), or 'none' to learn from scratch")
+    p.add_argument("--base-kwargs", default="{}", metavar="JSON",
+                   help='base controller options, e.g. \'{"gamma": [0, 0, 0, 1.6, 1.6, 1.6]}\'')
     p.add_argument("--steps", type=int, required=True, help="total RL steps (transitions) of the run")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--resume", action="store_true", help="continue the run in --out (step count continues)")
@@ -93,9 +95,9 @@ def build_parser() -> argparse.ArgumentParser:
 #: log tracking loss. From scratch: full authority, the same loss.
 TRAIN_DEFAULTS: dict[str, dict[str, dict[str, Any]]] = {
     "M4": {"residual": {"authority": (1.5, 1.5, 1.5, 0.0, 0.0, 0.0), "hold": 5, "base_state": True},
-           "reward": {"reward_scale": 0.002, "env_weight": 0.0, "log_weight": 1.0, "divergence_penalty": 100.0}},
+           "reward": {"reward_scale": 0.002, "env_weight": 0.0, "log_weight": 1.0, "divergence_penalty": 1e5}},
     "none": {"residual": {"authority": 1.0, "hold": 5, "base_state": False},
-             "reward": {"reward_scale": 0.002, "env_weight": 0.0, "log_weight": 1.0, "divergence_penalty": 100.0}},
+             "reward": {"reward_scale": 0.002, "env_weight": 0.0, "log_weight": 1.0, "divergence_penalty": 1e5}},
 }
 
 
@@ -194,7 +196,7 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[s
         sc = get_scenario(args.scenario)
         config = {
             "algo": algo, "hyperparameters": hp, "residual": residual.as_dict(), "reward": reward.as_dict(),
-            "base": args.base, "base_kwargs": {},
+            "base": args.base, "base_kwargs": json.loads(args.base_kwargs),
             "scenario": args.scenario, "dt": sc.dt, "train_duration": args.train_duration,
             "eval_duration": args.eval_duration if args.eval_duration is not None else sc.duration,
             "n_envs": args.n_envs, "seed": args.seed,
@@ -214,12 +216,14 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[s
     start_steps = 0
     if args.resume:
         start_steps, model_path, rb_path = _latest(out, config)
-    base = config.get("base", "M4")
+    base, base_kwargs = config.get("base", "M4"), config.get("base_kwargs", {})
     train_env = make_train_env(n_envs, residual, reward=reward, scenario=scenario,
-                               train_duration=config["train_duration"], base=base, seed=seed + start_steps)
+                               train_duration=config["train_duration"], base=base, base_kwargs=base_kwargs,
+                               seed=seed + start_steps)
     ev = config["eval"]
     eval_env = (make_eval_env(ev["n_episodes"], residual, reward=reward, scenario=scenario, base=base,
-                              duration=config["eval_duration"]) if ev["eval_freq"] > 0 else None)
+                              base_kwargs=base_kwargs, duration=config["eval_duration"])
+                if ev["eval_freq"] > 0 else None)
     if args.resume:
         model = algo_cls.load(model_path, env=train_env, device="cpu")
         if algo in OFF_POLICY and rb_path is not None:
@@ -279,12 +283,12 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[s
                   "seed": seed, "steps": config["num_timesteps"], "wall_time_s": config["wall_time_s"],
                   "scenario": scenario, "dt": config["dt"], "train_duration": config["train_duration"],
                   "n_envs": n_envs, "hyperparameters": hp, "versions": config["versions"]}
-    export_actor(model, out / "policy_final", residual.as_dict(), base=base,
+    export_actor(model, out / "policy_final", residual.as_dict(), base=base, base_kwargs=base_kwargs,
                  metadata={**provenance, "which": "final"})
     best = out / "best" / "best_model.zip"
     if best.exists():
         best_model = algo_cls.load(best, device="cpu")
-        export_actor(best_model, out / "policy_best", residual.as_dict(), base=base,
+        export_actor(best_model, out / "policy_best", residual.as_dict(), base=base, base_kwargs=base_kwargs,
                      metadata={**provenance, "which": "best", "steps_of_best": int(best_model.num_timesteps)})
     plot_learning_curve(out / "eval_metrics.csv", out / "learning_curve.png",
                         title=f"{algo.upper()} {'from scratch' if base == NO_BASE else 'residual on ' + base}, "

@@ -3,7 +3,9 @@
 Defaults, sized for the batched residual env with hundreds of environments (``python -m train`` runs 256 on
 ``field``; one RL step = ``hold`` x 10 ms = 50 ms; a 40 s episode is 800 RL steps):
 
-* **PPO** (the default): ``n_steps 400`` per env (102,400 transitions per update), ``batch 6400``, ``n_epochs 8``,
+* **PPO** (the default): ``n_steps 100`` per env (25,600 transitions per update with 256 envs: 5 s of every episode,
+  the environments run synchronised; a whole-episode rollout of 400 gave only ~30 updates in 3 M steps),
+  ``batch 6400``, ``n_epochs 5``,
   ``lr 3e-4``, ``gamma 0.99``, ``gae_lambda 0.95``, ``clip 0.2``, no entropy bonus, ``max_grad_norm 0.5``, state-
   independent ``log_std`` starting at -1.6, policy ``[128, 128]`` and value ``[256, 256]``, Tanh; generalised
   state-dependent exploration (``use_sde``, noise drawn once per rollout with ``sde_sample_freq -1``) is an option.
@@ -50,7 +52,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "net_arch": {"pi": [128, 128], "qf": [128, 128]}, "activation": "relu",
     },
     "ppo": {
-        "learning_rate": 3e-4, "n_steps": 400, "batch_size": 6400, "n_epochs": 8, "gamma": 0.99, "gae_lambda": 0.95,
+        "learning_rate": 3e-4, "n_steps": 100, "batch_size": 6400, "n_epochs": 5, "gamma": 0.99, "gae_lambda": 0.95,
         "clip_range": 0.2, "ent_coef": 0.0, "vf_coef": 0.5, "max_grad_norm": 0.5,
         "net_arch": {"pi": [128, 128], "vf": [256, 256]}, "activation": "tanh", "log_std_init": -1.6,
         "use_sde": False, "sde_sample_freq": -1,
