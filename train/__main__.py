@@ -92,12 +92,14 @@ def build_parser() -> argparse.ArgumentParser:
 #: Defaults of ``train`` per base (ResidualConfig's and RewardShaping's own defaults where not listed); see README.
 #: On M4: residual authority on the position DOFs only (1.5 of the wrench range: enough to remove M4's fuzzy term
 #: where it winds up; none on attitude, which M4 already holds best), M4's state in the features, the robust
-#: log tracking loss. From scratch: full authority, the same loss.
+#: log tracking loss. From scratch: full authority, ROVTrack-v0's own (squared) reward plus the L1 error: from metres
+#: away the log loss's gradient (2 / |e|) is too weak to pull the vehicle to the path (measured: 2 M PPO steps with
+#: it left 3-14 m of position error on the validation episodes).
 TRAIN_DEFAULTS: dict[str, dict[str, dict[str, Any]]] = {
     "M4": {"residual": {"authority": (1.5, 1.5, 1.5, 0.0, 0.0, 0.0), "hold": 5, "base_state": True},
            "reward": {"reward_scale": 0.002, "env_weight": 0.0, "log_weight": 1.0, "divergence_penalty": 1e5}},
     "none": {"residual": {"authority": 1.0, "hold": 5, "base_state": False},
-             "reward": {"reward_scale": 0.002, "env_weight": 0.0, "log_weight": 1.0, "divergence_penalty": 1e5}},
+             "reward": {"reward_scale": 0.002, "env_weight": 1.0, "l1_weight": 1.0, "divergence_penalty": 1e5}},
 }
 
 
