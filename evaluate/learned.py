@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from evaluate.metrics import paired_difference_ci
-from evaluate.outputs import prepare_out_dir
+from evaluate.outputs import clear_out_dir, prepare_out_dir
 from evaluate.provenance import provenance
 from evaluate.rl_stats import aggregate_with_ci, probability_of_improvement
 from evaluate.runner import RunSpec
@@ -36,7 +36,11 @@ from evaluate.tasks import run_many
 
 #: The classical rows: the paper's four, sigma-modification, and M4 without adaptation on x, y, z (both one-line
 #: changes of M4's options, the simplest classical fixes of its wind-up).
-CLASSICAL = ("M1", "M2", "M3", "M4", "M4:leakage=1", "M4:gamma=(0,0,0,1.6,1.6,1.6)")
+GAMMA_FIX = "M4:gamma=(0,0,0,1.6,1.6,1.6)"
+CLASSICAL = ("M1", "M2", "M3", "M4", "M4:leakage=1", GAMMA_FIX)
+#: The classical fixes every learned row is also compared with, paired per episode (the shipped residual's base
+#: controller is the second: the residual's own contribution is its difference to it).
+REFERENCES = ("M4:leakage=1", GAMMA_FIX)
 LEARNED = ("M4+residual", "PPO", "SAC")
 #: (column key, metric key of evaluate.runner, window role or None, label)
 COLUMNS = (
@@ -125,6 +129,17 @@ def write_tables(rows: dict[str, dict[str, Any]], seeds_stats: dict[str, dict[st
                for c in COLUMNS for k in ("relative", "low", "high")]
         csv.append(",".join([label, str(row["diverged"])] + [f"{row['mean'][c[0]]:.6g}" for c in COLUMNS]
                             + [f"{v:.6g}" for v in rel]))
+    for ref in REFERENCES:
+        learned = [lab for lab in rows if lab in LEARNED and ref in rows[lab].get("vs", {})]
+        if not learned:
+            continue
+        lines += ["", f"## Learned policies against `{ref}` (paired per episode, relative, 95 % CI)", "",
+                  "| policy | " + " | ".join(c[3] for c in COLUMNS) + " |", "|" + "---|" * (len(COLUMNS) + 1)]
+        for lab in learned:
+            rel = rows[lab]["vs"][ref]
+            lines.append(f"| {lab} | " + " | ".join(
+                f"{100 * rel[c[0]]['relative']:+.1f} % [{100 * rel[c[0]]['low']:+.1f}, {100 * rel[c[0]]['high']:+.1f}]"
+                for c in COLUMNS) + " |")
     if seeds_stats:
         lines += ["", "## Across training seeds", "",
                   "Per test episode, the relative improvement over M4 `(M4 - policy) / M4` (positive: better); its "
@@ -185,11 +200,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     base = eps["M4"]
     rows = {lab: {"n": len(seeds), "diverged": int(eps[lab]["diverged"].sum()),
                   "mean": {c[0]: float(np.nanmean(eps[lab][c[0]])) for c in COLUMNS},
-                  "vs_m4": compare(base, eps[lab])} for lab in policies}
+                  "vs_m4": compare(base, eps[lab]),
+                  "vs": {ref: compare(eps[ref], eps[lab]) for ref in REFERENCES if ref in eps and lab in LEARNED}}
+            for lab in policies}
     seeds_stats = {n: across_seeds(base, [eps[f"{n}:seed={k}"] for k in ks]) for n, ks in seed_runs.items() if ks}
     command = "python -m evaluate learned " + " ".join(shlex.quote(a) for a in argv)
     meta = {"n_episodes": len(seeds), "seeds": f"{seeds[0]}..{seeds[-1]}", "tc": sc.tc, "tss": sc.t_ss,
             "wall_time_s": wall, "command": command}
+    clear_out_dir(out)
     write_tables(rows, seeds_stats, out, meta)
     (out / "episodes.json").write_text(json.dumps(
         {lab: {k: [None if not np.isfinite(v) else float(v) for v in np.asarray(a, dtype=float)]

@@ -212,23 +212,27 @@ def run_blocked(code: str) -> str:
     return proc.stdout
 
 
-def test_shipped_residual_runs_without_torch_sb3_or_train():
+def test_shipped_policies_run_without_torch_sb3_or_train():
+    """M4+residual, PPO and SAC (and every shipped training seed) load and predict with NumPy only."""
     out = run_blocked("""
 import numpy as np
-from agents.residual import load_pretrained
+from agents.residual import PRETRAINED_DIR, SHIPPED, ResidualPolicy, shipped_path
 from rov_gym.vector_env import ROVTrackVectorEnv
 env = ROVTrackVectorEnv(2, scenario="field", duration=0.2)
-policy = load_pretrained(env)
-obs, _ = env.reset(seed=[100000, 100001])
-for _ in range(5):
-    a, _ = policy.predict(obs)
-    obs, *_ = env.step(a)
-assert a.shape == (2, 6) and np.all(np.isfinite(a))
+paths = [shipped_path(name) for name in SHIPPED] + sorted((PRETRAINED_DIR / "seeds").glob("*.json"))
+assert len(paths) >= 3
+for path in paths:
+    policy = ResidualPolicy.load(path, env)
+    obs, _ = env.reset(seed=[300000, 300001])
+    for _ in range(6):
+        a, _ = policy.predict(obs)
+        obs, *_ = env.step(a)
+    assert a.shape == (2, 6) and np.all(np.isfinite(a)), path
 import sys
 assert not any(m.split(".")[0] in ("torch", "stable_baselines3", "train") for m in sys.modules)
-print("ok")
+print("ok", len(paths))
 """)
-    assert out.strip() == "ok"
+    assert out.startswith("ok")
 
 
 def test_import_blocker_blocks():

@@ -25,7 +25,8 @@ Per control step ``k`` of the hold, on the true state after the step, summed ove
   after the approach carries the learning signal instead of the approach's noise;
 * steps with ``t < window_start`` (s) contribute nothing.
 
-The divergence penalty is added once (``divergence_penalty``) on the step that diverges, whatever the weights.
+``divergence_penalty`` is added once on the step that diverges, whatever the weights (``python -m train`` uses
+1e5, more than a whole episode's loss: with less, PPO from scratch learned to end its episodes early).
 Episodes end (``terminated`` on divergence, ``truncated`` at the duration) inside the hold; the inner steps after
 the end are not summed.
 
