@@ -38,6 +38,11 @@ from rov_gym.spaces import OBS_DIM, OBS_SLICES, split_observation
 #: Switching functions offered for the discontinuous term of the sliding-mode controllers.
 SWITCHING_FUNCTIONS = ("sign", "boundary_layer")
 
+#: Largest |observation entry| a controller accepts. Measured: M1-M4 give finite actions (and M4 finite weights)
+#: on random observations up to 1e50 and overflow from 1e100 (M3) and 1e200 (all); 1e9 m, m/s, rad or s is far
+#: beyond anything physical, far inside what the arithmetic handles.
+MAX_ABS_OBSERVATION = 1e9
+
 #: Environment attributes a controller reads in :meth:`Controller.from_env`.
 ENV_ATTRIBUTES = ("vehicle", "dt", "tc", "action_scale")
 
@@ -57,30 +62,35 @@ def observation_batch(observation: Any) -> np.ndarray:
     """A ``(31,)`` or ``(n, 31)`` observation as a float64 ``(n, 31)`` array, checked (the one check of every agent).
 
     A controller given a non-finite measurement would return NaN actions and, for M4, integrate NaN
-    into its fuzzy weights for the rest of the episode; so a non-finite value is refused here, before
-    anything is computed or any state changes. ``ROVTrack-v0`` never emits one (a diverging step ends
-    the episode with the last finite state).
+    into its fuzzy weights for the rest of the episode; so a non-finite value, or one beyond
+    :data:`MAX_ABS_OBSERVATION` (where the control laws' powers overflow), is refused here, before
+    anything is computed or any state changes. ``ROVTrack-v0`` never emits a non-finite one (a diverging
+    step ends the episode with the last finite state).
 
     Raises:
         TypeError: for values that are not real numbers (strings, complex, dicts).
-        ValueError: for a wrong shape, or a NaN/inf entry, naming the observation slice(s)
-            (``eta``, ``nu``, ...) and the environment rows holding it.
+        ValueError: for a wrong shape, or a NaN/inf entry or one beyond ``MAX_ABS_OBSERVATION``, naming the
+            observation slice(s) (``eta``, ``nu``, ...) and the environment rows holding it.
     """
     if isinstance(observation, Mapping):
         raise TypeError("dict observations are not supported: ROVTrack-v0 observations are flat (31,) arrays")
     obs = validation.real_array(observation, "observation")
     if obs.ndim == 1:
         obs = obs[None]
-    if obs.ndim != 2 or obs.shape[1] != OBS_DIM:
-        raise ValueError(f"observation must have shape ({OBS_DIM},) or (n_envs, {OBS_DIM}), got "
+    if obs.ndim != 2 or obs.shape[1] != OBS_DIM or obs.shape[0] == 0:
+        raise ValueError(f"observation must have shape ({OBS_DIM},) or (n_envs, {OBS_DIM}) with n_envs >= 1, got "
                          f"{np.shape(observation)}")
-    if not np.isfinite(obs).all():
-        bad = ~np.isfinite(obs)
+    # One pass for both checks: the max of |obs| is NaN if any entry is (and NaN <= x is false).
+    if not np.abs(obs).max() <= MAX_ABS_OBSERVATION:
+        finite = np.isfinite(obs)
+        bad = ~finite if not finite.all() else np.abs(obs) > MAX_ABS_OBSERVATION
+        what = "non-finite values (NaN or inf)" if not finite.all() else \
+            f"values beyond +-{MAX_ABS_OBSERVATION:g} (the range the control laws evaluate without overflow)"
         parts = [f"{name} [{sl.start}:{sl.stop}]" for name, sl in OBS_SLICES.items() if bad[:, sl].any()]
         rows = np.flatnonzero(bad.any(axis=1))
-        raise ValueError(f"observation holds non-finite values (NaN or inf) in {', '.join(parts)} of environment "
-                         f"row(s) {rows[:10].tolist()}{' ...' if rows.size > 10 else ''}: a controller cannot act on "
-                         "a non-finite measurement (its state is left unchanged)")
+        raise ValueError(f"observation holds {what} in {', '.join(parts)} of environment row(s) "
+                         f"{rows[:10].tolist()}{' ...' if rows.size > 10 else ''}: refused before the controller "
+                         "acts (its state is left unchanged)")
     return obs
 
 

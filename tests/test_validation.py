@@ -1,0 +1,347 @@
+"""Bad input at the boundary (issue 11): every bad value gets a named error, every good one finite outputs.
+
+Property-based tests (hypothesis, bounded and derandomised so that CI is reproducible) feed random
+configurations, actions, reset options and observations; each must either raise a ``ValueError`` /
+``TypeError`` whose message names the parameter, or give finite observations, rewards and actions.
+Then one regression test per category of the issue.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+from datetime import timedelta
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from agents import POLICIES, make_policy
+from agents.base import MAX_ABS_OBSERVATION
+from rov_gym import OBS_DIM, RewardConfig, ROVTrackEnv, ROVTrackVectorEnv, get_scenario
+from rov_gym.scenarios import Randomization
+from rov_gym.validation import MAX_EPISODE_STEPS
+
+#: Hypothesis settings of every property here: a fixed example budget, reproducible examples, a generous
+#: per-example deadline (a loaded 2-core CI machine), no example database in the source tree.
+BOUNDED = settings(max_examples=60, deadline=timedelta(seconds=5), derandomize=True, database=None,
+                   suppress_health_check=[HealthCheck.too_slow])
+#: A short, fast episode (50 control steps).
+FAST = {"scenario": "paper-example-1", "duration": 0.05}
+REWARD_KEYS = [f.name for f in dataclasses.fields(RewardConfig)]
+RANDOMIZATION_KEYS = [f.name for f in dataclasses.fields(Randomization)]
+
+floats_any = st.floats(allow_nan=True, allow_infinity=True)
+#: Values of every kind a user might type where a number is expected.
+anything = st.one_of(
+    floats_any, st.floats(-10, 10), st.integers(-10**6, 10**6), st.booleans(), st.none(), st.text(max_size=4),
+    st.complex_numbers(max_magnitude=10), st.lists(st.floats(-10, 10), max_size=7),
+    st.dictionaries(st.text(max_size=3), st.integers(), max_size=2),
+)
+
+
+def outcome(call: Any, *names: str) -> tuple[Exception | None, Any]:
+    """``(None, call())``, or ``(exc, None)`` for a ValueError/TypeError, whose message must name one of ``names``."""
+    try:
+        return None, call()
+    except (ValueError, TypeError) as exc:
+        message = str(exc)
+        assert any(n in message for n in names), f"{type(exc).__name__} does not name {names}: {message}"
+        return exc, None
+
+
+def run_episode(env: ROVTrackEnv, actions: np.ndarray, options: dict | None = None) -> None:
+    """Reset and step ``env``; every observation, reward and info value must be finite, rewards <= 0."""
+    obs, info = env.reset(seed=0, options=options)
+    assert np.isfinite(obs).all()
+    for a in actions:
+        obs, reward, terminated, truncated, info = env.step(a)
+        assert np.isfinite(obs).all() and math.isfinite(reward) and reward <= 0.0
+        assert terminated == info["diverged"]
+        assert all(np.isfinite(np.asarray(v, dtype=float)).all() for v in info.values())
+        if terminated or truncated:
+            break
+
+
+# ------------------------------------------------------------------ properties
+@BOUNDED
+@given(config=st.dictionaries(st.sampled_from([*REWARD_KEYS, "w_pos"]), anything, max_size=4),
+       start=st.sampled_from([None, 1e200, -1e100, 60.0]))
+def test_random_reward_configs_raise_named_errors_or_give_finite_rewards(config: dict, start: float | None) -> None:
+    """Any reward dict: a named error at construction, or finite rewards <= 0 even from an extreme start."""
+    exc, env = outcome(lambda: ROVTrackEnv(**FAST, reward=config), "reward")
+    if exc is None:
+        options = None if start is None else {"eta0": [start, 0, 0, 0, 0, 0]}
+        run_episode(env, np.ones((5, 6)), options)
+
+
+@BOUNDED
+@given(config=st.dictionaries(st.sampled_from([*RANDOMIZATION_KEYS, "noise"]), anything, max_size=4))
+def test_random_randomization_configs_raise_named_errors_at_construction_or_give_finite_observations(
+        config: dict) -> None:
+    exc, env = outcome(lambda: ROVTrackEnv("field", duration=0.1, randomization=config), "randomization")
+    if exc is None:
+        run_episode(env, np.zeros((10, 6)))
+        # the keys given changed, the others kept field's values
+        rnd = env.scenario.randomization
+        field_rnd = get_scenario("field").randomization
+        for key in RANDOMIZATION_KEYS:
+            expected = float(config[key]) if key in config else getattr(field_rnd, key)
+            assert getattr(rnd, key) == expected, key
+
+
+SCENARIO_FIELDS = ("dt", "duration", "tc", "substeps", "eta0", "nu0", "current_ned", "wrench_limit",
+                   "max_position_error", "max_speed", "max_pitch", "t_ss")
+
+
+@BOUNDED
+@given(overrides=st.dictionaries(st.sampled_from(SCENARIO_FIELDS), st.one_of(
+    anything, st.floats(1e-12, 1e12), st.lists(st.floats(-1e300, 1e300), min_size=6, max_size=6)), max_size=3))
+def test_random_scenario_overrides_raise_named_errors_or_give_finite_outputs(overrides: dict) -> None:
+    overrides = {"duration": 0.05, **overrides}
+    exc, env = outcome(lambda: ROVTrackEnv("paper-example-1", **overrides), *overrides, "duration / dt")
+    if exc is None:
+        assert env.n_steps <= MAX_EPISODE_STEPS
+        run_episode(env, np.full((3, 6), 0.5))
+
+
+actions = st.one_of(
+    st.lists(floats_any, min_size=6, max_size=6), st.lists(st.floats(-1e300, 1e300), min_size=0, max_size=8),
+    st.lists(st.complex_numbers(max_magnitude=2), min_size=6, max_size=6), st.text(max_size=6),
+    st.dictionaries(st.text(max_size=2), st.floats(), max_size=2), st.none(), floats_any,
+    st.lists(st.text(max_size=2), min_size=6, max_size=6), st.lists(st.booleans(), min_size=6, max_size=6),
+)
+
+
+@BOUNDED
+@given(action=actions)
+def test_random_actions_raise_named_errors_or_give_finite_steps(action: Any) -> None:
+    env = ROVTrackEnv(**FAST)
+    env.reset(seed=0)
+    exc, result = outcome(lambda: env.step(action), "action")
+    if exc is None:
+        obs, reward, terminated, _, info = result
+        assert np.isfinite(obs).all() and math.isfinite(reward) and terminated == info["diverged"]
+    venv = ROVTrackVectorEnv(2, **FAST)
+    venv.reset(seed=0)
+    batch = action if not isinstance(action, list) else [action, action]
+    exc, result = outcome(lambda: venv.step(batch), "action")
+    if exc is None:
+        obs, reward, terminated, _, info = result
+        assert np.isfinite(obs).all() and np.isfinite(reward).all()
+        np.testing.assert_array_equal(terminated, info["diverged"])
+
+
+state_values = st.one_of(
+    st.lists(st.floats(-1e250, 1e250), min_size=6, max_size=6), st.lists(floats_any, min_size=6, max_size=6),
+    st.lists(st.floats(-10, 10), max_size=7), st.text(max_size=3), st.none(),
+    st.lists(st.complex_numbers(max_magnitude=2), min_size=6, max_size=6),
+)
+
+
+@BOUNDED
+@given(options=st.one_of(
+    st.none(), st.lists(st.integers(), max_size=3), st.text(max_size=3),
+    st.dictionaries(st.sampled_from(["eta0", "nu0", "eta"]), state_values, max_size=2)),
+    seed=st.one_of(st.none(), st.integers(-5, 2**40), st.text(max_size=2), st.floats(-2, 2)))
+def test_random_reset_options_and_seeds_raise_named_errors_or_give_finite_episodes(options: Any, seed: Any) -> None:
+    env = ROVTrackEnv(**FAST)
+    exc, _ = outcome(lambda: env.reset(seed=seed, options=options), "options", "eta0", "nu0", "seed")
+    if exc is None:
+        obs, reward, terminated, _, info = env.step(np.ones(6))
+        assert np.isfinite(obs).all() and math.isfinite(reward) and terminated == info["diverged"]
+
+
+_ENV = ROVTrackEnv("field")
+_OBS0, _ = _ENV.reset(seed=0)
+observation_entries = st.one_of(st.floats(-MAX_ABS_OBSERVATION, MAX_ABS_OBSERVATION), st.floats(-10, 10), floats_any)
+
+
+@BOUNDED
+@given(name=st.sampled_from(sorted(POLICIES)),
+       changes=st.lists(st.tuples(st.integers(0, 2 * OBS_DIM - 1), observation_entries), min_size=1, max_size=8),
+       steps=st.integers(1, 3))
+def test_random_observations_raise_named_errors_or_give_finite_actions(name: str, changes: list, steps: int) -> None:
+    """Two environments' observations with random entries: an error naming a slice, or finite actions in [-1, 1];
+    M4's weights stay finite (and unchanged by a refused call)."""
+    policy = make_policy(name, _ENV)
+    obs = np.repeat(_OBS0[None], 2, axis=0)
+    policy.predict(obs, episode_start=np.ones(2, bool))
+    for index, value in changes:
+        obs.flat[index] = value
+    weights_before = getattr(policy, "weights", None)
+    for _ in range(steps):
+        exc, result = outcome(lambda: policy.predict(obs)[0], "eta", "nu", "t [", "observation")
+        if exc is not None:
+            assert not (np.abs(obs).max() <= MAX_ABS_OBSERVATION)
+            if weights_before is not None:
+                np.testing.assert_array_equal(policy.weights, weights_before)
+            return
+        assert np.isfinite(result).all() and np.all(np.abs(result) <= 1.0)
+        if weights_before is not None:
+            assert np.isfinite(policy.weights).all()
+
+
+# ------------------------------------------------------------------ one regression test per category
+@pytest.mark.parametrize(("reward", "error", "match"), [
+    ({"w_position": -1}, ValueError, r"reward\.w_position must be finite and >= 0, got -1"),
+    ({"w_attitude": float("nan")}, ValueError, r"reward\.w_attitude must be finite and >= 0, got nan"),
+    ({"divergence_penalty": float("nan")}, ValueError, r"reward\.divergence_penalty must be finite"),
+    ({"divergence_penalty": -5.0}, ValueError, r"reward\.divergence_penalty must be finite and >= 0"),
+    ({"w_pos": 1.0}, ValueError, r"unknown reward key\(s\) \['w_pos'\]; valid keys: \['divergence_penalty', "
+                                 r"'w_attitude', 'w_effort', 'w_position'\]"),
+    ([1.0, 2.0], TypeError, r"reward must be a RewardConfig or a dict with keys from \['divergence_penalty'"),
+    ({"w_effort": "0.1"}, TypeError, r"reward\.w_effort must be a real number, got str '0\.1'"),
+    ({"w_position": 1e306}, ValueError, "unbounded"),
+])
+def test_reward_weights_are_validated(reward: Any, error: type, match: str) -> None:
+    with pytest.raises(error, match=match):
+        ROVTrackEnv(**FAST, reward=reward)
+
+
+def test_reward_dict_overrides_only_the_keys_given() -> None:
+    env = ROVTrackEnv(**FAST, reward={"w_effort": 0.5})
+    assert env.scenario.reward == RewardConfig(w_effort=0.5)
+
+
+@pytest.mark.parametrize(("randomization", "error", "match"), [
+    ({"noise_position": float("nan")}, ValueError, r"randomization\.noise_position must be finite and >= 0"),
+    ({"damping_rel": float("nan")}, ValueError, r"randomization\.damping_rel must be finite and in \[0, 1\)"),
+    ({"damping_rel": -3}, ValueError, r"randomization\.damping_rel must be finite and in \[0, 1\), got -3"),
+    ({"mass_rel": 1.0}, ValueError, r"randomization\.mass_rel must be finite and in \[0, 1\)"),
+    ({"current_period": 0.0}, ValueError, r"randomization\.current_period must be finite and > 0"),
+    ({"weight_minus_buoyancy": 1e4}, ValueError, r"randomization\.weight_minus_buoyancy must be in \[0, "),
+    ({"noise": 0.1}, ValueError, r"unknown randomization key\(s\) \['noise'\]; valid keys: \['added_mass_rel'"),
+    ("strong", TypeError, r"randomization must be a Randomization or a dict"),
+])
+def test_randomization_is_validated_at_construction(randomization: Any, error: type, match: str) -> None:
+    with pytest.raises(error, match=match):
+        ROVTrackEnv("field", randomization=randomization)  # construction, not reset
+
+
+def test_one_noise_key_keeps_the_scenarios_other_noise_and_randomisation() -> None:
+    field_rnd = get_scenario("field").randomization
+    rnd = ROVTrackEnv("field", randomization={"noise_position": 0.05}).scenario.randomization
+    assert rnd == dataclasses.replace(field_rnd, noise_position=0.05)
+    assert rnd.noise_angle > 0 and rnd.damping_rel > 0
+    # on a scenario without randomisation the dict starts from zeros: only the key given acts
+    only = ROVTrackEnv("paper-example-2", randomization={"noise_position": 0.05}).scenario.randomization
+    assert only == Randomization(noise_position=0.05)
+    assert ROVTrackEnv("field", randomization=None).scenario.randomization is None
+
+
+@pytest.mark.parametrize(("call", "error", "match"), [
+    (lambda: ROVTrackEnv(**FAST, dt="0.01"), TypeError, r"dt must be a real number, got str '0\.01'"),
+    (lambda: ROVTrackEnv(**FAST, tc=[5.0]), TypeError, r"tc must be a real number, got list"),
+    (lambda: ROVTrackEnv(**FAST, substeps=2.5), ValueError, r"substeps must be an integer"),
+    (lambda: ROVTrackEnv(**FAST, eta0="origin"), TypeError, r"eta0 must hold real numbers, got str 'origin'"),
+    (lambda: ROVTrackEnv(**FAST, current_ned=(0.1, 0.0)), ValueError, r"current_ned must be 3 values, got shape"),
+    (lambda: ROVTrackEnv(**FAST, wrench_limit=(1.0, 2.0)), ValueError,
+     r"wrench_limit must be a number or 6 values, got shape \(2,\)"),
+    (lambda: ROVTrackEnv(**FAST, wrench_limit=-1.0), ValueError, r"wrench_limit must be > 0 in every entry"),
+    (lambda: ROVTrackEnv("paper-example-2", dt=1e-9), ValueError,
+     r"duration / dt gives 7e\+10 control steps per episode, above the limit of 1e\+07; raise dt"),
+    (lambda: ROVTrackVectorEnv("4", **FAST), TypeError, r"num_envs must be an integer, got str '4'"),
+    (lambda: ROVTrackVectorEnv(10**7, "field"), ValueError, r"num_envs gives .* bytes of simulator state"),
+    (lambda: make_policy("M1", k10="2"), TypeError, r"k10 must hold real numbers, got str '2'"),
+    (lambda: make_policy("M4", tcs="7"), TypeError, r"tcs must be a real number, got str '7'"),
+])
+def test_types_and_sizes_are_validated(call: Any, error: type, match: str) -> None:
+    with pytest.raises(error, match=match):
+        call()
+
+
+@pytest.mark.parametrize(("action", "error", "match", "vector_match"), [
+    ("0.5", TypeError, r"action must hold real numbers, got str '0\.5'",
+     r"actions must hold real numbers, got str96 values: list \['0\.5', '0\.5'\]"),
+    (np.full(6, 0.5 + 1j), TypeError, r"action must hold real numbers, got complex128 values",
+     r"actions must hold real numbers, got complex128 values"),
+    ({"X": 1.0}, TypeError, r"action must hold real numbers, got dict",
+     r"actions must hold real numbers, got an element dict"),
+    ([0.1] * 5, ValueError, r"action must have shape \(6,\), got shape \(5,\)",
+     r"actions must have shape \(2, 6\), got shape \(2, 5\)"),
+    ([0.1, None, 0, 0, 0, 0], TypeError, r"action must hold real numbers, got an element NoneType None",
+     r"actions must hold real numbers, got an element NoneType None"),
+])
+def test_actions_of_the_wrong_type_or_shape_are_refused(action: Any, error: type, match: str,
+                                                        vector_match: str) -> None:
+    env = ROVTrackEnv(**FAST)
+    env.reset(seed=0)
+    with pytest.raises(error, match=match):
+        env.step(action)
+    venv = ROVTrackVectorEnv(2, **FAST)
+    venv.reset(seed=0)
+    with pytest.raises(error, match=vector_match):
+        venv.step(np.stack([action, action]) if isinstance(action, np.ndarray) else [action, action])
+
+
+@pytest.mark.parametrize(("kwargs", "error", "match"), [
+    ({"options": [1, 2, 3]}, TypeError,
+     r"reset options must be a dict with keys from \['eta0', 'nu0'(, 'reset_mask')?\], got list \[1, 2, 3\]"),
+    ({"options": {"eta0": "abc"}}, TypeError, r"eta0 must hold real numbers, got str 'abc'"),
+    ({"options": {"nu0": [1j] * 6}}, TypeError, r"nu0 must hold real numbers, got complex128 values"),
+    ({"options": {"eta0": [np.nan] * 6}}, ValueError, r"eta0 must be 6 finite values"),
+    ({"seed": -1}, ValueError, r"seed must be None or an integer >= 0, got -1"),
+    ({"seed": "1"}, TypeError, r"seed must be (None or an integer >= 0|an int or a sequence of 2 seeds), got str '1'"),
+])
+def test_reset_options_and_seeds_are_validated(kwargs: dict, error: type, match: str) -> None:
+    with pytest.raises(error, match=match):
+        ROVTrackEnv(**FAST).reset(**kwargs)
+    with pytest.raises(error, match=match):
+        ROVTrackVectorEnv(2, **FAST).reset(**kwargs)
+
+
+def test_vector_env_checks_every_seed_of_a_list() -> None:
+    with pytest.raises(ValueError, match=r"seed\[1\] must be None or an integer >= 0, got -3"):
+        ROVTrackVectorEnv(2, **FAST).reset(seed=[0, -3])
+
+
+@pytest.mark.parametrize("state", [{"eta0": [1e200, 0, 0, 0, 0, 0]}, {"eta0": [0, -1e300, 0, 0, 0, 1e300]},
+                                   {"nu0": [1e200, 0, 0, 0, 0, 1e200]}])
+def test_an_extreme_start_ends_as_diverged_with_a_finite_reward(state: dict) -> None:
+    env = ROVTrackEnv(**FAST)
+    env.reset(seed=0, options=state)
+    obs, reward, terminated, truncated, info = env.step(np.zeros(6))
+    assert terminated and info["diverged"] and not truncated
+    assert math.isfinite(reward) and np.isfinite(obs).all()
+    limit = env.scenario.max_position_error
+    assert reward >= env.scenario.reward.worst_reward(limit)  # the position error is clipped at the limit
+
+
+@pytest.mark.parametrize("name", [*sorted(POLICIES), "M4+residual"])
+@pytest.mark.parametrize(("index", "value", "slice_name"), [(7, np.nan, r"nu \[6:12\]"), (0, np.inf, r"eta \[0:6\]"),
+                                                            (20, -np.inf, r"eta_d_dot \[18:24\]"),
+                                                            (14, 1e12, r"eta_d \[12:18\]")])
+def test_a_non_finite_measurement_is_refused_naming_its_slice(name: str, index: int, value: float,
+                                                              slice_name: str) -> None:
+    if name == "M4+residual":
+        from agents.residual import load_pretrained
+
+        policy = load_pretrained(_ENV)
+    else:
+        policy = make_policy(name, _ENV)
+    obs = np.repeat(_OBS0[None], 3, axis=0)
+    policy.predict(obs, episode_start=np.ones(3, bool))
+    base = getattr(policy, "base", policy)
+    weights = getattr(base, "weights", None)
+    bad = obs.copy()
+    bad[1, index] = value
+    with pytest.raises(ValueError, match=rf"observation holds .* in {slice_name} of environment row\(s\) \[1\]"):
+        policy.predict(bad)
+    if weights is not None:  # M4's adaptive state is untouched by the refused call
+        np.testing.assert_array_equal(base.weights, weights)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        action = policy.predict(obs)[0]
+    assert np.isfinite(action).all()
+
+
+def test_an_unknown_controller_parameter_lists_the_valid_names() -> None:
+    with pytest.raises(ValueError, match=r"unknown PredefinedTimeFuzzySMC \(M4\) parameter\(s\) \['bogus'\]; "
+                                         r"valid parameters: \['action_scale', 'alpha', .*'gamma', .*'vehicle'"):
+        make_policy("M4", _ENV, bogus=1)
+    with pytest.raises(ValueError, match=r"valid parameters: .*'k10', 'k11', 'k12'"):
+        make_policy("M1", kp=1)
