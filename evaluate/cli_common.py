@@ -1,0 +1,167 @@
+"""What every command line of the project shares: checked argument types and the atomic results directory.
+
+Used by ``python -m evaluate``, ``python -m evaluate.robustness``, ``python -m train`` and ``python -m
+train.sweep``:
+
+* **Argument types** (:func:`seed_list`, :func:`integer_type`, :func:`real_type`, :func:`scenario_type`) for
+  ``argparse``: a bad value ends the command with argparse's usage line, a one-line
+  ``prog: error: argument --decimate: must be an integer >= 1, got '0'`` and exit status 2, before anything
+  runs. A bad value that can only be found after parsing (an unknown policy or scenario field) goes through
+  :func:`exit_on_bad_input` to the same one-line error and status 2 (no traceback).
+* **The results directory** (:func:`results_directory`): everything is written into a hidden sibling
+  ``.<name>.partial-<pid>-<hex>`` and moved into place only when the block completes, so a failed or
+  interrupted run leaves nothing behind; an existing directory is replaced (with ``--overwrite``) only
+  when the new one is complete, and only if this tool wrote it (it holds ``config.json``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import secrets
+import shutil
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+from rov_gym import validation
+
+#: Exceptions that mean "bad input" (named by the project's checks): one line, exit status 2.
+BAD_INPUT = (ValueError, TypeError, FileExistsError)
+
+
+class OutputExistsError(FileExistsError):
+    """The results directory exists and ``--overwrite`` was not given (or it is not a results directory)."""
+
+
+def prepare_out_dir(out: Path, overwrite: bool) -> None:
+    """Refuse an existing ``out`` unless ``overwrite``; with it, only an empty directory or one this tool wrote
+    (it holds ``config.json``) may be replaced, never another directory. Call it before any work, to fail fast."""
+    out = Path(out)
+    if not out.exists():
+        return
+    if not overwrite:
+        raise OutputExistsError(f"results directory {str(out)!r} exists; pass --overwrite to replace it")
+    if not out.is_dir():
+        raise OutputExistsError(f"{str(out)!r} exists and is not a directory")
+    if any(out.iterdir()) and not (out / "config.json").is_file():
+        raise OutputExistsError(f"{str(out)!r} is not empty and holds no config.json (not a results directory "
+                                "written by this tool); refusing to replace it even with --overwrite")
+
+
+@contextlib.contextmanager
+def results_directory(out: Path | str, overwrite: bool = False) -> Iterator[Path]:
+    """Write a results directory atomically: yields an empty temporary directory beside ``out``.
+
+    When the block completes, the temporary directory becomes ``out`` (an existing ``out`` that
+    :func:`prepare_out_dir` allows to replace is removed only then); when it raises (or is interrupted),
+    the temporary directory is deleted and ``out`` is left as it was.
+    """
+    out = Path(out)
+    prepare_out_dir(out, overwrite)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{out.name}.partial-{os.getpid()}-{secrets.token_hex(3)}"
+    tmp.mkdir()
+    try:
+        yield tmp
+        prepare_out_dir(out, overwrite)  # still replaceable after the work (another process may have written it)
+        if out.exists():
+            old = out.parent / f".{out.name}.replaced-{os.getpid()}-{secrets.token_hex(3)}"
+            out.rename(old)
+            tmp.rename(out)
+            shutil.rmtree(old)
+        else:
+            tmp.rename(out)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+# ------------------------------------------------------------------ argument types
+def _argument_type(check: Callable[[str], Any], label: str) -> Callable[[str], Any]:
+    """An argparse ``type=``: ``check(text)``, with the project's ``ValueError``/``TypeError`` message as argparse's."""
+
+    def parse(text: str) -> Any:
+        try:
+            return check(text)
+        except (ValueError, TypeError) as exc:
+            raise argparse.ArgumentTypeError(str(exc).strip()) from None
+
+    parse.__name__ = label
+    return parse
+
+
+def _number(text: str, convert: Callable[[str], Any], what: str) -> Any:
+    try:
+        return convert(text.strip())
+    except ValueError:
+        raise ValueError(f"expected {what}, got {text!r}") from None
+
+
+def integer_type(minimum: int | None = None, maximum: int | None = None) -> Callable[[str], int]:
+    """``type=`` for an integer in ``[minimum, maximum]``: ``argument --decimate: must be an integer >= 1, got 0``."""
+    return _argument_type(lambda t: validation.integer(_number(t, int, "an integer"), "", minimum=minimum,
+                                                       maximum=maximum), "integer")
+
+
+def real_type(minimum: float | None = None, maximum: float | None = None, *, strict_minimum: bool = False
+              ) -> Callable[[str], float]:
+    """``type=`` for a finite real number in the range (``nan`` and ``inf`` refused)."""
+    return _argument_type(lambda t: validation.real_number(_number(t, float, "a number"), "", minimum=minimum,
+                                                           maximum=maximum, strict_minimum=strict_minimum), "real")
+
+
+def parse_seed_item(text: str) -> list[int]:
+    """One ``--seeds`` item: ``"7"``, a range ``"3-5"`` (inclusive) or a list ``"7,9,11-12"``; seeds are >= 0."""
+    seeds: list[int] = []
+    for part in str(text).split(","):
+        part = part.strip()
+        if not part:
+            continue
+        start, sep, stop = part.partition("-") if not part.startswith("-") else (part, "", "")
+        try:
+            first, last = int(start), int(stop) if sep else int(start)
+        except ValueError:
+            raise ValueError(f"bad seed {part!r}: expected an integer >= 0 or a range like 0-9") from None
+        if first < 0:
+            raise ValueError(f"bad seed {part!r}: seeds must be integers >= 0")
+        if last < first:
+            raise ValueError(f"bad seed range {part!r}: the end ({last}) is below the start ({first}); "
+                             f"write {last}-{first}")
+        seeds.extend(range(first, last + 1))
+    if not seeds:
+        raise ValueError(f"no seed in {text!r}")
+    return seeds
+
+
+#: ``type=`` of a ``--seeds`` item (see :func:`parse_seed_item`); flatten the list of lists with :func:`seed_list`.
+seed_item = _argument_type(parse_seed_item, "seeds")
+
+
+def seed_list(items: Sequence[list[int]] | None) -> list[int] | None:
+    """The seeds of ``--seeds`` items parsed by :data:`seed_item` (``None`` when none were given)."""
+    return [s for item in items for s in item] if items else None
+
+
+def scenario_type(text: str) -> str:
+    """``type=`` for a bundled scenario name (the error lists the valid names)."""
+    from rov_gym import get_scenario
+
+    return _argument_type(lambda t: get_scenario(t).name, "scenario")(text)
+
+
+def exit_on_bad_input(parser: argparse.ArgumentParser, call: Callable[[], int]) -> int:
+    """``call()``; a :data:`BAD_INPUT` exception ends the command with ``parser.error`` (one line, status 2)."""
+    try:
+        return call()
+    except BAD_INPUT as exc:
+        fail(parser, exc)
+
+
+def fail(parser: argparse.ArgumentParser, exc: BaseException) -> NoReturn:
+    """``prog: error: <message>`` on stderr and exit status 2, as argparse does for a bad argument."""
+    message = " ".join(str(exc).split()) or type(exc).__name__
+    parser.print_usage(sys.stderr)
+    parser.exit(2, f"{parser.prog}: error: {message}\n")
