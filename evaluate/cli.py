@@ -106,7 +106,9 @@ def _validate(scenarios: Sequence[str], policies: Sequence[str], sets: dict[str,
         get_scenario(sc, **sets)
     env = ROVTrackEnv(scenarios[0], **sets)
     for p in policies:
-        resolve_policy(p, env)
+        rp = resolve_policy(p, env)
+        for w in rp.params.get("warnings", []) if rp.kind == "sb3" else ():  # also in report.md
+            print(f"warning: {rp.label}: {w}", file=sys.stderr)
     env.close()
 
 

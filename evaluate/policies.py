@@ -10,10 +10,12 @@ with batched observations ``(n, 31)`` (layout :mod:`rov_gym.spaces`) and actions
 * a controller name of :mod:`agents` (``"M1"`` ... ``"M4"``), optionally with parameter overrides:
   ``"M4:gamma=2,tc=7"`` or ``{"name": "M4", "gamma": 2, "tc": 7}``; built by
   ``agents.make_policy(name, env, **overrides)``;
-* a saved Stable-Baselines3 model: a ``.zip`` file or a directory holding one (``best_model.zip``,
-  ``model.zip``, ``final_model.zip`` or a single ``*.zip``); the algorithm is read from the archive
-  (falling back to trying SAC, TD3, PPO, A2C, DDPG), ``vecnormalize.pkl`` beside it is applied to the
-  observations, and ``predict`` is always deterministic;
+* a saved Stable-Baselines3 model: a ``.zip`` file, a directory holding one (``best_model.zip``,
+  ``model.zip``, ``final_model.zip`` or a single ``*.zip``) or an rl_zoo3 run directory (its final
+  ``<env_id>.zip``), optionally ``"<path>:which=best"`` (or ``which=final``) and ``":stats=<file>"`` /
+  ``":stats=none"``; loaded by :class:`agents.sb3_policy.SB3Policy` (the layouts and where the
+  ``VecNormalize`` statistics are found are documented there), with the spaces checked against the
+  environment's; ``predict`` is always deterministic;
 * ``"module:Class"`` (or ``"path/to/file.py:Class"``), optionally ``"module:Class:k=v,..."``: a user
   class with the ``predict`` signature, built as ``Class.from_env(env, **kw)`` if it has
   ``from_env``, else ``Class(env, **kw)`` if its constructor takes an argument, else ``Class(**kw)``.
@@ -29,10 +31,8 @@ import hashlib
 import importlib
 import importlib.util
 import inspect
-import json
 import re
 import sys
-import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,11 +40,17 @@ from typing import Any
 
 import numpy as np
 
+from agents.sb3_policy import (  # noqa: F401 - re-exported: evaluate's SB3 names since the first release
+    SB3_ALGORITHMS,
+    SB3_MODEL_FILES,
+    VECNORMALIZE_FILES,
+    SB3Policy,
+    find_sb3_model,
+    load_sb3,
+)
+
 #: The controller names of the paper (used when ``agents.POLICIES`` is not importable yet).
 DEFAULT_POLICY_NAMES = ("M1", "M2", "M3", "M4")
-SB3_ALGORITHMS = ("SAC", "TD3", "PPO", "A2C", "DDPG")
-SB3_MODEL_FILES = ("best_model.zip", "model.zip", "final_model.zip")
-VECNORMALIZE_FILES = ("vecnormalize.pkl", "vec_normalize.pkl")
 #: Methods of a policy recorded in its description when present (M4's predefined-time bounds).
 BOUND_METHODS = ("settling_time_bound", "sliding_phase_bound", "reaching_phase_bound")
 
@@ -128,7 +134,8 @@ def _policy_forms() -> str:
     names = ", ".join(named_policies())
     return (f"valid policies: the named controllers {names} (with overrides, e.g. 'M4:gamma=2,tc=7'), "
             "'M4+residual' (the shipped residual policy; 'M4+residual:path=<run dir or .json>' for another), "
-            "a saved Stable-Baselines3 model (a .zip file or a directory holding one), "
+            "a saved Stable-Baselines3 model (a .zip file, a directory holding one or an rl_zoo3 run directory; "
+            "options '<path>:which=best', '<path>:stats=<file>|none'), "
             "or 'module:Class' / 'file.py:Class' for a class with predict(observation, state, episode_start, "
             "deterministic)")
 
@@ -241,9 +248,9 @@ def resolve_policy(spec: str | Mapping[str, Any] | Path | Any, env: Any) -> Reso
     text = str(spec).strip()
     if not text:
         raise ValueError(f"empty policy spec; {_policy_forms()}")
-    path = Path(text)
-    if text.endswith(".zip") or (path.exists() and (path.is_dir() or path.suffix == ".zip")):
-        return _resolve_sb3(path, env)
+    model = split_model_spec(text)
+    if model is not None:
+        return _resolve_sb3(Path(model[0]), env, model[1], text)
     head, sep, tail = text.partition(":")
     names = named_policies()
     if head == RESIDUAL_NAME:
@@ -266,7 +273,7 @@ def _resolve_mapping(spec: Mapping[str, Any], env: Any) -> ResolvedPolicy:
         name = spec.pop("name")
         label = spec.pop("label", None)
         if str(name).endswith(".zip") or Path(str(name)).is_dir():
-            return _relabel(_resolve_sb3(Path(str(name)), env), label)
+            return _relabel(_resolve_sb3(Path(str(name)), env, spec, {"name": name, **spec}), label)
         if ":" in str(name):
             module, _, cls_name = str(name).partition(":")
             return _relabel(_resolve_class(module, cls_name, spec, env, {"name": name, **spec}), label)
@@ -358,94 +365,30 @@ def _takes_positional(factory: Any) -> bool:
 
 
 # --------------------------------------------------------------------------------------------------
-# Stable-Baselines3
+# Stable-Baselines3 (the loader, the layouts and the checks live in agents.sb3_policy)
 # --------------------------------------------------------------------------------------------------
-class SB3Policy:
-    """A loaded SB3 model behind the ``predict`` signature, always deterministic.
-
-    Args:
-        model: The SB3 algorithm (``SAC``, ``TD3``, ``PPO``, ...).
-        obs_normalizer: Optional unpickled ``VecNormalize`` whose observation statistics are applied.
-        path: Where it was loaded from.
-    """
-
-    def __init__(self, model: Any, obs_normalizer: Any = None, path: str | None = None) -> None:
-        self.model = model
-        self.obs_normalizer = obs_normalizer
-        self.path = path
-        if obs_normalizer is not None:
-            obs_normalizer.training = False
-
-    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        obs = np.asarray(observation)
-        if self.obs_normalizer is not None:
-            obs = self.obs_normalizer.normalize_obs(obs)
-        action, state = self.model.predict(obs, state=state, episode_start=episode_start, deterministic=True)
-        return np.asarray(action, dtype=np.float32), state
-
-    def get_params(self) -> dict[str, Any]:
-        return {"algorithm": type(self.model).__name__, "path": self.path,
-                "vecnormalize": self.obs_normalizer is not None}
+#: Options of a saved-model spec: ``"<path>:which=best"``, ``"<path>:stats=<file>|none"``.
+SB3_OPTIONS = ("which", "stats")
 
 
-def find_sb3_model(path: Path) -> Path:
-    """The model archive at ``path`` (a ``.zip``) or inside the directory ``path``."""
-    if path.is_dir():
-        for name in SB3_MODEL_FILES:
-            if (path / name).is_file():
-                return path / name
-        zips = sorted(path.glob("*.zip"))
-        if len(zips) == 1:
-            return zips[0]
-        raise ValueError(f"directory {str(path)!r} holds {len(zips)} .zip files; expected one of "
-                         f"{list(SB3_MODEL_FILES)} or a single .zip")
-    if not path.is_file():
-        raise ValueError(f"SB3 model file {str(path)!r} not found; {_policy_forms()}")
-    return path
+def split_model_spec(text: str) -> tuple[str, dict[str, Any]] | None:
+    """``"runs/x:which=best" -> ("runs/x", {"which": "best"})`` when ``text`` names a saved model (a ``.zip`` or
+    an existing file or directory), with or without options; else ``None``."""
+    def is_model(p: str) -> bool:
+        path = Path(p)
+        return p.endswith(".zip") or (path.exists() and (path.is_dir() or path.suffix == ".zip"))
 
-
-def _sb3_algorithm_from_archive(path: Path) -> str | None:
-    """The algorithm name guessed from the archive's ``data`` (its policy class module)."""
-    try:
-        with zipfile.ZipFile(path) as zf:
-            data = json.loads(zf.read("data").decode())
-    except (KeyError, OSError, ValueError, zipfile.BadZipFile):
-        return None
-    module = str(data.get("policy_class", {}).get("__module__", ""))
-    m = re.match(r"stable_baselines3\.(\w+)\.policies", module)
-    return m.group(1).upper() if m else None
-
-
-def load_sb3(path: str | Path, env: Any = None) -> SB3Policy:
-    """Load an SB3 model (algorithm from the archive, else trying :data:`SB3_ALGORITHMS`)."""
-    import pickle
-
-    try:
-        import stable_baselines3 as sb3
-    except ImportError as exc:
-        raise RuntimeError("loading a saved model needs stable-baselines3 (pip install 'rovtrack[rl]')") from exc
-    model_path = find_sb3_model(Path(path))
-    guess = _sb3_algorithm_from_archive(model_path)
-    order = ([guess] if guess in SB3_ALGORITHMS else []) + [a for a in SB3_ALGORITHMS if a != guess]
-    errors = []
-    model = None
-    for name in order:
-        try:
-            model = getattr(sb3, name).load(str(model_path), device="cpu")
-            break
-        except Exception as exc:  # noqa: BLE001 - try the next algorithm
-            errors.append(f"{name}: {type(exc).__name__}: {exc}")
-    if model is None:
-        raise ValueError(f"could not load {str(model_path)!r} as any of {order}: " + "; ".join(errors))
-    normalizer = None
-    for name in VECNORMALIZE_FILES:
-        stats = model_path.parent / name
-        if stats.is_file():
-            with stats.open("rb") as f:
-                normalizer = pickle.load(f)
-            break
-    return SB3Policy(model, normalizer, str(model_path))
+    if is_model(text):
+        return text, {}
+    head, sep, tail = text.rpartition(":")
+    if sep and head and is_model(head) and "=" in tail:
+        options = parse_overrides(tail)
+        unknown = sorted(set(options) - set(SB3_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown option(s) {unknown} for the saved model {head!r}; valid options: "
+                             f"{list(SB3_OPTIONS)} (e.g. '{head}:which=best')")
+        return head, options
+    return None
 
 
 #: Named learned policies: ``"M4+residual"`` is the shipped residual policy on top of M4
@@ -475,9 +418,22 @@ def _resolve_residual(kwargs: dict[str, Any], env: Any, spec: Any) -> ResolvedPo
                           describe_params(policy))
 
 
-def _resolve_sb3(path: Path, env: Any) -> ResolvedPolicy:
+def _resolve_sb3(path: Path, env: Any, options: Mapping[str, Any] | None = None, spec: Any = None
+                 ) -> ResolvedPolicy:
+    options = dict(options or {})
+    unknown = sorted(set(options) - set(SB3_OPTIONS))
+    if unknown:
+        raise ValueError(f"unknown option(s) {unknown} for the saved model {str(path)!r}; valid options: "
+                         f"{list(SB3_OPTIONS)}")
     if _is_residual_run(path):
+        if options:
+            raise ValueError(f"{str(path)!r} is a residual training run: use 'M4+residual:path={path}' "
+                             f"(options {sorted(options)} apply to plain SB3 models)")
         return _resolve_residual({"path": str(path)}, env, str(path))
-    pol = load_sb3(path, env)
-    label = Path(pol.path).parent.name if Path(pol.path).name in SB3_MODEL_FILES else Path(pol.path).stem
-    return ResolvedPolicy(pol, label, "sb3", str(path), {}, pol.get_params())
+    stats = None
+    if "stats" in options:  # parse_value reads "none" as None
+        stats = "none" if options["stats"] is None else str(options["stats"])
+        options["stats"] = stats
+    pol = SB3Policy.load(path, env, which=options.get("which"), stats=stats)
+    label = pol.files.label + (f"[stats={Path(stats).name}]" if stats is not None else "")
+    return ResolvedPolicy(pol, label, "sb3", str(path) if spec is None else spec, options, pol.get_params())
