@@ -1,0 +1,21 @@
+# rl_zoo3 hyper-parameters for ROVTrack-v0 (PPO). See README, "RL Baselines3 Zoo":
+#   python -m rl_zoo3.train --algo ppo --env ROVTrack-v0 --gym-packages rov_gym --conf-file train/zoo/ppo.yml \
+#       --env-kwargs scenario:"'field'" duration:4.0 --seed 0 --num-threads 1 -f logs
+# The scenario goes on the command line (--env-kwargs), not here: rl_zoo3 2.x builds its evaluation env
+# from the command line's kwargs only, so env_kwargs written in this file would reach the training envs
+# but not the evaluation env (which would run the default scenario, paper-example-2: 70 s at 1 ms).
+# Shorten episodes with the duration kwarg, never with a TimeLimit env_wrapper (README).
+ROVTrack-v0:
+  normalize: true
+  n_envs: 8
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  n_steps: 512
+  batch_size: 256
+  gae_lambda: 0.95
+  gamma: 0.99
+  n_epochs: 10
+  ent_coef: 0.0
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
