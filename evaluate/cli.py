@@ -86,7 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
     run_p.add_argument("--scenario", "--scenarios", dest="scenarios", nargs="+", default=["paper-example-2"],
                        help="scenario names (python -m evaluate list)")
     run_p.add_argument("--policies", nargs="+", default=["M1", "M2", "M3", "M4"],
-                       help="M1..M4 (with overrides, e.g. M4:gamma=2,tc=7), a saved SB3 model (.zip or directory), "
+                       help="M1..M4 (with overrides, e.g. M4:gamma=2,tc=7), a saved SB3 model (.zip, directory or "
+                            "rl_zoo3 run directory; DIR:which=best, ZIP:stats=FILE|none), "
                             "or module:Class / file.py:Class")
     run_p.add_argument("--t-ss", type=float, default=None, help="steady-state window start (default: scenario's)")
     _common(run_p)
@@ -140,7 +141,8 @@ def _list() -> int:
         print(f"  {name:18s} {get_scenario(name).description}")
     print("named policies: " + ", ".join(named_policies()) + "  (overrides: M4:gamma=2,tc=7)")
     print("vehicles: " + ", ".join(available_vehicles()))
-    print("other policies: a saved SB3 model (.zip or a directory holding one), module:Class, file.py:Class")
+    print("other policies: a saved SB3 model (.zip, a directory holding one, or an rl_zoo3 run directory; "
+          "options DIR:which=best|final, ZIP:stats=FILE|none), module:Class, file.py:Class")
     return 0
 
 
