@@ -172,7 +172,7 @@ def test_training_env_kwargs_that_differ_from_the_evaluated_scenario_warn(tmp_pa
                   config_extra={"env_wrapper": [{"gymnasium.wrappers.TimeLimit": {"max_episode_steps": 100}}]})
     p = resolve_policy(str(run), ROVTrackEnv(**SHORT)).params
     text = " | ".join(p["warnings"])
-    assert "duration: trained 4.0, evaluated 0.2" in text and "tc: trained 7, evaluated 5.0" in text
+    assert "duration: trained 4.0, evaluated 0.2" in text and "tc: trained 7.0, evaluated 5.0" in text
     assert "env_wrapper" in text and "TimeLimit" in text
     # numbers compare as numbers, and the default scenario of ROVTrack-v0 is the one the env uses
     assert scenario_differences({"scenario": "field", "duration": 0.2}, get_scenario("field", duration=0.2)) == []
