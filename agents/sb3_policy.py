@@ -44,6 +44,8 @@ from typing import Any
 
 import numpy as np
 
+from rov_gym.wrappers import is_reward_only
+
 SB3_ALGORITHMS = ("SAC", "TD3", "PPO", "A2C", "DDPG")
 #: Model files of a plain directory, in the order a directory means them.
 SB3_MODEL_FILES = ("best_model.zip", "model.zip", "final_model.zip")
@@ -238,8 +240,24 @@ class ZooRun:
         # else the command line's --env-kwargs (env_kwargs given only in the hyper-parameter file do not reach it)
         env_kwargs = dict(args.get("env_kwargs") or config.get("env_kwargs") or {})
         eval_kwargs = dict(args.get("eval_env_kwargs") or args.get("env_kwargs") or {})
-        return cls(str(args.get("env") or params.name), env_kwargs, eval_kwargs, config.get("normalize"),
-                   {k: config[k] for k in ZOO_ENV_CHANGING_KEYS if config.get(k) is not None}, problems)
+        changing = {k: config[k] for k in ZOO_ENV_CHANGING_KEYS if config.get(k) is not None}
+        if "env_wrapper" in changing:
+            kept = [w for w in _wrapper_entries(changing["env_wrapper"]) if not is_reward_only(_wrapper_name(w))]
+            if kept:
+                changing["env_wrapper"] = kept
+            else:
+                del changing["env_wrapper"]
+        return cls(str(args.get("env") or params.name), env_kwargs, eval_kwargs, config.get("normalize"), changing,
+                   problems)
+
+
+def _wrapper_entries(value: Any) -> list[Any]:
+    """rl_zoo3's ``env_wrapper``: a name, a ``{name: kwargs}`` mapping, or a list of either."""
+    return list(value) if isinstance(value, list) else [value]
+
+
+def _wrapper_name(entry: Any) -> str:
+    return str(next(iter(entry))) if isinstance(entry, Mapping) and entry else str(entry)
 
 
 def _default_scenario_name() -> str:

@@ -169,11 +169,13 @@ def test_no_statistics_found_is_stated_and_warned_for_a_normalized_zoo_run(tmp_p
 def test_training_env_kwargs_that_differ_from_the_evaluated_scenario_warn(tmp_path: Path,
                                                                            artefacts: dict[str, Path]) -> None:
     run = zoo_run(tmp_path, artefacts, env_kwargs={"scenario": "field", "duration": 4.0, "tc": 7},
-                  config_extra={"env_wrapper": [{"gymnasium.wrappers.TimeLimit": {"max_episode_steps": 100}}]})
+                  config_extra={"env_wrapper": [{"rov_gym.wrappers.SurvivalBonus": {"bonus": 5.0}},
+                                                {"gymnasium.wrappers.TimeLimit": {"max_episode_steps": 100}}]})
     p = resolve_policy(str(run), ROVTrackEnv(**SHORT)).params
     text = " | ".join(p["warnings"])
     assert "duration: trained 4.0, evaluated 0.2" in text and "tc: trained 7.0, evaluated 5.0" in text
     assert "env_wrapper" in text and "TimeLimit" in text
+    assert "SurvivalBonus" not in text  # changes only the reward: nothing to replay in an evaluation
     # numbers compare as numbers, and the default scenario of ROVTrack-v0 is the one the env uses
     assert scenario_differences({"scenario": "field", "duration": 0.2}, get_scenario("field", duration=0.2)) == []
     assert scenario_differences({}, get_scenario("paper-example-2")) == []
@@ -232,3 +234,21 @@ def test_statistics_of_another_observation_shape_are_refused(tmp_path: Path, art
     shutil.copy(artefacts["model"], tmp_path / "agent.zip")
     with pytest.raises(ValueError, match=r"shape \(32,\).*\(31,\)"):
         resolve_policy(str(tmp_path / "agent.zip"), ROVTrackEnv(**SHORT))
+
+
+def test_survival_bonus_changes_only_the_reward() -> None:
+    from rov_gym.wrappers import SurvivalBonus, is_reward_only
+
+    plain, wrapped = ROVTrackEnv(**SHORT), SurvivalBonus(ROVTrackEnv(**SHORT), bonus=2.5)
+    o1, _ = plain.reset(seed=3)
+    o2, _ = wrapped.reset(seed=3)
+    np.testing.assert_array_equal(o1, o2)
+    a = np.full(6, 0.3, dtype=np.float32)
+    for _ in range(20):
+        s1, s2 = plain.step(a), wrapped.step(a)
+        np.testing.assert_array_equal(s1[0], s2[0])
+        assert s2[1] == pytest.approx(s1[1] + 2.5) and s1[2:4] == s2[2:4]
+    with pytest.raises(ValueError, match="bonus must be a finite number >= 0"):
+        SurvivalBonus(ROVTrackEnv(**SHORT), bonus=-1)
+    assert is_reward_only("rov_gym.wrappers.SurvivalBonus")
+    assert not is_reward_only("gymnasium.wrappers.TimeLimit") and not is_reward_only("rov_gym.wrappers.is_reward_only")

@@ -6,6 +6,11 @@
 # but not the evaluation env (which would run the default scenario, paper-example-2: 70 s at 1 ms).
 # Shorten episodes with the duration kwarg, never with a TimeLimit env_wrapper (README).
 ROVTrack-v0:
+  # the env's reward is never positive: without a bonus for staying in the episode, PPO learns to end 40 s
+  # episodes early by diverging (README); the bonus changes only the reward (Monitor, outside it, logs the plain one)
+  env_wrapper:
+    - rov_gym.wrappers.SurvivalBonus:
+        bonus: 5.0
   normalize: true
   n_envs: 8
   n_timesteps: !!float 1e6
