@@ -311,9 +311,9 @@ def env_spaces(env: Any) -> tuple[Any, Any]:
         from rov_gym.env import action_space, observation_space
 
         return observation_space(), action_space()
-    obs = getattr(env, "single_observation_space", None) or env.observation_space
-    act = getattr(env, "single_action_space", None) or env.action_space
-    return obs, act
+    obs = getattr(env, "single_observation_space", None)
+    act = getattr(env, "single_action_space", None)
+    return (env.observation_space if obs is None else obs), (env.action_space if act is None else act)
 
 
 def check_spaces(model_obs: Any, model_act: Any, env_obs: Any, env_act: Any, what: str) -> None:
