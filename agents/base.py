@@ -17,6 +17,10 @@ classical controllers and learned policies with the same calls.
 
 Each ``predict`` (or :meth:`Controller.compute_wrench`) call is one control period: M4 advances its
 adaptation by ``dt`` per call.
+
+Backends: ``backend="numba"`` (default) computes ``predict`` / ``compute_wrench`` in one compiled call
+(:mod:`agents._kernels`); ``backend="numpy"`` runs the readable NumPy reference, one function per
+equation (:meth:`Controller.control_terms`, always NumPy). The two agree to rounding (tested).
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from typing import Any, Self
 
 import numpy as np
 
+from agents import _kernels
 from agents.nominal import NominalModel
 from rov_gym.kinematics import kinematic_terms, ssa
 from rov_gym.params import VehicleParams, as_vehicle
@@ -39,6 +44,23 @@ SWITCHING_FUNCTIONS = ("sign", "boundary_layer")
 
 #: Environment attributes a controller reads in :meth:`Controller.from_env`.
 ENV_ATTRIBUTES = ("vehicle", "dt", "tc", "action_scale")
+
+#: Implementations of ``predict`` / ``compute_wrench``: compiled (default) or the NumPy reference.
+BACKENDS = ("numba", "numpy")
+_NO_MASK = np.zeros(0, dtype=bool)
+_NO_SCALE = np.zeros(0)
+_NO_WEIGHTS = np.zeros((0, 1, 6))
+_NO_ACTION = np.zeros((0, 6), dtype=np.float32)
+
+
+def pack_law(law: int, gains: list[np.ndarray], *, scalars: list[float] | None = None,
+             centres: np.ndarray | None = None, rules: int = _kernels.RULES_JOINT,
+             switching: str = "sign") -> tuple[int, np.ndarray, np.ndarray, np.ndarray, int, int]:
+    """A control law's arguments for :mod:`agents._kernels` (gain rows in the order of ``GAIN_ROWS[law]``)."""
+    assert len(gains) == len(_kernels.GAIN_ROWS[law])
+    return (law, np.stack(gains), np.array(scalars if scalars is not None else [0.0]),
+            np.array(centres if centres is not None else [0.0]), rules,
+            _kernels.SWITCH_SIGN if switching == "sign" else _kernels.SWITCH_BOUNDARY)
 
 
 def episode_start_mask(episode_start: np.ndarray | None, n: int) -> np.ndarray | None:
@@ -153,6 +175,7 @@ class Controller(ABC):
         action_scale: Wrench per unit action ``(6,)`` (N, N·m), as the environment's
             ``action_scale``; needed by :meth:`predict`, not by :meth:`compute_wrench`.
         include_restoring: Nominal model with ``g(eta)`` (a variant beyond the paper; default off).
+        backend: ``"numba"`` (default, compiled) or ``"numpy"`` (the readable reference), see :data:`BACKENDS`.
 
     Use :meth:`from_env` to take ``vehicle``, ``dt``, ``tc`` and ``action_scale`` from an environment.
     """
@@ -161,12 +184,27 @@ class Controller(ABC):
     name: str = "controller"
 
     def __init__(self, vehicle: VehicleParams | str | None = None, *, dt: float = 1e-3, tc: float = 5.0,
-                 action_scale: np.ndarray | None = None, include_restoring: bool = False) -> None:
+                 action_scale: np.ndarray | None = None, include_restoring: bool = False,
+                 backend: str = "numba") -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        self.backend = backend
         self.vehicle = as_vehicle(vehicle)
         self.nominal = NominalModel(self.vehicle, include_restoring=include_restoring)
         self.dt = _positive_scalar(dt, "dt")
         self.tc = _positive_scalar(tc, "tc")
         self.action_scale = None if action_scale is None else as_gain(action_scale, "action_scale")
+        self._packed_law: tuple | None = None
+
+    @property
+    def action_scale(self) -> np.ndarray | None:
+        """Wrench per unit action ``(6,)`` (N, N·m), read-only; ``None`` if not given."""
+        return self._action_scale
+
+    @action_scale.setter
+    def action_scale(self, value: np.ndarray | None) -> None:
+        self._action_scale = None if value is None else as_gain(value, "action_scale")
+        self._scale_k = None if value is None else np.array(self._action_scale)  # writable: one kernel type
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -235,11 +273,48 @@ class Controller(ABC):
         """Hook: make room for ``n_envs`` environments (M4 allocates its weights); nothing in the base."""
         return None
 
+    def _law_arguments(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, int, int]:
+        """The law for :mod:`agents._kernels`: ``(law, gains (G, 6), scalars, centres, rules, switching)``."""
+        raise NotImplementedError
+
+    def _weights_for_kernel(self) -> np.ndarray:
+        """The adaptive weights the kernel reads and updates in place (none in the base controllers)."""
+        return _NO_WEIGHTS
+
+    def _compiled(self, obs: np.ndarray, mask: np.ndarray | None = None, *,
+                  with_action: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(tau, action)`` of a batch in one compiled call (``action`` ``None`` unless ``with_action``).
+
+        Packs the gains once, at the first call (the controllers' gains are fixed at construction).
+        """
+        if self._packed_law is None:
+            self._packed_law = self._law_arguments()
+        law, gains, scalars, centres, rules, switching = self._packed_law
+        n = obs.shape[0]
+        if with_action:
+            scale = self._scale_k
+            if scale is None:
+                self._missing_action_scale()
+            action = np.empty((n, 6), dtype=np.float32)
+        else:
+            scale, action = _NO_SCALE, _NO_ACTION
+        tau = np.empty((n, 6))
+        kernel = _kernels.control_parallel if n >= _kernels.PARALLEL_THRESHOLD else _kernels.control_serial
+        ok = kernel(law, np.ascontiguousarray(obs), _NO_MASK if mask is None else mask, self._weights_for_kernel(),
+                    self.nominal.packed, self.nominal.mass_matrix, gains, scalars, centres, rules, switching, tau,
+                    action, scale)
+        if not ok:
+            kinematic_terms(obs[:, 0:6], obs[:, 6:12])  # raises the reference's KinematicSingularityError
+        return tau, (action if with_action else None)
+
+    def _missing_action_scale(self) -> None:
+        raise ValueError(f"{type(self).__name__} has no action_scale: build it with from_env(env) or pass "
+                         "action_scale=env.action_scale to map wrenches to normalised actions")
+
     def wrench_to_action(self, tau: np.ndarray) -> np.ndarray:
         """``clip(tau / action_scale, -1, 1)`` as ``float32``."""
         if self.action_scale is None:
-            raise ValueError(f"{type(self).__name__} has no action_scale: build it with from_env(env) or pass "
-                             "action_scale=env.action_scale to map wrenches to normalised actions")
+            self._missing_action_scale()
         return np.clip(np.asarray(tau, dtype=float) / self.action_scale, -1.0, 1.0).astype(np.float32)
 
     def predict(self, observation: np.ndarray | Mapping[str, np.ndarray], state: Any = None,
@@ -264,6 +339,9 @@ class Controller(ABC):
         n = obs.shape[0]
         self._prepare_batch(n)
         mask = episode_start_mask(episode_start, n)
+        if self.backend == "numba":  # the episode-start reset is part of the compiled call
+            action = self._compiled(obs, mask, with_action=True)[1]
+            return (action[0] if single else action), state
         if mask is not None and mask.any():
             self.reset(mask)
         action = self.wrench_to_action(self.compute_wrench(obs))

@@ -45,7 +45,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import Controller, as_gain, check_switching, sig, switching_function, warn_reallocation
+from agents import _kernels
+from agents.base import Controller, as_gain, check_switching, pack_law, sig, switching_function, warn_reallocation
 from agents.predefined_time import ell, m4_bound, settling_time, settling_time_bound, validate_lemma1
 
 #: Centres of the paper's five Gaussian fuzzy sets (rad or rad/s, also used for m and m/s).
@@ -264,6 +265,17 @@ class PredefinedTimeFuzzySMC(Controller):
             raise ValueError(f"weights must be finite with shape (n_envs, {self.n_rules}, {N_DOF}), got {w.shape}")
         self._weights = w
 
+    def _law_arguments(self) -> tuple:
+        scalars = [self._surface_gain, self._reaching_gain, self.sigma1, self.sigma21, self.sigma22, self.sigma3,
+                   self.alpha, self.width, float(np.any(self.leakage))]
+        return pack_law(_kernels.LAW_M4, [self.phibar + self.chi, self.dt * self.gamma, self.leakage,
+                                          self.boundary_width], scalars=scalars, centres=self.centres,
+                        rules=_kernels.RULES_JOINT if self.rules == "joint" else _kernels.RULES_PER_DOF,
+                        switching=self.switching)
+
+    def _weights_for_kernel(self) -> np.ndarray:
+        return self._weights
+
     def _prepare_batch(self, n_envs: int) -> None:
         if self._weights is None or self._weights.shape[0] != n_envs:
             if self._weights is not None and np.any(self._weights):
@@ -309,6 +321,8 @@ class PredefinedTimeFuzzySMC(Controller):
         """
         obs = self.as_batch(observation)
         self._prepare_batch(obs.shape[0])
+        if self.backend == "numba":
+            return self._compiled(obs)[0]
         terms = self.control_terms(obs, self._weights)
         update = terms["s"][:, None, :] * terms["psi"]
         if np.any(self.leakage):

@@ -35,7 +35,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import Controller, as_gain, check_switching, sig, switching_function
+from agents import _kernels
+from agents.base import Controller, as_gain, check_switching, pack_law, sig, switching_function
 
 
 def conservative_cv(k31: float | np.ndarray, k32: float | np.ndarray, p32: float | np.ndarray,
@@ -75,7 +76,12 @@ class _TerminalSurfaceController(Controller):
         return {**t, "s": s, "reaching": reach, "eta_ddot_command": eta_ddot, "tau": tau}
 
     def compute_wrench(self, observation: np.ndarray) -> np.ndarray:
+        if self.backend == "numba":
+            return self._compiled(self.as_batch(observation))[0]
         return self.control_terms(observation)["tau"]
+
+    def _surface_gains(self) -> list[np.ndarray]:
+        return [self._w, self._b, self._p, self._q]
 
 
 class NonsingularFastTerminalSMC(_TerminalSurfaceController):
@@ -109,6 +115,10 @@ class NonsingularFastTerminalSMC(_TerminalSurfaceController):
     def config(self) -> dict[str, Any]:
         return {**super().config(), **{k: getattr(self, k).tolist() for k in ("w2", "b2", "p21", "q21", "k21", "k22")},
                 "switching": self.switching, "boundary_width": self.boundary_width.tolist()}
+
+    def _law_arguments(self) -> tuple:
+        return pack_law(_kernels.LAW_NFTSMC, [*self._surface_gains(), self.k21, self.k22, self.boundary_width],
+                        switching=self.switching)
 
     def reaching_law(self, s: np.ndarray) -> np.ndarray:
         """``k21 s + k22 sign(s)``."""
@@ -149,6 +159,10 @@ class PredefinedTimeNFTSMC(_TerminalSurfaceController):
     def config(self) -> dict[str, Any]:
         keys = ("w3", "b3", "p31", "q31", "k31", "k32", "p32", "q32", "cv")
         return {**super().config(), **{k: getattr(self, k).tolist() for k in keys}}
+
+    def _law_arguments(self) -> tuple:
+        return pack_law(_kernels.LAW_PT_NFTSMC, [*self._surface_gains(), self.cv / self.tc, self.k31, self.k32,
+                                                 2.0 * self.p32 - 1.0, 2.0 * self.q32 - 1.0])
 
     def reaching_law(self, s: np.ndarray) -> np.ndarray:
         """``(C_v / Tc) (k31 sig(s)^(2 p32 - 1) + k32 sig(s)^(2 q32 - 1))``."""

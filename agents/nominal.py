@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from agents import _kernels
 from rov_gym.kinematics import solve_jacobian
 from rov_gym.kinetics import coriolis_force, coriolis_matrix, restoring_forces
 from rov_gym.params import VehicleParams, as_vehicle
@@ -47,6 +48,11 @@ class NominalModel:
         self.include_restoring = bool(include_restoring)
         for arr in (self.mass_diagonal, self.mass_matrix, self.linear_damping, self.quadratic_damping):
             arr.setflags(write=False)
+        v = self.vehicle
+        #: The model packed for the compiled controllers (layout ``M_*`` in :mod:`agents._kernels`).
+        self.packed = np.concatenate([self.mass_diagonal, self.linear_damping, self.quadratic_damping,
+                                      [v.weight, v.buoyancy], v.r_g, v.r_b, [float(self.include_restoring)]])
+        assert self.packed.shape == (_kernels.MODEL_SIZE,)
 
     def __repr__(self) -> str:
         extra = ", include_restoring=True" if self.include_restoring else ""

@@ -12,7 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import Controller, as_gain, check_switching, switching_function
+from agents import _kernels
+from agents.base import Controller, as_gain, check_switching, pack_law, switching_function
 
 
 class SlidingModeController(Controller):
@@ -59,4 +60,10 @@ class SlidingModeController(Controller):
         return {**t, "s": s, "reaching": reach, "eta_ddot_command": eta_ddot, "tau": tau}
 
     def compute_wrench(self, observation: np.ndarray) -> np.ndarray:
+        if self.backend == "numba":
+            return self._compiled(self.as_batch(observation))[0]
         return self.control_terms(observation)["tau"]
+
+    def _law_arguments(self) -> tuple:
+        return pack_law(_kernels.LAW_SMC, [self.k10, self.k11, self.k12, self.boundary_width],
+                        switching=self.switching)

@@ -38,8 +38,8 @@ TRIG_SHIFT_MAX = 0.1
 
 
 @nb.njit(inline="always", **_JIT)
-def _trig_exact(x, trig):
-    """``trig = [cos phi, sin phi, cos theta, sin theta, cos psi, sin psi]`` of the state ``x``."""
+def attitude_trig(x, trig):
+    """``trig = [cos phi, sin phi, cos theta, sin theta, cos psi, sin psi]`` of a pose or state ``x``."""
     for k in range(3):
         trig[2 * k] = np.cos(x[3 + k])
         trig[2 * k + 1] = np.sin(x[3 + k])
@@ -75,7 +75,7 @@ def _derivative(x, trig, u, prm, vc, alloc, act_a, act_b, act_c, act_d, order, d
     ``tau[6] > 0`` marks ``tau[:6]`` as already holding the wrench of a dynamics-free actuator for
     this input (set here, cleared by the caller when the input changes).
 
-    ``trig`` holds the cosines and sines of the Euler angles of ``x`` (see :func:`_trig_exact`).
+    ``trig`` holds the cosines and sines of the Euler angles of ``x`` (see :func:`attitude_trig`).
     """
     n_thr = u.shape[0]
     uu, vv, ww, p, q, r = x[6], x[7], x[8], x[9], x[10], x[11]
@@ -187,7 +187,7 @@ def _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, or
     ui, prm, vc = u[i], params[i], current[i]
     h = dt / n_sub
     for _ in range(n_sub):
-        _trig_exact(x, trig0)
+        attitude_trig(x, trig0)
         _derivative(x, trig0, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k1, tau)
         for j in range(ns):
             tmp[j] = x[j] + 0.5 * h * k1[j]
@@ -211,7 +211,7 @@ def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_
     tau, trig = np.empty(7), np.empty(6)
     for i in range(state.shape[0]):
         tau[6] = 0.0
-        _trig_exact(state[i], trig)
+        attitude_trig(state[i], trig)
         _derivative(state[i], trig, u[i], params[i], current[i], alloc, act_a, act_b, act_c, act_d, order,
                     out[i], tau)
 
@@ -341,83 +341,121 @@ def control_step_parallel(active, action, scale, pinv_t, u_min, u_max, state, u,
 
 
 # ---------------------------------------------------------------------------------------------
-# Kinematics and Coriolis forces for the controllers (public wrappers in rov_gym.kinematics and
-# rov_gym.kinetics): the same formulas as the matrix forms there, one row at a time.
+# Kinematics, restoring and Coriolis forces for the controllers: the same formulas as the matrix forms
+# in rov_gym.kinematics / rov_gym.kinetics, one row at a time. The ``*_row`` functions are public
+# there (re-exported) for other compiled code: the controllers' kernels (agents/_kernels.py) inline
+# them. (numba's on-disk cache keys a function on its own file only: after editing a row function
+# here, clear agents/__pycache__ so that the controllers' kernels recompile.)
+
+
+@nb.njit(inline="always", **_JIT)
+def kinematic_terms_row(trig, nu, eta_dot_out, jdot_nu_out):
+    """``J(eta) nu`` and the analytic ``J_dot(eta, nu) nu`` (SPEC.md §2) of one row; ``trig`` of ``eta``."""
+    cf, sf, ct, st, cp, sp = trig[0], trig[1], trig[2], trig[3], trig[4], trig[5]
+    tt = st / ct
+    r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
+    r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
+    r20, r21, r22 = -st, ct * sf, ct * cf
+    u, v, w, p, q, r = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
+    eta_dot_out[0] = r00 * u + r01 * v + r02 * w
+    eta_dot_out[1] = r10 * u + r11 * v + r12 * w
+    eta_dot_out[2] = r20 * u + r21 * v + r22 * w
+    dphi = p + (sf * q + cf * r) * tt
+    dtheta = cf * q - sf * r
+    eta_dot_out[3] = dphi
+    eta_dot_out[4] = dtheta
+    eta_dot_out[5] = (sf * q + cf * r) / ct
+    # R_dot v = R S(omega) v = R (omega x v)
+    ox, oy, oz = q * w - r * v, r * u - p * w, p * v - q * u
+    jdot_nu_out[0] = r00 * ox + r01 * oy + r02 * oz
+    jdot_nu_out[1] = r10 * ox + r11 * oy + r12 * oz
+    jdot_nu_out[2] = r20 * ox + r21 * oy + r22 * oz
+    c2 = ct * ct
+    jdot_nu_out[3] = (dphi * cf * tt + dtheta * sf / c2) * q + (-dphi * sf * tt + dtheta * cf / c2) * r
+    jdot_nu_out[4] = -dphi * sf * q - dphi * cf * r
+    jdot_nu_out[5] = ((dphi * cf + dtheta * sf * tt) * q + (-dphi * sf + dtheta * cf * tt) * r) / ct
+
+
+@nb.njit(inline="always", **_JIT)
+def solve_jacobian_row(trig, x, out):
+    """``J(eta)^{-1} x`` of one row: ``R^T`` for the linear part; ``T y = x`` solved by its structure.
+
+    ``T = [[1, a, b], [0, cf, -sf], [0, sf/ct, cf/ct]]``: the lower 2x2 block (determinant
+    ``1/ct``) by Cramer's rule, then back-substitution in the first row.
+    """
+    cf, sf, ct, st, cp, sp = trig[0], trig[1], trig[2], trig[3], trig[4], trig[5]
+    r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
+    r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
+    r20, r21, r22 = -st, ct * sf, ct * cf
+    x0, x1, x2 = x[0], x[1], x[2]
+    out[0] = r00 * x0 + r10 * x1 + r20 * x2
+    out[1] = r01 * x0 + r11 * x1 + r21 * x2
+    out[2] = r02 * x0 + r12 * x1 + r22 * x2
+    a3, a4, a5 = x[3], x[4], x[5]
+    y1 = ct * (a4 * cf / ct + sf * a5)
+    y2 = ct * (cf * a5 - sf / ct * a4)
+    tt = st / ct
+    out[3] = a3 - sf * tt * y1 - cf * tt * y2
+    out[4] = y1
+    out[5] = y2
+
+
+@nb.njit(inline="always", **_JIT)
+def coriolis_force_row(mass_matrix, nu, out):
+    """``C(nu) nu = [w x a, v x a + w x b]``, ``a = M11 v + M12 w``, ``b = M21 v + M22 w``, of one row."""
+    M = mass_matrix
+    a0 = a1 = a2 = b0 = b1 = b2 = 0.0
+    for j in range(6):
+        a0 += M[0, j] * nu[j]
+        a1 += M[1, j] * nu[j]
+        a2 += M[2, j] * nu[j]
+        b0 += M[3, j] * nu[j]
+        b1 += M[4, j] * nu[j]
+        b2 += M[5, j] * nu[j]
+    u, v, w, p, q, r = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
+    out[0] = q * a2 - r * a1
+    out[1] = r * a0 - p * a2
+    out[2] = p * a1 - q * a0
+    out[3] = (v * a2 - w * a1) + (q * b2 - r * b1)
+    out[4] = (w * a0 - u * a2) + (r * b0 - p * b2)
+    out[5] = (u * a1 - v * a0) + (p * b1 - q * b0)
+
+
+@nb.njit(inline="always", **_JIT)
+def restoring_force_row(trig, weight, buoyancy, r_g, r_b, out):
+    """Gravity and buoyancy ``g(eta)`` of one row (Fossen's ``gvect``, eq. 4.6); ``trig`` of ``eta``."""
+    cf, sf, ct, st = trig[0], trig[1], trig[2], trig[3]
+    W, B = weight, buoyancy
+    xg, yg, zg = r_g[0], r_g[1], r_g[2]
+    xb, yb, zb = r_b[0], r_b[1], r_b[2]
+    out[0] = (W - B) * st
+    out[1] = -(W - B) * ct * sf
+    out[2] = -(W - B) * ct * cf
+    out[3] = -(yg * W - yb * B) * ct * cf + (zg * W - zb * B) * ct * sf
+    out[4] = (zg * W - zb * B) * st + (xg * W - xb * B) * ct * cf
+    out[5] = -(xg * W - xb * B) * ct * sf - (yg * W - yb * B) * st
 
 
 @nb.njit(**_JIT)
 def kinematic_terms(eta, nu, eta_dot_out, jdot_nu_out):
     """Rows of ``J(eta) nu`` and the analytic ``J_dot(eta, nu) nu`` (SPEC.md §2)."""
+    trig = np.empty(6)
     for i in range(eta.shape[0]):
-        cf, sf = np.cos(eta[i, 3]), np.sin(eta[i, 3])
-        ct, st = np.cos(eta[i, 4]), np.sin(eta[i, 4])
-        cp, sp = np.cos(eta[i, 5]), np.sin(eta[i, 5])
-        tt = st / ct
-        r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
-        r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
-        r20, r21, r22 = -st, ct * sf, ct * cf
-        u, v, w, p, q, r = nu[i, 0], nu[i, 1], nu[i, 2], nu[i, 3], nu[i, 4], nu[i, 5]
-        eta_dot_out[i, 0] = r00 * u + r01 * v + r02 * w
-        eta_dot_out[i, 1] = r10 * u + r11 * v + r12 * w
-        eta_dot_out[i, 2] = r20 * u + r21 * v + r22 * w
-        dphi = p + (sf * q + cf * r) * tt
-        dtheta = cf * q - sf * r
-        eta_dot_out[i, 3] = dphi
-        eta_dot_out[i, 4] = dtheta
-        eta_dot_out[i, 5] = (sf * q + cf * r) / ct
-        # R_dot v = R S(omega) v = R (omega x v)
-        ox, oy, oz = q * w - r * v, r * u - p * w, p * v - q * u
-        jdot_nu_out[i, 0] = r00 * ox + r01 * oy + r02 * oz
-        jdot_nu_out[i, 1] = r10 * ox + r11 * oy + r12 * oz
-        jdot_nu_out[i, 2] = r20 * ox + r21 * oy + r22 * oz
-        c2 = ct * ct
-        jdot_nu_out[i, 3] = (dphi * cf * tt + dtheta * sf / c2) * q + (-dphi * sf * tt + dtheta * cf / c2) * r
-        jdot_nu_out[i, 4] = -dphi * sf * q - dphi * cf * r
-        jdot_nu_out[i, 5] = ((dphi * cf + dtheta * sf * tt) * q + (-dphi * sf + dtheta * cf * tt) * r) / ct
+        attitude_trig(eta[i], trig)
+        kinematic_terms_row(trig, nu[i], eta_dot_out[i], jdot_nu_out[i])
 
 
 @nb.njit(**_JIT)
 def solve_jacobian_rows(eta, x, out):
-    """Rows of ``J(eta)^{-1} x``: ``R^T`` for the linear part; ``T y = x`` solved by its structure.
-
-    ``T = [[1, a, b], [0, cf, -sf], [0, sf/ct, cf/ct]]``: the lower 2x2 block (determinant
-    ``1/ct``) by Cramer's rule, then back-substitution in the first row.
-    """
+    """Rows of ``J(eta)^{-1} x`` (see :func:`solve_jacobian_row`)."""
+    trig = np.empty(6)
     for i in range(eta.shape[0]):
-        cf, sf = np.cos(eta[i, 3]), np.sin(eta[i, 3])
-        ct, st = np.cos(eta[i, 4]), np.sin(eta[i, 4])
-        cp, sp = np.cos(eta[i, 5]), np.sin(eta[i, 5])
-        r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
-        r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
-        r20, r21, r22 = -st, ct * sf, ct * cf
-        x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
-        out[i, 0] = r00 * x0 + r10 * x1 + r20 * x2
-        out[i, 1] = r01 * x0 + r11 * x1 + r21 * x2
-        out[i, 2] = r02 * x0 + r12 * x1 + r22 * x2
-        a3, a4, a5 = x[i, 3], x[i, 4], x[i, 5]
-        y1 = ct * (a4 * cf / ct + sf * a5)
-        y2 = ct * (cf * a5 - sf / ct * a4)
-        tt = st / ct
-        out[i, 3] = a3 - sf * tt * y1 - cf * tt * y2
-        out[i, 4] = y1
-        out[i, 5] = y2
+        attitude_trig(eta[i], trig)
+        solve_jacobian_row(trig, x[i], out[i])
 
 
 @nb.njit(**_JIT)
 def coriolis_force_rows(mass_matrix, nu, out):
-    """Rows of ``C(nu) nu = [w x a, v x a + w x b]``, ``a = M11 v + M12 w``, ``b = M21 v + M22 w``."""
-    M = mass_matrix
+    """Rows of ``C(nu) nu`` (see :func:`coriolis_force_row`)."""
     for i in range(nu.shape[0]):
-        a = np.zeros(3)
-        b = np.zeros(3)
-        for k in range(3):
-            for j in range(6):
-                a[k] += M[k, j] * nu[i, j]
-                b[k] += M[3 + k, j] * nu[i, j]
-        u, v, w, p, q, r = nu[i, 0], nu[i, 1], nu[i, 2], nu[i, 3], nu[i, 4], nu[i, 5]
-        out[i, 0] = q * a[2] - r * a[1]
-        out[i, 1] = r * a[0] - p * a[2]
-        out[i, 2] = p * a[1] - q * a[0]
-        out[i, 3] = (v * a[2] - w * a[1]) + (q * b[2] - r * b[1])
-        out[i, 4] = (w * a[0] - u * a[2]) + (r * b[0] - p * b[2])
-        out[i, 5] = (u * a[1] - v * a[0]) + (p * b[1] - q * b[0])
+        coriolis_force_row(mass_matrix, nu[i], out[i])

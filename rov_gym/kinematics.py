@@ -126,3 +126,13 @@ def solve_jacobian(eta: np.ndarray, x: np.ndarray) -> np.ndarray:
     out = np.empty_like(e)
     _kernels.solve_jacobian_rows(e, v, out)
     return out.reshape(shape)
+
+
+# Compiled (numba) row functions, for other compiled code such as the controllers' kernels
+# (agents/_kernels.py): one row ``(6,)`` at a time, from the sines and cosines of the pose.
+#: ``attitude_trig(eta, trig)``: ``trig = [cos phi, sin phi, cos theta, sin theta, cos psi, sin psi]``.
+attitude_trig = _kernels.attitude_trig
+#: ``kinematic_terms_row(trig, nu, eta_dot_out, jdot_nu_out)``: :func:`kinematic_terms` of one row.
+kinematic_terms_row = _kernels.kinematic_terms_row
+#: ``solve_jacobian_row(trig, x, out)``: :func:`solve_jacobian` of one row.
+solve_jacobian_row = _kernels.solve_jacobian_row

@@ -49,6 +49,14 @@ def coriolis_force(mass_matrix: np.ndarray, nu: np.ndarray) -> np.ndarray:
     return out.reshape(nu.shape)
 
 
+#: ``coriolis_force_row(mass_matrix, nu, out)``: :func:`coriolis_force` of one row, compiled (numba), for
+#: other compiled code (the controllers' kernels).
+coriolis_force_row = _kernels.coriolis_force_row
+#: ``restoring_force_row(trig, weight, buoyancy, r_g, r_b, out)``: :func:`restoring_forces` of one row,
+#: compiled, from :data:`rov_gym.kinematics.attitude_trig` of the pose.
+restoring_force_row = _kernels.restoring_force_row
+
+
 def rigid_body_coriolis(params: VehicleParams, nu: np.ndarray) -> np.ndarray:
     """``C_RB(nu)`` from ``M_RB``."""
     return coriolis_matrix(params.rigid_body_mass_matrix, nu)

@@ -361,7 +361,8 @@ def test_fuzzy_basis_log_domain_matches_the_plain_product(rng: np.random.Generat
 
 def test_m4_adaptive_law_is_forward_euler_per_environment(rng: np.random.Generator) -> None:
     obs = random_observations(rng, 5)
-    m4 = PredefinedTimeFuzzySMC(dt=0.01, gamma=[1, 2, 3, 4, 5, 6])
+    # the reference's equations (the compiled backend equals them to rounding: test_compiled_controllers.py)
+    m4 = PredefinedTimeFuzzySMC(dt=0.01, gamma=[1, 2, 3, 4, 5, 6], backend="numpy")
     m4.weights = rng.normal(0, 0.1, (5, 5, 6))
     before = m4.weights
     terms = m4.control_terms(obs)
