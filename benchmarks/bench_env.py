@@ -1,10 +1,18 @@
-"""Environment throughput: single env, native vector env, and Gymnasium's SyncVectorEnv as baseline.
+"""Speed of every workflow, in one run: env only, env + controller, evaluate end to end.
 
-    python benchmarks/bench_env.py [--scenario paper-example-1] [--actuator ideal] [--sizes 1024 4096]
+    python benchmarks/bench_env.py [--seconds 1.0] [--sizes 1024 4096] [--readme README.md]
 
-Every figure is measured in this run; the ratios compare the native vector env with
-``gymnasium.vector.SyncVectorEnv`` over the same single env at the same size. Default set-up:
-1 ms control period, ``ideal`` actuator, RK4 (the issue's reference configuration).
+Every figure is measured in this run, in env-steps per second (one control period of one vehicle),
+per core (divided by the threads the configuration uses) and as a real-time factor (simulated
+seconds per wall second, summed over the vehicles). Ratios are against the baseline measured in
+the same run: the bare single ``ROVTrackEnv.step``, and for the vector env also Gymnasium's
+``SyncVectorEnv`` over the same single env. ``--readme`` rewrites the table between the
+``<!-- speed-table -->`` markers of that file. Set-up of the env rows: ``paper-example-1``, 1 ms
+control period, ``ideal`` actuator, RK4; controller and evaluate rows: ``paper-example-2`` (von
+Benzon's thrusters, helix).
+
+On a shared machine take the ratios (measured minutes apart at most) rather than the absolute
+figures; the load average is printed before and after.
 """
 
 from __future__ import annotations
@@ -12,67 +20,166 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import re
+import sys
 import time
+from collections.abc import Callable
+from pathlib import Path
 
 import gymnasium as gym
+import numba
 import numpy as np
 
-import rov_gym
-from rov_gym import ROVTrackEnv, ROVTrackVectorEnv
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import rov_gym  # noqa: E402
+from agents import make_policy  # noqa: E402
+from rov_gym import ROVTrackEnv, ROVTrackVectorEnv  # noqa: E402
+from rov_gym.simulator import PARALLEL_THRESHOLD  # noqa: E402
+
+ENV_KW = {"scenario": "paper-example-1", "actuator": "ideal", "dt": 1e-3, "wrench_limit": (200, 200, 200, 50, 50, 50)}
+CTRL_SCENARIO = "paper-example-2"
+TABLE_START, TABLE_END = "<!-- speed-table:start -->", "<!-- speed-table:end -->"
 
 
-def time_single(kw: dict, seconds: float) -> float:
-    env = ROVTrackEnv(**kw)
-    env.reset(seed=0)
-    a = np.full(6, 1e-3, dtype=np.float32)
-    for _ in range(200):  # warm-up (compilation is cached on disk, but not the first call)
-        env.step(a)
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        for _ in range(1000):
-            _, _, term, trunc, _ = env.step(a)
-            if term or trunc:
-                env.reset()
-        n += 1000
-    return n / (time.perf_counter() - t0)
+def steps_per_second(step: Callable[[], object], steps_per_call: int, seconds: float, min_calls: int = 3) -> float:
+    """Best of three timing windows of ``seconds / 3`` each (after a warm-up call): env-steps per second."""
+    step()
+    best = 0.0
+    for _ in range(3):
+        calls, t0 = 0, time.perf_counter()
+        while calls < min_calls or time.perf_counter() - t0 < seconds / 3:
+            step()
+            calls += 1
+        best = max(best, calls * steps_per_call / (time.perf_counter() - t0))
+    return best
 
 
-def time_vector(venv: gym.vector.VectorEnv, seconds: float, min_steps: int = 3) -> float:
-    venv.reset(seed=0)
-    a = np.full((venv.num_envs, 6), 1e-3, dtype=np.float32)
-    venv.step(a)
-    n, t0 = 0, time.perf_counter()
-    while n < min_steps or time.perf_counter() - t0 < seconds:
-        venv.step(a)
-        n += 1
-    return n * venv.num_envs / (time.perf_counter() - t0)
+def single_loop(env: gym.Env, policy: object | None, block: int = 200) -> Callable[[], None]:
+    """``block`` steps of a single env (with ``policy.predict`` if given), resetting at episode ends."""
+    obs, _ = env.reset(seed=0)
+    state = {"obs": obs, "start": np.array([True])}
+    zero = np.full(6, 1e-3, dtype=np.float32)
+
+    def run() -> None:
+        obs, start = state["obs"], state["start"]
+        for _ in range(block):
+            action = zero if policy is None else policy.predict(obs, episode_start=start)[0]
+            obs, _, terminated, truncated, _ = env.step(action)
+            start = np.array([terminated or truncated])
+            if start[0]:
+                obs, _ = env.reset()
+        state["obs"], state["start"] = obs, start
+
+    return run
 
 
-def main() -> None:
+def vector_loop(venv: gym.vector.VectorEnv, policy: object | None) -> Callable[[], None]:
+    obs, _ = venv.reset(seed=0)
+    state = {"obs": obs, "start": np.ones(venv.num_envs, dtype=bool)}
+    zero = np.full((venv.num_envs, 6), 1e-3, dtype=np.float32)
+
+    def run() -> None:
+        action = zero if policy is None else policy.predict(state["obs"], episode_start=state["start"])[0]
+        obs, _, terminated, truncated, _ = venv.step(action)
+        state["obs"], state["start"] = obs, terminated | truncated
+
+    return run
+
+
+def threads_for(n_envs: int) -> int:
+    return numba.get_num_threads() if n_envs >= PARALLEL_THRESHOLD else 1
+
+
+def evaluate_rate(policy: str, seeds: int, duration: float) -> tuple[float, int, float]:
+    """``evaluate.runner.run`` end to end (env, policy, recording, metrics): (env-steps/s, steps, dt)."""
+    from evaluate.runner import RunSpec, run
+
+    spec = RunSpec(CTRL_SCENARIO, policy, seeds=tuple(range(seeds)), overrides={"duration": duration})
+    run(RunSpec(CTRL_SCENARIO, policy, seeds=(0,), overrides={"duration": 0.01}))  # warm-up (compilation)
+    t0 = time.perf_counter()
+    result = run(spec)
+    wall = time.perf_counter() - t0
+    steps = int(result.steps)  # summed over the episodes
+    return steps / wall, steps, rov_gym.get_scenario(CTRL_SCENARIO).dt
+
+
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--scenario", default="paper-example-1")
-    parser.add_argument("--actuator", default="ideal")
-    parser.add_argument("--dt", type=float, default=1e-3)
+    parser.add_argument("--seconds", type=float, default=1.5, help="measuring time per figure")
     parser.add_argument("--sizes", type=int, nargs="+", default=[1024, 4096])
-    parser.add_argument("--seconds", type=float, default=2.0, help="measuring time per figure")
-    args = parser.parse_args()
-    kw = {"scenario": args.scenario, "actuator": args.actuator, "dt": args.dt}
-    if args.actuator == "ideal":
-        kw["wrench_limit"] = (200, 200, 200, 50, 50, 50)
+    parser.add_argument("--eval-duration", type=float, default=10.0, help="simulated s of each evaluate run")
+    parser.add_argument("--readme", type=Path, help="rewrite the speed table of this file")
+    args = parser.parse_args(argv)
+    sec = args.seconds
+    load0 = os.getloadavg()
+    header = (f"rovtrack {rov_gym.__version__}, Python {platform.python_version()}, numpy {np.__version__}, "
+              f"numba {numba.__version__} ({numba.get_num_threads()} threads), {os.cpu_count()} CPUs, "
+              f"load average {load0[0]:.2f}")
+    print(header, flush=True)
+    dt_env = ENV_KW["dt"]
+    dt_ctrl = rov_gym.get_scenario(CTRL_SCENARIO).dt
+    rows: list[tuple[str, str, float, int, float, str]] = []  # section, name, rate, cores, dt, ratio text
 
-    print(f"rovtrack {rov_gym.__version__}, Python {platform.python_version()}, numpy {np.__version__}, "
-          f"{os.cpu_count()} CPUs; scenario {args.scenario}, actuator {args.actuator}, dt {args.dt} s, RK4")
-    single = time_single(kw, args.seconds)
-    print("\n| configuration | env-steps/s | ratio |\n|---|---:|---:|")
-    print(f"| single ROVTrackEnv.step | {single:,.0f} | 1.0 (baseline) |")
+    def add(section: str, name: str, rate: float, cores: int, dt: float, ratio: str) -> None:
+        rows.append((section, name, rate, cores, dt, ratio))
+        print(f"  {section:12s} {name:52s} {rate:14,.0f} env-steps/s", flush=True)
+
+    # ---------------------------------------------------------------- env only
+    base = steps_per_second(single_loop(ROVTrackEnv(**ENV_KW), None), 200, sec)
+    add("env", "single `ROVTrackEnv.step`", base, 1, dt_env, "1.0 (baseline)")
+    made = steps_per_second(single_loop(gym.make("ROVTrack-v0", **ENV_KW), None), 200, sec)
+    add("env", "single `gym.make(\"ROVTrack-v0\")`", made, 1, dt_env, f"{made / base:.2f} × single")
     for n in args.sizes:
-        sync = gym.vector.SyncVectorEnv([lambda: ROVTrackEnv(**kw) for _ in range(n)])
-        sync_rate = time_vector(sync, args.seconds / 2, min_steps=2)
+        sync = gym.vector.SyncVectorEnv([lambda: ROVTrackEnv(**ENV_KW) for _ in range(n)])
+        sync_rate = steps_per_second(vector_loop(sync, None), n, sec / 2, min_calls=2)
         sync.close()
-        native = time_vector(ROVTrackVectorEnv(n, **kw), args.seconds)
-        print(f"| SyncVectorEnv, {n} envs | {sync_rate:,.0f} | {sync_rate / single:.2f} x single |")
-        print(f"| native ROVTrackVectorEnv, {n} envs | {native:,.0f} | {native / sync_rate:.0f} x Sync, "
-              f"{native / single:.0f} x single |")
+        add("env", f"`SyncVectorEnv`, {n} envs", sync_rate, 1, dt_env, f"{sync_rate / base:.2f} × single")
+        native = steps_per_second(vector_loop(ROVTrackVectorEnv(n, **ENV_KW), None), n, sec)
+        add("env", f"native `ROVTrackVectorEnv`, {n} envs", native, threads_for(n), dt_env,
+            f"{native / sync_rate:.0f} × Sync, {native / base:.0f} × single")
+
+    # ---------------------------------------------------------------- env + controller
+    ctrl_env = gym.make("ROVTrack-v0", scenario=CTRL_SCENARIO)
+    bare = steps_per_second(single_loop(ctrl_env, None), 200, sec)
+    add("env + M4", f"single `gym.make`, no controller ({CTRL_SCENARIO})", bare, 1, dt_ctrl, "1.0 (baseline)")
+    for backend in ("numpy", "numba"):
+        pol = make_policy("M4", ctrl_env, backend=backend)
+        rate = steps_per_second(single_loop(ctrl_env, pol), 200, sec)
+        add("env + M4", f"single `gym.make` + `M4.predict` ({backend})", rate, 1, dt_ctrl,
+            f"{rate / bare:.2f} × no controller")
+    for n in args.sizes:
+        venv = ROVTrackVectorEnv(n, CTRL_SCENARIO)
+        bare_n = steps_per_second(vector_loop(venv, None), n, sec)
+        add("env + M4", f"native vector env, {n} envs, no controller", bare_n, threads_for(n), dt_ctrl,
+            f"{bare_n / bare:.0f} × single")
+        rate = steps_per_second(vector_loop(venv, make_policy("M4", venv)), n, sec)
+        add("env + M4", f"native vector env, {n} envs + batched `M4.predict`", rate, threads_for(n), dt_ctrl,
+            f"{rate / bare_n:.2f} × no controller")
+
+    # ---------------------------------------------------------------- evaluate end to end
+    for seeds in (1, 16):
+        rate, steps, dt = evaluate_rate("M4", seeds, args.eval_duration)
+        add("evaluate", f"`evaluate.runner.run` M4, {seeds} seed(s) × {args.eval_duration:g} s", rate,
+            threads_for(seeds), dt, f"{rate / bare:.2f} × single env")
+
+    load1 = os.getloadavg()
+    print(f"\nload average after: {load1[0]:.2f}\n")
+    lines = [f"Measured by `python benchmarks/bench_env.py` ({header}; after: {load1[0]:.2f}).", "",
+             "| workflow | configuration | env-steps/s | threads | per core | real-time factor | ratio |",
+             "|---|---|---:|---:|---:|---:|---|"]
+    for section, name, rate, cores, dt, ratio in rows:
+        lines.append(f"| {section} | {name} | {rate:,.0f} | {cores} | {rate / cores:,.0f} | {rate * dt:,.0f} | "
+                     f"{ratio} |")
+    table = "\n".join(lines)
+    print(table)
+    if args.readme is not None:
+        text = args.readme.read_text()
+        pattern = re.compile(re.escape(TABLE_START) + ".*?" + re.escape(TABLE_END), re.S)
+        if not pattern.search(text):
+            raise SystemExit(f"{args.readme} has no {TABLE_START} ... {TABLE_END} markers")
+        args.readme.write_text(pattern.sub(lambda _: f"{TABLE_START}\n{table}\n{TABLE_END}", text))
+        print(f"\nwrote the table into {args.readme}")
 
 
 if __name__ == "__main__":

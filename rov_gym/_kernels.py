@@ -33,6 +33,32 @@ NAV_STATES = 12  # eta (6) + nu (6)
 _JIT = dict(nogil=True, cache=True, fastmath=False, error_model="numpy")
 
 
+# Layout of the packed configuration of a control step (``cfg``, see :func:`pack_step_config`).
+C_DT, C_NSUB, C_ACT_D = 0, 1, 2
+C_LIMITS = 3  # max position error, max speed, max pitch
+C_WEIGHTS = 6  # reward: position, attitude, effort, divergence penalty
+C_SCALE = 10  # action scale (6)
+C_NOISE = 16  # 1.0 if the observation carries sensor noise
+C_NOISE_STD = 17  # (12)
+CFG_SIZE = 29
+# Layout of a row of the info array: eta (6), nu (6), eta_d, tau_request, tau_applied.
+INFO_ETA, INFO_NU, INFO_ETA_D, INFO_TAU_REQUEST, INFO_TAU_APPLIED = 0, 6, 12, 18, 24
+INFO_SIZE = 30
+
+
+def pack_step_config(dt, n_sub, act_d, limits, weights, scale, noise_std):
+    """The scalars and short vectors of a control step in one array (layout ``C_*``): one kernel argument."""
+    cfg = np.zeros(CFG_SIZE)
+    cfg[C_DT], cfg[C_NSUB], cfg[C_ACT_D] = dt, n_sub, act_d
+    cfg[C_LIMITS:C_LIMITS + 3] = limits
+    cfg[C_WEIGHTS:C_WEIGHTS + 4] = weights
+    cfg[C_SCALE:C_SCALE + 6] = scale
+    if noise_std is not None:
+        cfg[C_NOISE] = 1.0
+        cfg[C_NOISE_STD:C_NOISE_STD + 12] = noise_std
+    return cfg
+
+
 #: Above this angle increment the RK4 stages evaluate sin/cos directly instead of by angle addition.
 TRIG_SHIFT_MAX = 0.1
 
@@ -217,10 +243,18 @@ def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_
 
 
 @nb.njit(**_JIT)
-def _control_range(lo, hi, active, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a,
-                   act_b, act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std,
-                   noise_block, tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs):
+def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, params, current, step_count, ref_table,
+                   noise_block, taus, flags, reward, obs, info):
     """Advance environments ``lo..hi-1`` with ``active[i]`` by one control period (see ``control_step_serial``)."""
+    dt, n_sub, act_d = cfg[C_DT], int(cfg[C_NSUB]), cfg[C_ACT_D]
+    limits, weights, scale = cfg[C_LIMITS:C_LIMITS + 3], cfg[C_WEIGHTS:C_WEIGHTS + 4], cfg[C_SCALE:C_SCALE + 6]
+    noisy = cfg[C_NOISE] > 0.0
+    pinv_t, alloc = mats[0], mats[1]
+    u_min, u_max = u_lim[0], u_lim[1]
+    order = act.shape[0]
+    act_a, act_b, act_c = act[:, :order], act[:, order], act[:, order + 1]
+    tau_req, tau_app = taus[0], taus[1]
+    saturated, diverged, pitch_flag = flags[0], flags[1], flags[2]
     ns = state.shape[1]
     k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
     tmp, tau, before = np.empty(ns), np.empty(7), np.empty(ns)
@@ -304,40 +338,64 @@ def _control_range(lo, hi, active, action, scale, pinv_t, u_min, u_max, state, u
         # observation: measured navigation state (+ noise), reference, time
         kn = step_count[i] % noise_block.shape[1]
         for j in range(12):
-            if noise_std.shape[0]:
-                obs[i, j] = state[i, j] + noise_std[j] * noise_block[i, kn, j]
+            if noisy:
+                obs[i, j] = state[i, j] + cfg[C_NOISE_STD + j] * noise_block[i, kn, j]
             else:
                 obs[i, j] = state[i, j]
         for j in range(18):
             obs[i, 12 + j] = ref_table[row, j]
         obs[i, 30] = step_count[i] * dt
+        # the info row: true eta, nu, eta_d, requested and applied wrench (layout INFO_*)
+        for j in range(12):
+            info[i, j] = state[i, j]
+        for j in range(6):
+            info[i, INFO_ETA_D + j] = ref_table[row, j]
+            info[i, INFO_TAU_REQUEST + j] = tau_req[i, j]
+            info[i, INFO_TAU_APPLIED + j] = tau_app[i, j]
 
 
 @nb.njit(**_JIT)
-def control_step_serial(active, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a, act_b,
-                        act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std, noise_block,
-                        tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs):
+def _actions_finite(active, action):
+    for i in range(action.shape[0]):
+        if active[i]:
+            for j in range(6):
+                if not np.isfinite(action[i, j]):
+                    return False
+    return True
+
+
+@nb.njit(**_JIT)
+def control_step_serial(active, action, cfg, mats, u_lim, act, state, u, params, current, step_count, ref_table,
+                        noise_block, taus, flags, reward, obs, info):
     """One control period for every environment with ``active[i]``.
 
-    Action -> wrench -> thrusters -> RK4 -> divergence checks, reward and observation.
+    Action -> wrench -> thrusters -> RK4 -> divergence checks, reward and observation. Returns ``False``,
+    changing nothing, if an active environment's action is not finite.
+
+    Packed arguments: ``cfg`` (:func:`pack_step_config`), ``mats = [pinv_t, alloc]`` ``(2, 6, n_act)``,
+    ``u_lim = [u_min, u_max]`` ``(2, n_act)``, ``act = [A | b | c]`` ``(order, order + 2)`` of the
+    actuator dynamics; ``taus = [requested, applied]`` ``(2, N, 6)``; ``flags = [saturated, diverged,
+    pitch_singular]`` ``(3, N)``; ``info`` ``(N, INFO_SIZE)``, the per-step data of ``info`` dicts.
     """
-    _control_range(0, state.shape[0], active, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc,
-                   act_a, act_b, act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std,
-                   noise_block, tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs)
+    if not _actions_finite(active, action):
+        return False
+    _control_range(0, state.shape[0], active, action, cfg, mats, u_lim, act, state, u, params, current, step_count,
+                   ref_table, noise_block, taus, flags, reward, obs, info)
+    return True
 
 
 @nb.njit(parallel=True, **_JIT)
-def control_step_parallel(active, action, scale, pinv_t, u_min, u_max, state, u, params, current, alloc, act_a, act_b,
-                          act_c, act_d, order, dt, n_sub, step_count, ref_table, limits, weights, noise_std,
-                          noise_block, tau_req, tau_app, saturated, diverged, pitch_flag, reward, obs):
+def control_step_parallel(active, action, cfg, mats, u_lim, act, state, u, params, current, step_count, ref_table,
+                          noise_block, taus, flags, reward, obs, info):
     """As :func:`control_step_serial`, environments split in chunks across threads."""
+    if not _actions_finite(active, action):
+        return False
     n = state.shape[0]
     n_chunks = min(n, 64)
     for c in nb.prange(n_chunks):
-        _control_range(c * n // n_chunks, (c + 1) * n // n_chunks, active, action, scale, pinv_t, u_min, u_max,
-                       state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub, step_count,
-                       ref_table, limits, weights, noise_std, noise_block, tau_req, tau_app, saturated, diverged,
-                       pitch_flag, reward, obs)
+        _control_range(c * n // n_chunks, (c + 1) * n // n_chunks, active, action, cfg, mats, u_lim, act, state, u,
+                       params, current, step_count, ref_table, noise_block, taus, flags, reward, obs, info)
+    return True
 
 
 # ---------------------------------------------------------------------------------------------

@@ -34,7 +34,7 @@ from gymnasium import spaces
 
 from rov_gym.params import VehicleParams
 from rov_gym.scenarios import Scenario, get_scenario
-from rov_gym.simulator import BatchSimulator
+from rov_gym.simulator import INFO_SLICES, BatchSimulator
 from rov_gym.spaces import DOF_NAMES, OBS_DIM
 from rov_gym.trajectories import Trajectory
 
@@ -170,29 +170,28 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
         return self.sim.observe()[0], info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        # The per-step path is kept thin: one compiled call (which also checks that the action is finite)
+        # and one copy for the info arrays.
         a = np.asarray(action, dtype=float)
         if a.shape != (6,):
             raise ValueError(f"action must have shape (6,), got {a.shape}")
         sim = self.sim
-        diverged, pitch = sim.step(a[None], self._rngs)
+        diverged, pitch = sim.advance(a.reshape(1, 6), self._rngs)
         terminated = bool(diverged[0])
-        truncated = bool(sim.truncated()[0]) and not terminated
+        truncated = int(sim.step_count[0]) >= sim.n_steps and not terminated
         if self.render_mode is not None:
             self._record()
             if self.render_mode == "human" and (sim.step_count[0] % self._render_every == 0
                                                 or terminated or truncated):
                 self.render()
-        return sim.last_obs[0].copy(), float(sim.last_reward[0]), terminated, truncated, self._info(diverged, pitch)
+        return sim.last_obs[0], float(sim.last_reward[0]), terminated, truncated, self._info(diverged, pitch)
 
     def _info(self, diverged: np.ndarray, pitch: np.ndarray) -> dict[str, Any]:
         sim = self.sim
+        row = sim.hand_out_outputs()[1][0]  # fresh every step, never written again by the simulator
         return {
-            "t": float(sim.step_count[0] * sim.dt),
-            "eta": sim.state[0, :6].copy(),
-            "nu": sim.state[0, 6:12].copy(),
-            "eta_d": sim.reference_table[min(sim.step_count[0], sim.n_steps), :6].copy(),
-            "tau_request": sim.tau_request[0].copy(),
-            "tau_applied": sim.tau_applied[0].copy(),
+            "t": int(sim.step_count[0]) * sim.dt,
+            **{key: row[part] for key, part in INFO_SLICES.items()},
             "saturated": bool(sim.saturated[0]),
             "diverged": bool(diverged[0]),
             "pitch_singular": bool(pitch[0]),

@@ -14,6 +14,7 @@ environments are batched.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 
 import numpy as np
@@ -27,6 +28,12 @@ from rov_gym.spaces import OBS_DIM
 from rov_gym.trajectories import Trajectory, make_trajectory
 
 NOISE_BLOCK = 256
+#: The arrays of an ``info`` dict in a row of :attr:`BatchSimulator.last_info`.
+INFO_SLICES = {"eta": slice(_kernels.INFO_ETA, _kernels.INFO_ETA + 6),
+               "nu": slice(_kernels.INFO_NU, _kernels.INFO_NU + 6),
+               "eta_d": slice(_kernels.INFO_ETA_D, _kernels.INFO_ETA_D + 6),
+               "tau_request": slice(_kernels.INFO_TAU_REQUEST, _kernels.INFO_TAU_REQUEST + 6),
+               "tau_applied": slice(_kernels.INFO_TAU_APPLIED, _kernels.INFO_TAU_APPLIED + 6)}
 #: Below this many environments the serial kernel is faster than the threaded one.
 PARALLEL_THRESHOLD = 64
 
@@ -40,6 +47,10 @@ def _as_batch(value: np.ndarray | Sequence[float] | None, n: int, name: str) -> 
     if arr.shape != (n, 6) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be 6 finite values or an array of shape ({n}, 6), got shape {arr.shape}")
     return arr
+
+
+def _non_finite_action() -> None:
+    raise ValueError("action must be finite (got NaN or inf)")
 
 
 class BatchSimulator:
@@ -81,27 +92,34 @@ class BatchSimulator:
         self.params = np.tile(pack_params(self.vehicle), (n, 1))
         self.step_count = np.zeros(n, dtype=np.int64)
         self.u = np.zeros((n, self.actuator.n_actuators))
-        self.tau_request = np.zeros((n, 6))
-        self.tau_applied = np.zeros((n, 6))
-        self.saturated = np.zeros(n, dtype=bool)
+        # Outputs the kernel writes, packed (one argument each) and exposed as views.
+        self._taus = np.zeros((2, n, 6))
+        self.tau_request, self.tau_applied = self._taus[0], self._taus[1]
+        self._flags = np.zeros((3, n), dtype=bool)
+        self.saturated, self.diverged, self.pitch_singular = self._flags[0], self._flags[1], self._flags[2]
         self.current_base = np.broadcast_to(np.asarray(scenario.current_ned, dtype=float), (n, 3)).copy()
         self.current_params = np.zeros((n, 4))  # mean speed, heading, phase of speed, phase of heading
         self.noise_block = np.zeros((n, NOISE_BLOCK, 12)) if self._noise else None
-        self._act = (np.ascontiguousarray(self.actuator.allocation), np.ascontiguousarray(self.actuator.A),
-                     np.ascontiguousarray(self.actuator.B), np.ascontiguousarray(self.actuator.C),
-                     float(self.actuator.D), self.actuator.order)
         parallel = n >= PARALLEL_THRESHOLD
         self._step_kernel = _kernels.control_step_parallel if parallel else _kernels.control_step_serial
-        self.diverged = np.zeros(n, dtype=bool)
         self._all_active = np.ones(n, dtype=bool)
-        self.pitch_singular = np.zeros(n, dtype=bool)
         self.last_reward = np.zeros(n)
+        # The last observation and info rows (true eta, nu, eta_d, requested and applied wrench; INFO_SLICES).
+        # Every step writes them into fresh arrays, which the environments hand out without copying; a
+        # handed-out array is never written again (writers go through _writable_outputs: copy on write).
         self.last_obs = np.zeros((n, OBS_DIM))
-        self._limits = np.array([scenario.max_position_error, scenario.max_speed, scenario.max_pitch])
-        w = scenario.reward
-        self._weights = np.array([w.w_position, w.w_attitude, w.w_effort, w.divergence_penalty])
-        # The kernel takes the noise as arrays; empty ones mean "no noise".
-        self._noise_std_k = np.ascontiguousarray(self._noise_std) if self._noise else np.zeros(0)
+        self.last_info = np.zeros((n, _kernels.INFO_SIZE))
+        self._outputs_handed_out = False
+        self._spare_outputs: tuple[np.ndarray, np.ndarray] | None = None
+        # The kernel's static arguments, packed (fewer arguments: a cheaper call, which a single env feels).
+        act, w = self.actuator, scenario.reward
+        self._cfg = _kernels.pack_step_config(
+            self.dt, scenario.substeps, float(act.D),
+            [scenario.max_position_error, scenario.max_speed, scenario.max_pitch],
+            [w.w_position, w.w_attitude, w.w_effort, w.divergence_penalty], self.action_scale, self._noise_std)
+        self._mats = np.ascontiguousarray(np.stack([act.pseudo_inverse_T, act.allocation]))
+        self._u_lim = np.ascontiguousarray(np.stack([act.u_min, act.u_max]))
+        self._act_k = np.ascontiguousarray(np.concatenate([act.A, act.B.reshape(-1, 1), act.C.reshape(-1, 1)], axis=1))
         self._noise_block_k = self.noise_block if self._noise else np.zeros((n, 1, 12))
 
     # ------------------------------------------------------------------ reset
@@ -137,6 +155,41 @@ class BatchSimulator:
         self.tau_applied[idx] = 0.0
         self.saturated[idx] = False
         self.step_count[idx] = 0
+        self._writable_outputs()
+        self.last_info[idx, INFO_SLICES["eta"]] = self.state[idx, :6]
+        self.last_info[idx, INFO_SLICES["nu"]] = self.state[idx, 6:12]
+        self.last_info[idx, INFO_SLICES["eta_d"]] = self.reference_table[0, :6]
+        self.last_info[idx, INFO_SLICES["tau_request"]] = 0.0  # no wrench requested or applied yet
+        self.last_info[idx, INFO_SLICES["tau_applied"]] = 0.0
+
+    def _writable_outputs(self) -> None:
+        """Copy :attr:`last_obs` / :attr:`last_info` before writing into them if they were handed out."""
+        if self._outputs_handed_out:
+            self.last_obs, self.last_info = self.last_obs.copy(), self.last_info.copy()
+            self._outputs_handed_out = False
+
+    def _fresh_outputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Arrays for this step's observation and info rows that nobody else holds.
+
+        The step before last's arrays if their only reference is ours (the caller has dropped them and
+        every view of them, as a loop that rebinds ``obs, ..., info = env.step(a)`` does), else new
+        ones: new 1-MB arrays cost page faults on every step, about as much as the step of 1000 envs.
+        """
+        spare, self._spare_outputs = self._spare_outputs, None
+        # the references left: the tuple `spare`, and getrefcount's argument
+        if spare is not None and sys.getrefcount(spare[0]) == 2 and sys.getrefcount(spare[1]) == 2:
+            return spare
+        return np.empty_like(self.last_obs), np.empty_like(self.last_info)
+
+    def hand_out_outputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(last_obs, last_info)`` for a caller to return as they are: the simulator never writes them again."""
+        self._outputs_handed_out = True
+        return self.last_obs, self.last_info
+
+    def set_observations(self, idx: np.ndarray) -> None:
+        """``last_obs[idx] = observe(idx)`` (after a reset)."""
+        self._writable_outputs()
+        self.last_obs[idx] = self.observe(idx)
 
     def _draw_plant(self, rng: np.random.Generator, rnd: object) -> VehicleParams:
         v = self.vehicle
@@ -185,22 +238,32 @@ class BatchSimulator:
                 action = action[None]
             else:
                 raise ValueError(f"action must have shape ({self.n}, 6), got {action.shape}")
-        if not np.isfinite(action).all():
-            raise ValueError("action must be finite (got NaN or inf)")
+        return self.advance(action, rngs, active)
+
+    def advance(self, action: np.ndarray, rngs: Sequence[np.random.Generator] | None = None,
+                active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step` for an ``action`` that is already a float64 ``(N, 6)`` array (the environments' fast path)."""
         if active is None:
             active = self._all_active
         if self._noise:
+            if not np.isfinite(action).all():  # before any draw (the kernel checks too, for the other scenarios)
+                _non_finite_action()
             # The observation after this step starts a new noise block: draw it now.
             for i in np.flatnonzero(((self.step_count + 1) % NOISE_BLOCK == 0) & active):
                 if rngs is None:
                     raise ValueError("rngs are required to draw sensor noise in this scenario")
                 self.noise_block[i] = rngs[i].standard_normal((NOISE_BLOCK, 12))
         cur = self.current(self.step_count * self.dt + 0.5 * self.dt) if self._varying_current else self.current_base
-        self._step_kernel(active, action, self.action_scale, self.actuator.pseudo_inverse_T, self.actuator.u_min,
-                          self.actuator.u_max, self.state, self.u, self.params, cur, *self._act, self.dt,
-                          self.scenario.substeps, self.step_count, self.reference_table, self._limits,
-                          self._weights, self._noise_std_k, self._noise_block_k, self.tau_request, self.tau_applied,
-                          self.saturated, self.diverged, self.pitch_singular, self.last_reward, self.last_obs)
+        obs, info = self._fresh_outputs()
+        if active is not self._all_active:  # the environments not stepped keep their outputs
+            idle = ~active
+            obs[idle], info[idle] = self.last_obs[idle], self.last_info[idle]
+        if not self._step_kernel(active, action, self._cfg, self._mats, self._u_lim, self._act_k, self.state, self.u,
+                                 self.params, cur, self.step_count, self.reference_table, self._noise_block_k,
+                                 self._taus, self._flags, self.last_reward, obs, info):
+            _non_finite_action()
+        self._spare_outputs = (self.last_obs, self.last_info)
+        self.last_obs, self.last_info, self._outputs_handed_out = obs, info, False
         return self.diverged, self.pitch_singular
 
     # ------------------------------------------------------------------ outputs

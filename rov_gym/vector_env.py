@@ -38,6 +38,7 @@ from rov_gym.env import (
 )
 from rov_gym.params import VehicleParams
 from rov_gym.scenarios import Scenario
+from rov_gym.simulator import INFO_SLICES
 from rov_gym.trajectories import Trajectory
 
 INFO_KEYS = ("t", "eta", "nu", "eta_d", "tau_request", "tau_applied", "saturated", "diverged", "pitch_singular")
@@ -126,8 +127,9 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
         self.sim.diverged[idx] = False
         self.sim.pitch_singular[idx] = False
         self.sim.last_reward[idx] = 0.0
-        self.sim.last_obs[idx] = self.sim.observe(idx)
-        return self.sim.last_obs.copy(), self._infos()
+        self.sim.set_observations(idx)
+        infos = self._infos()
+        return self.sim.last_obs, infos
 
     def _seed_masked(self, seed: int | Sequence[int | None], mask: np.ndarray) -> None:
         if self._rngs is None:
@@ -158,14 +160,14 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
             if restart.any():
                 idx = np.flatnonzero(restart)
                 sim.reset_envs(idx, self._rngs)
-                sim.last_obs[idx] = sim.observe(idx)
+                sim.set_observations(idx)
                 reward[idx] = 0.0
                 terminated[idx] = truncated[idx] = False
                 sim.diverged[idx] = sim.pitch_singular[idx] = False
                 done[idx] = False
             infos = self._infos()
             self._needs_reset = done
-            return sim.last_obs.copy(), reward, terminated, truncated, infos
+            return sim.last_obs, reward, terminated, truncated, infos
         infos = self._infos()
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
             idx = np.flatnonzero(done)
@@ -177,27 +179,22 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
             infos["final_info"] = {k: v for k, v in infos.items() if not k.startswith(("final", "_final"))}
             infos["_final_info"] = done.copy()
             sim.reset_envs(idx, self._rngs)
-            sim.last_obs[idx] = sim.observe(idx)
+            sim.set_observations(idx)
             infos = {**self._infos(), "final_obs": infos["final_obs"], "_final_obs": infos["_final_obs"],
                      "final_info": infos["final_info"], "_final_info": infos["_final_info"]}
         elif self.autoreset_mode == AutoresetMode.DISABLED:
             self._needs_reset = done
-        return sim.last_obs.copy(), reward, terminated, truncated, infos
+        return sim.last_obs, reward, terminated, truncated, infos
 
     def _infos(self) -> dict[str, Any]:
         sim = self.sim
         ones = np.ones(self.num_envs, dtype=bool)
-        row = np.minimum(sim.step_count, sim.n_steps)
-        # One fresh copy, handed out as views: nothing returned is shared with the simulator.
-        block = np.concatenate([sim.state[:, :12], sim.tau_request, sim.tau_applied], axis=1)
+        # Handed out as views (the observation too): fresh every step, never written again by the simulator.
+        block = sim.hand_out_outputs()[1]
         flags = np.stack([sim.saturated, sim.diverged, sim.pitch_singular])
         values = {
             "t": sim.step_count * sim.dt,
-            "eta": block[:, :6],
-            "nu": block[:, 6:12],
-            "eta_d": sim.reference_table[row, :6],
-            "tau_request": block[:, 12:18],
-            "tau_applied": block[:, 18:24],
+            **{key: block[:, part] for key, part in INFO_SLICES.items()},
             "saturated": flags[0],
             "diverged": flags[1],
             "pitch_singular": flags[2],

@@ -1,5 +1,7 @@
 """The native vector env: N single envs to 1e-9, autoreset modes, make_vec, the SB3 adapter."""
 
+import copy
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -154,3 +156,42 @@ def test_sb3_adapter_terminal_observation_and_training():
     model = PPO("MlpPolicy", VecMonitor(venv), n_steps=16, batch_size=16, n_epochs=1, seed=0)
     model.learn(64)
     assert model.num_timesteps >= 64
+
+
+@pytest.mark.parametrize("mode", ["next_step", "same_step", "disabled"])
+def test_returned_arrays_are_never_written_again(mode, rng):
+    """Observations and infos are handed out without a copy: the simulator must never write them afterwards
+    (across steps, autoresets, masked resets), and a loop that drops them lets it recycle their memory."""
+    venv = ROVTrackVectorEnv(3, autoreset_mode=mode, **FIELD_SHORT)
+    single = ROVTrackEnv(**FIELD_SHORT)
+    kept, copies = [], []
+
+    def keep(out):
+        kept.append(out)
+        copies.append(copy.deepcopy(out))
+
+    keep(venv.reset(seed=1))
+    keep(single.reset(seed=1))
+    for k in range(150):
+        keep(venv.step(rng.uniform(-1, 1, (3, 6))))
+        out = single.step(rng.uniform(-1, 1, 6))
+        keep(out)
+        if out[2] or out[3]:
+            keep(single.reset())
+        if mode == "disabled" and k % 20 == 19:
+            keep(venv.reset(options={"reset_mask": np.array([True, False, True])}))
+    for out, snapshot in zip(kept, copies, strict=True):
+        for a, b in zip(out, snapshot, strict=True):
+            if isinstance(a, dict):
+                for key in a:
+                    if key in ("final_obs", "final_info"):
+                        continue
+                    np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+            else:
+                np.testing.assert_array_equal(a, b)
+    # a rebinding loop alternates between two buffers
+    seen = set()
+    for _ in range(6):
+        obs, *_ = venv.step(np.zeros((3, 6)))
+        seen.add(id(obs))
+    assert len(seen) == 2
