@@ -5,10 +5,10 @@ Run::
     python benchmarks/bench_controllers.py [--n-envs 1024] [--scenario paper-example-2] [--repeat 7]
 
 Every figure is the best (minimum, as ``timeit`` recommends on a shared machine) over ``--repeat``
-timing runs of the mean per-call time (µs), measured in
-this one process: ``ROVTrackEnv.step`` and ``ROVTrackVectorEnv.step`` (the bare environment, no
-policy), then each controller's ``predict`` on observations taken from the same environments
-(a single ``(31,)`` observation, and a ``(n_envs, 31)`` batch). The last column is the controller's
+timing runs of the mean per-call time (µs), measured in this one process: ``ROVTrackEnv.step`` and
+``ROVTrackVectorEnv.step`` (the bare environment, no policy), then each controller's ``predict``
+(compiled, and the NumPy reference ``backend="numpy"``) on observations taken from the same
+environments (a single ``(31,)`` observation, and a ``(n_envs, 31)`` batch). The last column is the controller's
 cost relative to the bare env step of the same batch size.
 """
 
@@ -35,6 +35,9 @@ CONTROLLERS: list[tuple[str, str, dict]] = [
     ("M3", "M3", {}),
     ("M4", "M4", {}),
     ("M4 per_dof", "M4", {"rules": "per_dof"}),
+    # the NumPy reference implementations (backend="numpy"), for the same-run ratio
+    ("M1 numpy", "M1", {"backend": "numpy"}),
+    ("M4 numpy", "M4", {"backend": "numpy"}),
 ]
 
 
