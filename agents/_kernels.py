@@ -22,7 +22,13 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from rov_gym.kinematics import SINGULAR_COS_THETA, attitude_trig, kinematic_terms_row, solve_jacobian_row
+from rov_gym.kinematics import (
+    SINGULAR_COS_THETA,
+    attitude_trig,
+    kinematic_terms_row,
+    solve_jacobian_row,
+    ssa_scalar,
+)
 from rov_gym.kinetics import coriolis_force_row, restoring_force_row
 
 # Strict IEEE, as rov_gym's kernels: results independent of batching and threading.
@@ -132,7 +138,7 @@ def _control_range(lo, hi, law, obs, reset, weights, model, mass_matrix, gains, 
         for j in range(6):
             e = eta[j] - o[12 + j]
             if j >= 3:
-                e = (e + np.pi) % (2.0 * np.pi) - np.pi
+                e = ssa_scalar(e)
             e1[j] = e
             e1_dot[j] = eta_rate[j] - o[18 + j]
         # the law's commanded pose acceleration

@@ -59,6 +59,21 @@ def pack_step_config(dt, n_sub, act_d, limits, weights, scale, noise_std):
     return cfg
 
 
+_TWO_PI = 2.0 * np.pi
+
+
+@nb.njit(inline="always", **_JIT)
+def ssa_scalar(angle):
+    """Smallest signed angle ``(a + pi) % (2 pi) - pi`` (:func:`rov_gym.kinematics.ssa`), bit for bit.
+
+    ``fmod(t, 2 pi)`` is ``t`` itself for ``0 <= t < 2 pi``, so the common case skips the (slow) remainder.
+    """
+    t = angle + np.pi
+    if 0.0 <= t < _TWO_PI:
+        return t - np.pi
+    return t % _TWO_PI - np.pi
+
+
 #: Above this angle increment the RK4 stages evaluate sin/cos directly instead of by angle addition.
 TRIG_SHIFT_MAX = 0.1
 
@@ -330,7 +345,7 @@ def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, para
             ep += d * d
         for j in range(3, 6):
             d = state[i, j] - ref_table[row, j]
-            d = (d + np.pi) % (2.0 * np.pi) - np.pi
+            d = ssa_scalar(d)
             ea += d * d
         rew = -(weights[0] * ep + weights[1] * ea + weights[2] * effort)
         if bad:

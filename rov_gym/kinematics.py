@@ -136,3 +136,5 @@ attitude_trig = _kernels.attitude_trig
 kinematic_terms_row = _kernels.kinematic_terms_row
 #: ``solve_jacobian_row(trig, x, out)``: :func:`solve_jacobian` of one row.
 solve_jacobian_row = _kernels.solve_jacobian_row
+#: ``ssa_scalar(angle)``: :func:`ssa` of one angle, bit for bit.
+ssa_scalar = _kernels.ssa_scalar

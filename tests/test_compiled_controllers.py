@@ -99,3 +99,21 @@ def test_backend_option_and_singularity() -> None:
             m4.predict(obs)
         with pytest.raises(ValueError, match="action_scale"):
             make_policy("M1", backend=backend).predict(obs[:1])
+
+
+def test_compiled_ssa_is_bit_identical_to_the_numpy_one(rng: np.random.Generator) -> None:
+    """The kernels' smallest signed angle skips the remainder in the common case: same bits as ``ssa``."""
+    import numba
+
+    from rov_gym.kinematics import ssa, ssa_scalar
+
+    @numba.njit
+    def ssa_rows(x, out):
+        for i in range(x.shape[0]):
+            out[i] = ssa_scalar(x[i])
+
+    x = np.concatenate([rng.uniform(-20, 20, 20_000), rng.normal(0, 1e-3, 2000), np.pi * np.arange(-8, 9),
+                        np.nextafter(np.pi * np.arange(-8, 9), 0), [0.0, -0.0, 2 * np.pi, -2 * np.pi, 1e300]])
+    out = np.empty_like(x)
+    ssa_rows(x, out)
+    np.testing.assert_array_equal(out.view(np.int64), ssa(x).view(np.int64))
