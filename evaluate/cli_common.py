@@ -37,16 +37,17 @@ class OutputExistsError(FileExistsError):
 
 
 def prepare_out_dir(out: Path, overwrite: bool) -> None:
-    """Refuse an existing ``out`` unless ``overwrite``; with it, only an empty directory or one this tool wrote
-    (it holds ``config.json``) may be replaced, never another directory. Call it before any work, to fail fast."""
+    """Refuse an existing ``out`` unless ``overwrite``; with it, only a directory this tool wrote (it holds
+    ``config.json``) may be replaced, never another one. An empty directory holds nothing to lose: always
+    accepted. Call it before any work, to fail fast."""
     out = Path(out)
-    if not out.exists():
+    if not out.exists() or (out.is_dir() and not any(out.iterdir())):
         return
     if not overwrite:
         raise OutputExistsError(f"results directory {str(out)!r} exists; pass --overwrite to replace it")
     if not out.is_dir():
         raise OutputExistsError(f"{str(out)!r} exists and is not a directory")
-    if any(out.iterdir()) and not (out / "config.json").is_file():
+    if not (out / "config.json").is_file():
         raise OutputExistsError(f"{str(out)!r} is not empty and holds no config.json (not a results directory "
                                 "written by this tool); refusing to replace it even with --overwrite")
 

@@ -89,14 +89,45 @@ def test_resume_continues_step_count(tmp_path):
     assert steps == sorted(steps) and steps[0] == 0 and steps[-1] > first["num_timesteps"]
 
 
-def test_output_dir_not_overwritten(tmp_path):
+def exit_message(capsys, argv: list[str]) -> str:
+    """``main(argv)`` must end with exit status 2 and a one-line error (no traceback); returns the line."""
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return err.strip().splitlines()[-1]
+
+
+def test_output_dir_not_overwritten(tmp_path, capsys):
     out = tmp_path / "run"
     out.mkdir()
     (out / "keep.txt").write_text("x")
-    with pytest.raises(SystemExit, match="exists"):
-        main(cli("sac", out, 400))
+    assert "exists; pass --overwrite" in exit_message(capsys, cli("sac", out, 400))
+    # not a run directory (no config.json): refused even with --overwrite
+    assert "holds no config.json" in exit_message(capsys, cli("ppo", out, 200, "--overwrite"))
     assert (out / "keep.txt").exists()
-    with pytest.raises(SystemExit, match="config.json"):
-        main(cli("sac", tmp_path / "missing", 400, "--resume"))
-    main(cli("ppo", out, 200, "--overwrite", "--eval-freq", "0", "--checkpoint-freq", "0"))
-    assert not (out / "keep.txt").exists() and (out / "model.zip").exists()
+    assert "config.json not found" in exit_message(capsys, cli("sac", tmp_path / "missing", 400, "--resume"))
+    run_dir = tmp_path / "ppo"
+    main(cli("ppo", run_dir, 200, "--eval-freq", "0", "--checkpoint-freq", "0"))
+    (run_dir / "old.txt").write_text("from the first run")
+    main(cli("ppo", run_dir, 200, "--overwrite", "--eval-freq", "0", "--checkpoint-freq", "0"))
+    assert (run_dir / "model.zip").exists() and not (run_dir / "old.txt").exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no partial directory left
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--scenario", "nope"], "argument --scenario: unknown scenario 'nope'; valid names: ['field'"),
+    (["--n-envs", "0"], "argument --n-envs: must be an integer >= 1, got 0"),
+    (["--steps", "-5"], "argument --steps: must be an integer >= 1, got -5"),
+    (["--seed", "-1"], "argument --seed: must be an integer >= 0, got -1"),
+    (["--train-duration", "nan"], "argument --train-duration: must be finite and > 0, got nan"),
+    (["--hp", "learning_rate"], "--hp expects KEY=VALUE, got 'learning_rate'"),
+    (["--hp", "bogus=1"], "unknown ppo hyper-parameter 'bogus'"),
+    (["--n-eval", "1000"], "--n-eval must be at most 100"),
+])
+def test_bad_arguments_end_with_one_line_and_status_2_leaving_nothing(tmp_path, capsys, args, message):
+    out = tmp_path / "run"
+    base = ["--algo", "ppo", "--steps", "100", "--out", str(out), "--no-progress"]
+    assert message in exit_message(capsys, [*base, *args])
+    assert list(tmp_path.iterdir()) == []  # no output directory, not even an empty one

@@ -32,7 +32,6 @@ import json
 import os
 import re
 import shlex
-import shutil
 import signal
 import sys
 import time
@@ -40,6 +39,14 @@ from pathlib import Path
 from typing import Any
 
 from agents.residual_features import ResidualConfig
+from evaluate.cli_common import (
+    exit_on_bad_input,
+    integer_type,
+    prepare_out_dir,
+    real_type,
+    results_directory,
+    scenario_type,
+)
 from rov_gym.scenarios import get_scenario
 
 
@@ -47,32 +54,37 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m train", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", choices=("sac", "td3", "ppo"), default="sac")
-    p.add_argument("--steps", type=int, required=True, help="total RL steps (transitions) of the run")
+    p.add_argument("--steps", type=integer_type(1), required=True, help="total RL steps (transitions) of the run")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--resume", action="store_true", help="continue the run in --out (step count continues)")
-    p.add_argument("--overwrite", action="store_true", help="delete an existing --out first")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--n-envs", type=int, default=16)
-    p.add_argument("--scenario", default="field")
-    p.add_argument("--train-duration", type=float, default=20.0,
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing run directory --out (once the new run is complete)")
+    p.add_argument("--seed", type=integer_type(0), default=0)
+    p.add_argument("--n-envs", type=integer_type(1), default=16)
+    p.add_argument("--scenario", type=scenario_type, default="field")
+    p.add_argument("--train-duration", type=real_type(0.0, strict_minimum=True), default=20.0,
                    help="training episode length (s); evaluation always runs the full scenario (default 20)")
-    p.add_argument("--eval-duration", type=float, default=None,
+    p.add_argument("--eval-duration", type=real_type(0.0, strict_minimum=True), default=None,
                    help="evaluation episode length (s); default the scenario's full duration")
-    p.add_argument("--authority", type=float, nargs="+", default=None,
+    p.add_argument("--authority", type=real_type(0.0), nargs="+", default=None,
                    help="residual authority, fraction of the wrench range (1 or 6 values; default 0.3)")
-    p.add_argument("--hold", type=int, default=None, help="control steps per RL step (default 5)")
-    p.add_argument("--reward-scale", type=float, default=None, help="multiplies the summed rewards (default 0.1)")
-    p.add_argument("--effort-weight", type=float, default=None,
+    p.add_argument("--hold", type=integer_type(1), default=None, help="control steps per RL step (default 5)")
+    p.add_argument("--reward-scale", type=real_type(0.0, strict_minimum=True), default=None,
+                   help="multiplies the summed rewards (default 0.1)")
+    p.add_argument("--effort-weight", type=real_type(0.0), default=None,
                    help="price on ||tau_applied||^2 per control step, 1/N^2 (default 5e-5)")
-    p.add_argument("--l1-weight", type=float, default=None, help="weight of the L1 tracking term (default 1.0)")
+    p.add_argument("--l1-weight", type=real_type(0.0), default=None,
+                   help="weight of the L1 tracking term (default 1.0)")
     p.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE",
                    help="hyper-parameter override (VALUE parsed as JSON), repeatable; see train.algos.DEFAULTS")
-    p.add_argument("--eval-freq", type=int, default=20_000, help="RL steps between evaluations (0: none)")
-    p.add_argument("--n-eval", type=int, default=20, help="held-out episodes per evaluation (first eval seeds)")
-    p.add_argument("--checkpoint-freq", type=int, default=50_000, help="RL steps between checkpoints")
-    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument("--eval-freq", type=integer_type(0), default=20_000, help="RL steps between evaluations (0: none)")
+    p.add_argument("--n-eval", type=integer_type(1), default=20,
+                   help="held-out episodes per evaluation (first eval seeds)")
+    p.add_argument("--checkpoint-freq", type=integer_type(0), default=50_000,
+                   help="RL steps between checkpoints (0: none)")
+    p.add_argument("--threads", type=integer_type(1), default=1, help="torch threads (default 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--verbose", type=int, default=1)
+    p.add_argument("--verbose", type=integer_type(0), default=1)
     return p
 
 
@@ -90,7 +102,7 @@ def _parse_hp(items: list[str]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for item in items:
         if "=" not in item:
-            raise SystemExit(f"--hp expects KEY=VALUE, got {item!r}")
+            raise ValueError(f"--hp expects KEY=VALUE, got {item!r}")
         k, v = item.split("=", 1)
         try:
             out[k] = json.loads(v)
@@ -116,8 +128,55 @@ def _latest(out: Path, config: dict[str, Any]) -> tuple[int, Path, Path | None]:
     return max(cands, key=lambda c: (c[0], c[1].name == "model.zip"))
 
 
+def residual_config(args: argparse.Namespace) -> ResidualConfig:
+    """The residual configuration of a new run: :data:`TRAIN_RESIDUAL_DEFAULTS` with the command line's values."""
+    res_kwargs = dict(TRAIN_RESIDUAL_DEFAULTS)
+    if args.authority is not None:
+        res_kwargs["authority"] = args.authority[0] if len(args.authority) == 1 else tuple(args.authority)
+    for key in ("hold", "reward_scale", "effort_weight", "l1_weight"):
+        v = getattr(args, key)
+        if v is not None:
+            res_kwargs[key] = v
+    return ResidualConfig(**res_kwargs)
+
+
+def check_arguments(args: argparse.Namespace) -> None:
+    """Refuse bad arguments before anything is written or trained (:func:`main` makes them exit status 2)."""
+    from train.algos import hyperparameters
+
+    out = Path(args.out)
+    if args.resume:
+        if not (out / "config.json").exists():
+            raise ValueError(f"--resume: {out / 'config.json'} not found")
+        return
+    prepare_out_dir(out, args.overwrite)
+    residual_config(args)
+    hyperparameters(args.algo, _parse_hp(args.hp), n_envs=args.n_envs)
+    n_seeds = len(get_scenario(args.scenario).eval_seeds)
+    if args.eval_freq > 0 and args.n_eval > n_seeds:
+        raise ValueError(f"--n-eval must be at most {n_seeds} (the held-out eval_seeds of scenario "
+                         f"{args.scenario!r}), got {args.n_eval}")
+
+
 def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[str, Any], Any]:
-    """Train as the command line says; returns ``(saved configuration, trained model)``."""
+    """Train as the command line says; returns ``(saved configuration, trained model)``.
+
+    A new run is written atomically (:func:`evaluate.cli_common.results_directory`): into a hidden sibling of
+    ``--out``, moved into place when training ends (also when interrupted: the model is saved first), so a run
+    that fails leaves nothing behind and ``--overwrite`` replaces the old run only then. ``--resume`` continues
+    the run in place.
+    """
+    if args.resume:
+        result = _train(args, argv, Path(args.out))
+    else:
+        with results_directory(args.out, args.overwrite) as tmp:
+            result = _train(args, argv, tmp)
+    print(f"saved {args.out} ({result[0]['num_timesteps']} steps, {result[0]['wall_time_s']:.0f} s)", flush=True)
+    return result
+
+
+def _train(args: argparse.Namespace, argv: list[str] | None, out: Path) -> tuple[dict[str, Any], Any]:
+    """Train into ``out`` (the run directory, or the temporary one of a new run)."""
     import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.logger import configure
@@ -129,17 +188,9 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[s
     from train.plot import plot_learning_curve
 
     torch.set_num_threads(max(1, args.threads))
-    out = Path(args.out)
     command = "python -m train " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
-    exists = out.exists() and any(out.iterdir())
-    if exists and not args.resume:
-        if not args.overwrite:
-            raise SystemExit(f"output directory {out} exists and is not empty: pass --resume to continue it or "
-                             "--overwrite to replace it")
-        shutil.rmtree(out)
     if args.resume and not (out / "config.json").exists():
         raise SystemExit(f"--resume: {out / 'config.json'} not found")
-    out.mkdir(parents=True, exist_ok=True)
 
     if args.resume:
         config = json.loads((out / "config.json").read_text())
@@ -152,14 +203,7 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[s
         hp = config["hyperparameters"]
     else:
         algo = args.algo
-        res_kwargs = dict(TRAIN_RESIDUAL_DEFAULTS)
-        if args.authority is not None:
-            res_kwargs["authority"] = args.authority[0] if len(args.authority) == 1 else tuple(args.authority)
-        for key in ("hold", "reward_scale", "effort_weight", "l1_weight"):
-            v = getattr(args, key)
-            if v is not None:
-                res_kwargs[key] = v
-        residual = ResidualConfig(**res_kwargs)
+        residual = residual_config(args)
         hp = hyperparameters(algo, _parse_hp(args.hp), n_envs=args.n_envs)
         sc = get_scenario(args.scenario)
         config = {
@@ -258,7 +302,6 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[s
     train_env.close()
     if eval_env is not None:
         eval_env.close()
-    print(f"saved {out} ({config['num_timesteps']} steps, {config['wall_time_s']:.0f} s)", flush=True)
     return config, model
 
 
@@ -268,7 +311,9 @@ def main(argv: list[str] | None = None) -> int:
         from train.sweep import main as sweep_main
 
         return sweep_main([a for a in argv if a != "--sweep"])
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    exit_on_bad_input(parser, lambda: check_arguments(args))  # one line, exit status 2
     run(args, argv)
     return 0
 
