@@ -20,27 +20,19 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from evaluate.cli_common import (
+    BAD_INPUT,
+    integer_type,
+    prepare_out_dir,
+    real_type,
+    results_directory,
+    run_checked,
+    seed_item,
+    seed_list,
+)
 from evaluate.policies import named_policies, parse_value, resolve_policy
 
 SUBCOMMANDS = ("run", "paper", "list")
-
-
-def parse_seeds(items: Sequence[str] | None) -> list[int] | None:
-    """``["0", "3-5", "7,9"] -> [0, 3, 4, 5, 7, 9]`` (ranges inclusive)."""
-    if not items:
-        return None
-    seeds: list[int] = []
-    for item in items:
-        for part in str(item).split(","):
-            part = part.strip()
-            if not part:
-                continue
-            a, sep, b = part.partition("-") if not part.startswith("-") else (part, "", "")
-            try:
-                seeds.extend(range(int(a), int(b) + 1) if sep else [int(a)])
-            except ValueError as exc:
-                raise ValueError(f"bad seed {part!r}: expected an integer or a range like 0-9") from exc
-    return seeds
 
 
 def parse_sets(items: Sequence[str] | None) -> dict[str, Any]:
@@ -60,13 +52,15 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--latex", action="store_true", help="also write tables.tex (booktabs)")
     p.add_argument("--set", dest="sets", nargs="+", action="extend", metavar="FIELD=VALUE", default=[],
                    help="scenario field overrides applied to every scenario (e.g. tc=7 duration=20)")
-    p.add_argument("--seeds", nargs="+", metavar="SEED", help="seeds or ranges (0 3-5); one episode per seed")
-    p.add_argument("--decimate", type=int, default=None,
+    p.add_argument("--seeds", nargs="+", type=seed_item, metavar="SEED",
+                   help="seeds (>= 0) or inclusive ranges (0 3-5 7,9); one episode per seed")
+    p.add_argument("--decimate", type=integer_type(1), default=None,
                    help="store every N-th sample of the time series (default: 100 Hz); metrics use every sample")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=integer_type(1), default=None,
                    help="worker processes (default: min(2, CPUs)); 1 runs everything in this process")
-    p.add_argument("--band-rel", type=float, default=0.02, help="convergence band, relative to |e(0)| (0.02)")
-    p.add_argument("--band-abs", type=float, default=1e-3, help="convergence band floor (1e-3 m or rad)")
+    p.add_argument("--band-rel", type=real_type(0.0), default=0.02,
+                   help="convergence band, relative to |e(0)| (0.02)")
+    p.add_argument("--band-abs", type=real_type(0.0), default=1e-3, help="convergence band floor (1e-3 m or rad)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-share", action="store_true",
@@ -89,7 +83,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="M1..M4 (with overrides, e.g. M4:gamma=2,tc=7), a saved SB3 model (.zip, directory or "
                             "rl_zoo3 run directory; DIR:which=best, ZIP:stats=FILE|none), "
                             "or module:Class / file.py:Class")
-    run_p.add_argument("--t-ss", type=float, default=None, help="steady-state window start (default: scenario's)")
+    run_p.add_argument("--t-ss", type=real_type(0.0), default=None,
+                       help="steady-state window start, s >= 0 (default: scenario's)")
     _common(run_p)
     paper_p = sub.add_parser("paper", help="the paper reproduction: Examples 1 and 2 with variants, report.md")
     paper_p.add_argument("--no-beyond", action="store_true",
@@ -124,13 +119,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     command = ["python -m evaluate", *(shlex.quote(a) for a in argv)]
-    try:
-        if args.command == "list":
-            return _list()
-        return _evaluate(args, command)
-    except (ValueError, FileExistsError, RuntimeError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    # bad input (named by the checks) and failed runs: one line, exit status 2
+    return run_checked(parser, lambda: _list() if args.command == "list" else _evaluate(args, command),
+                       (*BAD_INPUT, RuntimeError))
 
 
 def _list() -> int:
@@ -151,9 +142,9 @@ def _evaluate(args: argparse.Namespace, command: list[str]) -> int:
     from evaluate.runner import RunSpec
     from evaluate.tasks import run_many
 
-    outputs.prepare_out_dir(args.out, args.overwrite)
+    prepare_out_dir(args.out, args.overwrite)  # fail before simulating
     sets = parse_sets(args.sets)
-    seeds = parse_seeds(args.seeds)
+    seeds = seed_list(args.seeds)
     if args.command == "paper":
         from evaluate.paper import EX1_SCENARIO, EX2_SCENARIO, paper_specs
 
@@ -186,13 +177,13 @@ def _evaluate(args: argparse.Namespace, command: list[str]) -> int:
         results = run_many(specs, workers=_workers(args.workers), progress=not args.no_progress,
                            share=not args.no_share)
     t_sim = time.perf_counter() - t0
-    paths = outputs.write_outputs(results, args.out, command=command, latex=args.latex, figures=not args.no_figures,
-                                  paper=args.command == "paper", wall_time=t_sim,
-                                  extra_config={"subcommand": args.command, "seeds": seeds,
-                                                "scenario_overrides": sets, "workers": _workers(args.workers),
-                                                "backend": args.backend})
+    with results_directory(args.out, args.overwrite) as tmp:  # moved into place only when complete
+        outputs.write_outputs(results, tmp, command=command, latex=args.latex, figures=not args.no_figures,
+                              paper=args.command == "paper", wall_time=t_sim,
+                              extra_config={"subcommand": args.command, "seeds": seeds, "scenario_overrides": sets,
+                                            "workers": _workers(args.workers), "backend": args.backend})
     total = time.perf_counter() - t0
     steps = sum(r.steps for r in results)
     print(f"{len(results)} runs, {steps:,} control steps in {t_sim:.1f} s (+{total - t_sim:.1f} s for outputs); "
-          f"report: {paths['report.md']}")
+          f"report: {args.out / 'report.md'}")
     return 0

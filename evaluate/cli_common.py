@@ -7,7 +7,7 @@ train.sweep``:
   ``argparse``: a bad value ends the command with argparse's usage line, a one-line
   ``prog: error: argument --decimate: must be an integer >= 1, got '0'`` and exit status 2, before anything
   runs. A bad value that can only be found after parsing (an unknown policy or scenario field) goes through
-  :func:`exit_on_bad_input` to the same one-line error and status 2 (no traceback).
+  :func:`run_checked` to the same one-line ``prog: error: ...`` and status 2 (no traceback).
 * **The results directory** (:func:`results_directory`): everything is written into a hidden sibling
   ``.<name>.partial-<pid>-<hex>`` and moved into place only when the block completes, so a failed or
   interrupted run leaves nothing behind; an existing directory is replaced (with ``--overwrite``) only
@@ -24,7 +24,7 @@ import shutil
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 from rov_gym import validation
 
@@ -36,9 +36,9 @@ class OutputExistsError(FileExistsError):
     """The results directory exists and ``--overwrite`` was not given (or it is not a results directory)."""
 
 
-def prepare_out_dir(out: Path, overwrite: bool) -> None:
+def prepare_out_dir(out: Path, overwrite: bool, marker: str = "config.json") -> None:
     """Refuse an existing ``out`` unless ``overwrite``; with it, only a directory this tool wrote (it holds
-    ``config.json``) may be replaced, never another one. An empty directory holds nothing to lose: always
+    ``marker``) may be replaced, never another one. An empty directory holds nothing to lose: always
     accepted. Call it before any work, to fail fast."""
     out = Path(out)
     if not out.exists() or (out.is_dir() and not any(out.iterdir())):
@@ -47,8 +47,8 @@ def prepare_out_dir(out: Path, overwrite: bool) -> None:
         raise OutputExistsError(f"results directory {str(out)!r} exists; pass --overwrite to replace it")
     if not out.is_dir():
         raise OutputExistsError(f"{str(out)!r} exists and is not a directory")
-    if not (out / "config.json").is_file():
-        raise OutputExistsError(f"{str(out)!r} is not empty and holds no config.json (not a results directory "
+    if not (out / marker).is_file():
+        raise OutputExistsError(f"{str(out)!r} is not empty and holds no {marker} (not a results directory "
                                 "written by this tool); refusing to replace it even with --overwrite")
 
 
@@ -153,16 +153,22 @@ def scenario_type(text: str) -> str:
     return _argument_type(lambda t: get_scenario(t).name, "scenario")(text)
 
 
-def exit_on_bad_input(parser: argparse.ArgumentParser, call: Callable[[], int]) -> int:
-    """``call()``; a :data:`BAD_INPUT` exception ends the command with ``parser.error`` (one line, status 2)."""
-    try:
-        return call()
-    except BAD_INPUT as exc:
-        fail(parser, exc)
+def parse_seeds(items: Sequence[str] | None) -> list[int] | None:
+    """``["0", "3-5", "7,9"] -> [0, 3, 4, 5, 7, 9]`` (see :func:`parse_seed_item`; ``None`` when no items)."""
+    return seed_list([parse_seed_item(item) for item in items]) if items else None
 
 
-def fail(parser: argparse.ArgumentParser, exc: BaseException) -> NoReturn:
-    """``prog: error: <message>`` on stderr and exit status 2, as argparse does for a bad argument."""
+def error_status(parser: argparse.ArgumentParser, exc: BaseException) -> int:
+    """``prog: error: <message>`` (one line) on stderr; returns the exit status 2, as argparse uses."""
     message = " ".join(str(exc).split()) or type(exc).__name__
-    parser.print_usage(sys.stderr)
-    parser.exit(2, f"{parser.prog}: error: {message}\n")
+    print(f"{parser.prog}: error: {message}", file=sys.stderr)
+    return 2
+
+
+def run_checked(parser: argparse.ArgumentParser, call: Callable[[], int | None],
+                errors: tuple[type[BaseException], ...] = BAD_INPUT) -> int:
+    """``call()``'s exit status (``None`` is 0); one of ``errors`` ends in :func:`error_status` (no traceback)."""
+    try:
+        return call() or 0
+    except errors as exc:
+        return error_status(parser, exc)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -17,32 +16,6 @@ from evaluate import tables
 from evaluate.policies import jsonable
 from evaluate.provenance import provenance
 from evaluate.runner import RunResult, check_identical_episodes
-
-
-class OutputExistsError(FileExistsError):
-    """The results directory exists and ``--overwrite`` was not given (or it is not a results directory)."""
-
-
-def prepare_out_dir(out: Path, overwrite: bool) -> None:
-    """Refuse an existing ``out`` unless ``overwrite``; with it, only an empty directory or one this tool wrote
-    (it holds ``config.json``) is replaced, never another directory."""
-    out = Path(out)
-    if not out.exists():
-        return
-    if not overwrite:
-        raise OutputExistsError(f"results directory {str(out)!r} exists; pass --overwrite to replace it")
-    if not out.is_dir():
-        raise OutputExistsError(f"{str(out)!r} exists and is not a directory")
-    if any(out.iterdir()) and not (out / "config.json").is_file():
-        raise OutputExistsError(f"{str(out)!r} is not empty and holds no config.json (not a results directory "
-                                "written by this tool); refusing to replace it even with --overwrite")
-
-
-def clear_out_dir(out: Path) -> None:
-    out = Path(out)
-    if out.exists():
-        shutil.rmtree(out)
-    out.mkdir(parents=True)
 
 
 def _slug(text: str) -> str:
@@ -137,12 +110,13 @@ def header(config: Mapping[str, Any], title: str, wall_time: float | None) -> st
 def write_outputs(results: Sequence[RunResult], out: Path, *, command: Sequence[str], latex: bool = False,
                   figures: bool = True, paper: bool = False, wall_time: float | None = None,
                   extra_config: Mapping[str, Any] | None = None) -> dict[str, Path]:
-    """Write everything into ``out`` (which must have passed :func:`prepare_out_dir`)."""
+    """Write everything into ``out``: an empty directory, the temporary one of
+    :func:`evaluate.cli_common.results_directory`, which moves it into place when complete."""
     from evaluate import report
 
     t0 = time.perf_counter()
     out = Path(out)
-    clear_out_dir(out)
+    out.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
     config = build_config(results, command, {**(extra_config or {}), "wall_time_simulation_s": wall_time})
     (out / "tables.md").write_text(tables.markdown(results))

@@ -341,10 +341,10 @@ def _resolve_class(module: str, cls_name: str, kwargs: dict[str, Any], env: Any,
         obj = getattr(obj, part)
     if callable(getattr(obj, "from_env", None)):
         policy = obj.from_env(env, **kwargs)
-    elif inspect.isclass(obj) or callable(obj):
+    elif inspect.isclass(obj):
         policy = obj(env, **kwargs) if _takes_positional(obj) else obj(**kwargs)
-    else:
-        raise ValueError(f"{module}:{cls_name} is not a class or factory")
+    else:  # never call an arbitrary function named on a command line (os:getcwd, shutil:rmtree...)
+        raise ValueError(f"{module}:{cls_name} is a {type(obj).__name__}, not a policy class; {_policy_forms()}")
     if not callable(getattr(policy, "predict", None)):
         raise TypeError(f"{module}:{cls_name} built a {type(policy).__name__} without a predict() method")
     label = _label(f"{Path(module).stem if module.endswith('.py') else module.rsplit('.', 1)[-1]}:{cls_name}",

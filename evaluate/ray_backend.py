@@ -23,6 +23,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from evaluate.cli_common import integer_type
 from evaluate.runner import RunError, RunResult, RunSpec
 from evaluate.tasks import describe_task, execute_task, merge_with_stats, plan_tasks, run_many
 
@@ -162,9 +163,9 @@ def add_backend_arguments(p: argparse.ArgumentParser) -> None:
                    help="local: worker processes on this machine; ray: Ray tasks on the cluster ray.init reaches")
     p.add_argument("--ray-address", default=None,
                    help="Ray cluster address (default: $RAY_ADDRESS, else a local cluster started for the run)")
-    p.add_argument("--batch-size", type=int, default=None,
+    p.add_argument("--batch-size", type=integer_type(1), default=None,
                    help="episodes per batch/task (default: about 4 batches per CPU per group, within memory)")
-    p.add_argument("--max-retries", type=int, default=DEFAULT_MAX_RETRIES,
+    p.add_argument("--max-retries", type=integer_type(0), default=DEFAULT_MAX_RETRIES,
                    help=f"retries of a failed Ray task (default {DEFAULT_MAX_RETRIES})")
 
 

@@ -46,9 +46,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from evaluate.cli_common import (
+    BAD_INPUT,
+    error_status,
+    integer_type,
+    prepare_out_dir,
+    real_type,
+    results_directory,
+    seed_item,
+    seed_list,
+)
 from evaluate.ray_backend import add_backend_arguments, backend_kwargs, run_specs
 from evaluate.robustness_report import EXP_EX2, EXP_FIELD
 from evaluate.runner import RunResult, RunSpec
+from rov_gym import validation
 
 FIELD_SCENARIO = "field"
 EX2_SCENARIO = "paper-example-2"
@@ -154,10 +165,17 @@ def run_study(cfg: StudyConfig, backend: str = "local", *, progress: bool = True
 # --------------------------------------------------------------------------------------------------
 # command line
 # --------------------------------------------------------------------------------------------------
-def _floats(items: Sequence[str]) -> list[float]:
+def _floats(items: Sequence[str], name: str) -> list[float]:
+    """``["0", "0.1,0.2"] -> [0.0, 0.1, 0.2]``, each a finite number (the error names the option)."""
     out = []
     for it in items:
-        out += [float(x) for x in str(it).split(",") if x.strip()]
+        for x in str(it).split(","):
+            if x.strip():
+                try:
+                    value = float(x)
+                except ValueError:
+                    raise ValueError(f"{name} expects numbers, got {x.strip()!r}") from None
+                out.append(validation.real_number(value, name))
     return out
 
 
@@ -167,21 +185,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path, help="results directory (refused if it exists)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing results directory")
     p.add_argument("--parts", nargs="+", choices=("field", "ex2"), default=["field", "ex2"])
-    p.add_argument("--field-seeds", nargs="+", default=None, metavar="SEED",
+    p.add_argument("--field-seeds", nargs="+", type=seed_item, default=None, metavar="SEED",
                    help="seeds or ranges of part A (default 200000-200999)")
-    p.add_argument("--field-duration", type=float, default=None, help="episode length of part A (default 40 s)")
+    p.add_argument("--field-duration", type=real_type(0.0, strict_minimum=True), default=None,
+                   help="episode length of part A (default 40 s)")
     p.add_argument("--field-policies", nargs="+", default=None,
                    help="policies of part A (default M1 M2 M3 M4 and M4+residual)")
     p.add_argument("--speeds", nargs="+", default=None, help="current speeds (m/s) of part B (default 0 .. 0.5)")
     p.add_argument("--directions", nargs="+", default=None, help="current directions (deg) (default 0 90 180 270)")
     p.add_argument("--param-errors", nargs="+", default=None,
                    help="plant parameter errors eps (fractions, default 0 0.1 0.2 0.3 0.4)")
-    p.add_argument("--cell-episodes", type=int, default=CELL_EPISODES,
+    p.add_argument("--cell-episodes", type=integer_type(1), default=CELL_EPISODES,
                    help="episodes per (speed, eps) cell, a multiple of the directions (default 16)")
-    p.add_argument("--ex2-duration", type=float, default=None, help="episode length of part B (default 70 s)")
-    p.add_argument("--band-rel", type=float, default=0.02, help="convergence band, relative to |e(0)| (0.02)")
-    p.add_argument("--band-abs", type=float, default=1e-3, help="convergence band floor (1e-3 m or rad)")
-    p.add_argument("--workers", type=int, default=None, help="local backend: worker processes (default min(2, CPUs))")
+    p.add_argument("--ex2-duration", type=real_type(0.0, strict_minimum=True), default=None,
+                   help="episode length of part B (default 70 s)")
+    p.add_argument("--band-rel", type=real_type(0.0), default=0.02, help="convergence band, relative to |e(0)| (0.02)")
+    p.add_argument("--band-abs", type=real_type(0.0), default=1e-3, help="convergence band floor (1e-3 m or rad)")
+    p.add_argument("--workers", type=integer_type(1), default=None,
+                   help="local backend: worker processes (default min(2, CPUs))")
     p.add_argument("--no-figures", action="store_true")
     p.add_argument("--no-progress", action="store_true")
     add_backend_arguments(p)
@@ -189,22 +210,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def config_from_args(args: argparse.Namespace) -> StudyConfig:
-    from evaluate.cli import parse_seeds
-
     cfg = StudyConfig(parts=tuple(args.parts), cell_episodes=int(args.cell_episodes),
                       field_duration=args.field_duration, ex2_duration=args.ex2_duration,
                       rel_band=float(args.band_rel), abs_band=float(args.band_abs))
     if args.field_seeds:
-        cfg.field_seeds = tuple(parse_seeds(args.field_seeds) or ())
+        cfg.field_seeds = tuple(seed_list(args.field_seeds) or ())
     if args.field_policies:
         cfg.field_policies = tuple(RESIDUAL_POLICY if p in ("M4+residual", "residual") else p
                                    for p in args.field_policies)
     if args.speeds:
-        cfg.speeds = tuple(_floats(args.speeds))
+        cfg.speeds = tuple(_floats(args.speeds, "--speeds"))
     if args.directions:
-        cfg.directions_deg = tuple(_floats(args.directions))
+        cfg.directions_deg = tuple(_floats(args.directions, "--directions"))
     if args.param_errors:
-        cfg.param_errors = tuple(_floats(args.param_errors))
+        cfg.param_errors = tuple(_floats(args.param_errors, "--param-errors"))
     return cfg
 
 
@@ -218,14 +237,14 @@ def _load() -> list[float] | None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from evaluate import outputs
     from evaluate.robustness_report import write_study
 
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     command = ["python -m evaluate.robustness", *(shlex.quote(a) for a in argv)]
     try:
-        outputs.prepare_out_dir(args.out, args.overwrite)
+        prepare_out_dir(args.out, args.overwrite)  # fail before simulating
         cfg = config_from_args(args)
         specs = study_specs(cfg)  # validate before any simulation
         if not specs:
@@ -236,14 +255,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                             workers=args.workers, **backend_kwargs(args))
         wall = time.perf_counter() - t0
         stats["load_average_end"] = _load()
-        paths = write_study(results, cfg, args.out, command=command, wall_time=wall, backend_stats=stats,
-                            figures=not args.no_figures)
-    except (ValueError, FileExistsError, RuntimeError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        with results_directory(args.out, args.overwrite) as tmp:  # moved into place only when complete
+            write_study(results, cfg, tmp, command=command, wall_time=wall, backend_stats=stats,
+                        figures=not args.no_figures)
+    except (*BAD_INPUT, RuntimeError) as exc:
+        return error_status(parser, exc)
     n_ep = sum(r.n_episodes for r in results)
     print(f"{len(results)} runs, {n_ep} episodes, {sum(r.steps for r in results):,} control steps in {wall:.1f} s "
-          f"({stats.get('backend')} backend); report: {paths['report.md']}")
+          f"({stats.get('backend')} backend); report: {args.out / 'report.md'}")
     return 0
 
 

@@ -399,16 +399,13 @@ def grid_figure(grid: Sequence[Mapping[str, Any]], path: Path) -> Path:
 # --------------------------------------------------------------------------------------------------
 def write_study(results: Sequence[RunResult], cfg: Any, out: Path, *, command: Sequence[str], wall_time: float,
                 backend_stats: Mapping[str, Any] | None = None, figures: bool = True) -> dict[str, Path]:
-    """Write the study's results directory (which must have passed ``evaluate.outputs.prepare_out_dir``)."""
+    """Write the study's results directory into ``out``: an empty directory, the temporary one of
+    :func:`evaluate.cli_common.results_directory`, which moves it into place when complete."""
     import time
-
-    from evaluate.outputs import clear_out_dir
 
     t0 = time.perf_counter()
     out = Path(out)
-    clear_out_dir(out)
-    # mark the directory as a results directory at once (``--overwrite`` may replace it even if writing fails)
-    (out / "config.json").write_text(json.dumps({"command": " ".join(command), "status": "writing"}) + "\n")
+    out.mkdir(parents=True, exist_ok=True)
     (out / "tables").mkdir()
     field_rs, ex2_rs = split_parts(results)
     field_s = field_summaries(field_rs)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from evaluate import cli, runner
+from evaluate.cli_common import parse_seeds
 from evaluate.metrics import metric_windows
 from evaluate.policies import ResolvedPolicy, parse_overrides, resolve_policy
 from evaluate.runner import RunSpec, check_identical_episodes, run
@@ -279,9 +280,9 @@ def test_cli_bad_names_list_the_valid_ones(tmp_path: Path, capsys: pytest.Captur
 
 
 def test_cli_seeds_parsing() -> None:
-    assert cli.parse_seeds(["0", "3-5", "7,9"]) == [0, 3, 4, 5, 7, 9]
+    assert parse_seeds(["0", "3-5", "7,9"]) == [0, 3, 4, 5, 7, 9]
     with pytest.raises(ValueError, match="bad seed"):
-        cli.parse_seeds(["a"])
+        parse_seeds(["a"])
 
 
 def test_paper_command_smoke(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -91,9 +91,11 @@ def test_resume_continues_step_count(tmp_path):
 
 def exit_message(capsys, argv: list[str]) -> str:
     """``main(argv)`` must end with exit status 2 and a one-line error (no traceback); returns the line."""
-    with pytest.raises(SystemExit) as info:
-        main(argv)
-    assert info.value.code == 2
+    try:
+        status = main(argv)
+    except SystemExit as exc:  # argparse's own errors
+        status = exc.code
+    assert status == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err
     return err.strip().splitlines()[-1]

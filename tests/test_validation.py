@@ -12,6 +12,7 @@ import dataclasses
 import math
 import warnings
 from datetime import timedelta
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -21,6 +22,9 @@ from hypothesis import strategies as st
 
 from agents import POLICIES, make_policy
 from agents.base import MAX_ABS_OBSERVATION
+from evaluate import cli as evaluate_cli
+from evaluate import robustness
+from evaluate.cli_common import OutputExistsError, results_directory
 from rov_gym import OBS_DIM, RewardConfig, ROVTrackEnv, ROVTrackVectorEnv, get_scenario
 from rov_gym.scenarios import Randomization
 from rov_gym.validation import MAX_EPISODE_STEPS
@@ -355,3 +359,102 @@ def test_an_unknown_controller_parameter_lists_the_valid_names() -> None:
         make_policy("M4", _ENV, bogus=1)
     with pytest.raises(ValueError, match=r"valid parameters: .*'k10', 'k11', 'k12'"):
         make_policy("M1", kp=1)
+
+
+# ------------------------------------------------------------------ command lines
+def cli_status(main: Any, argv: list[str], capsys: pytest.CaptureFixture) -> tuple[int, str]:
+    """``main(argv)``'s exit status (argparse's ``SystemExit`` included) and its one error line; no traceback."""
+    try:
+        status = main(argv)
+    except SystemExit as exc:
+        status = exc.code
+    err = capsys.readouterr().err
+    assert "Traceback" not in err, err
+    lines = [line for line in err.strip().splitlines() if "error:" in line]
+    assert len(lines) == 1, err
+    return status, lines[0]
+
+
+EVALUATE_FAST = ["--scenario", "paper-example-1", "--policies", "M1", "--set", "duration=0.05", "--no-figures",
+                 "--no-progress", "--workers", "1"]
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--seeds", "10-5"], "argument --seeds: bad seed range '10-5': the end (5) is below the start (10); write 5-10"),
+    (["--seeds", "-3"], "argument --seeds: bad seed '-3': seeds must be integers >= 0"),
+    (["--seeds", "x"], "argument --seeds: bad seed 'x': expected an integer >= 0 or a range like 0-9"),
+    (["--decimate", "0"], "argument --decimate: must be an integer >= 1, got 0"),
+    (["--decimate", "-5"], "argument --decimate: must be an integer >= 1, got -5"),
+    (["--band-rel", "nan"], "argument --band-rel: must be finite and >= 0, got nan"),
+    (["--t-ss", "-5"], "argument --t-ss: must be finite and >= 0, got -5.0"),
+    (["--workers", "0"], "argument --workers: must be an integer >= 1, got 0"),
+    (["--policies", "os:getcwd"], "os:getcwd is a builtin_function_or_method, not a policy class"),
+    (["--policies", "M4:bogus=1"], "unknown PredefinedTimeFuzzySMC (M4) parameter(s) ['bogus']; valid parameters:"),
+    (["--set", "dt=1e-9"], "duration / dt gives 5e+07 control steps per episode, above the limit of 1e+07"),
+    (["--set", "reward={'w_position': -1}"], "reward.w_position must be finite and >= 0, got -1"),
+])
+def test_evaluate_bad_arguments_end_with_one_line_and_status_2(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                               args: list[str], message: str) -> None:
+    status, line = cli_status(evaluate_cli.main, [*EVALUATE_FAST, "--out", str(tmp_path / "out"), *args], capsys)
+    assert status == 2 and message in line
+    assert list(tmp_path.iterdir()) == []  # nothing written, not even an empty or a partial directory
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--cell-episodes", "0"], "argument --cell-episodes: must be an integer >= 1, got 0"),
+    (["--field-seeds", "5-1"], "argument --field-seeds: bad seed range '5-1'"),
+    (["--speeds", "fast"], "--speeds expects numbers, got 'fast'"),
+    (["--band-abs", "inf"], "argument --band-abs: must be finite and >= 0, got inf"),
+])
+def test_robustness_bad_arguments_end_with_one_line_and_status_2(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                                 args: list[str], message: str) -> None:
+    status, line = cli_status(robustness.main, ["--out", str(tmp_path / "out"), "--no-progress", *args], capsys)
+    assert status == 2 and message in line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_write_leaves_nothing_behind_and_overwrite_still_works(
+        tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch) -> None:
+    from evaluate import tables
+
+    out = tmp_path / "out"
+    argv = [*EVALUATE_FAST, "--out", str(out)]
+
+    def broken(*args: Any, **kwargs: Any) -> None:
+        raise ValueError("Out of range float values are not JSON compliant")
+
+    with monkeypatch.context() as m:
+        m.setattr(tables, "to_json", broken)
+        status, line = cli_status(evaluate_cli.main, argv, capsys)
+    assert status == 2 and "not JSON compliant" in line
+    assert list(tmp_path.iterdir()) == []  # no partial directory: the next run needs no --overwrite
+    assert evaluate_cli.main(argv) == 0 and (out / "results.json").is_file()
+    stamp = (out / "config.json").read_text()
+    with monkeypatch.context() as m:  # a failed --overwrite keeps the old results intact
+        m.setattr(tables, "to_json", broken)
+        assert cli_status(evaluate_cli.main, [*argv, "--overwrite"], capsys)[0] == 2
+    assert (out / "config.json").read_text() == stamp and sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    assert evaluate_cli.main([*argv, "--overwrite"]) == 0 and (out / "config.json").read_text() != stamp
+
+
+def test_results_directory_moves_into_place_only_when_complete(tmp_path: Path) -> None:
+    out = tmp_path / "res"
+    with pytest.raises(KeyboardInterrupt), results_directory(out) as tmp:
+        (tmp / "half.txt").write_text("x")
+        raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
+    with results_directory(out) as tmp:
+        (tmp / "config.json").write_text("{}")
+        assert not out.exists()  # not visible before it is complete
+    assert (out / "config.json").is_file()
+    with pytest.raises(OutputExistsError, match="exists; pass --overwrite"), results_directory(out):
+        pass
+    with results_directory(out, overwrite=True) as tmp:
+        (tmp / "config.json").write_text('{"new": 1}')
+    assert (out / "config.json").read_text() == '{"new": 1}' and [p.name for p in tmp_path.iterdir()] == ["res"]
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep")
+    with pytest.raises(OutputExistsError, match="holds no config.json"), results_directory(mine, overwrite=True):
+        pass
+    assert (mine / "notes.txt").read_text() == "keep"

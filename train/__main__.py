@@ -40,11 +40,11 @@ from typing import Any
 
 from agents.residual_features import ResidualConfig
 from evaluate.cli_common import (
-    exit_on_bad_input,
     integer_type,
     prepare_out_dir,
     real_type,
     results_directory,
+    run_checked,
     scenario_type,
 )
 from rov_gym.scenarios import get_scenario
@@ -313,7 +313,9 @@ def main(argv: list[str] | None = None) -> int:
         return sweep_main([a for a in argv if a != "--sweep"])
     parser = build_parser()
     args = parser.parse_args(argv)
-    exit_on_bad_input(parser, lambda: check_arguments(args))  # one line, exit status 2
+    status = run_checked(parser, lambda: check_arguments(args))  # one line, exit status 2
+    if status:
+        return status
     run(args, argv)
     return 0
 

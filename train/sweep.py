@@ -40,6 +40,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from evaluate.cli_common import integer_type, prepare_out_dir, real_type, scenario_type
+
 #: ``python -m train`` options the sweep sets itself.
 RESERVED = ("--algo", "--steps", "--out", "--seed", "--resume")
 METRIC = "select_pos_rmse"
@@ -185,23 +187,26 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m train.sweep", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", choices=("sac", "td3", "ppo"), default="sac")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0], help="training seeds (one trial per seed and point)")
+    p.add_argument("--seeds", type=integer_type(0), nargs="+", default=[0],
+                   help="training seeds (one trial per seed and point)")
     p.add_argument("--grid", nargs="*", default=[], metavar="KEY=V1,V2", help="hyper-parameter grid (see above)")
-    p.add_argument("--steps", type=int, required=True, help="RL steps per trial")
+    p.add_argument("--steps", type=integer_type(1), required=True, help="RL steps per trial")
     p.add_argument("--out", required=True, type=Path, help="sweep directory (refused if it exists)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing sweep directory")
-    p.add_argument("--scenario", default="field", help="training and selection scenario (default field)")
-    p.add_argument("--select-episodes", type=int, default=None,
+    p.add_argument("--scenario", type=scenario_type, default="field",
+                   help="training and selection scenario (default field)")
+    p.add_argument("--select-episodes", type=integer_type(1), default=None,
                    help="held-out eval seeds used for the selection (default: all of the scenario's eval_seeds)")
-    p.add_argument("--select-duration", type=float, default=None,
+    p.add_argument("--select-duration", type=real_type(0.0, strict_minimum=True), default=None,
                    help="selection episode length (s; default the scenario's)")
     p.add_argument("--which", choices=("best", "final"), default="best",
                    help="model of a trial to select with: EvalCallback's best (default) or the final one")
-    p.add_argument("--cpus-per-trial", type=float, default=1.0)
-    p.add_argument("--max-concurrent", type=int, default=None, help="trials at once (default: as CPUs allow)")
-    p.add_argument("--max-failures", type=int, default=1, help="retries of a failed trial (from scratch)")
+    p.add_argument("--cpus-per-trial", type=real_type(0.0, strict_minimum=True), default=1.0)
+    p.add_argument("--max-concurrent", type=integer_type(1), default=None,
+                   help="trials at once (default: as CPUs allow)")
+    p.add_argument("--max-failures", type=integer_type(0), default=1, help="retries of a failed trial (from scratch)")
     p.add_argument("--ray-address", default=None, help="Ray cluster (default: $RAY_ADDRESS or a new local one)")
-    p.add_argument("--verbose", type=int, default=1, help="Ray Tune verbosity (0-3)")
+    p.add_argument("--verbose", type=integer_type(0, 3), default=1, help="Ray Tune verbosity (0-3)")
     return p
 
 
@@ -262,11 +267,10 @@ def sweep(args: argparse.Namespace, train_args: list[str], argv: list[str]) -> d
         raise ValueError(f"--select-episodes must be in 1..{len(sc.eval_seeds)}")
     select_seeds = [int(s) for s in sc.eval_seeds[:n_sel]]
     out = args.out.resolve()
-    if out.exists() and any(out.iterdir()):
-        if not args.overwrite:
-            raise FileExistsError(f"sweep directory {str(out)!r} exists; pass --overwrite to replace it")
-        if not (out / "sweep.json").exists():
-            raise FileExistsError(f"{str(out)!r} holds no sweep.json (not a sweep directory); refusing to replace it")
+    # Written in place, not through results_directory: Ray Tune's storage and the trial commands recorded in
+    # sweep.json point into the directory; an unfinished sweep keeps its finished trials, sweep.json says so.
+    prepare_out_dir(out, args.overwrite, marker="sweep.json")
+    if out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
     command = "python -m train.sweep " + " ".join(shlex.quote(a) for a in argv)
