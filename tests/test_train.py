@@ -89,27 +89,17 @@ def test_resume_continues_step_count(tmp_path):
     assert steps == sorted(steps) and steps[0] == 0 and steps[-1] > first["num_timesteps"]
 
 
-def exit_message(capsys, argv: list[str]) -> str:
-    """``main(argv)`` must end with exit status 2 and a one-line error (no traceback); returns the line."""
-    try:
-        status = main(argv)
-    except SystemExit as exc:  # argparse's own errors
-        status = exc.code
-    assert status == 2
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    return err.strip().splitlines()[-1]
-
-
-def test_output_dir_not_overwritten(tmp_path, capsys):
+def test_output_dir_not_overwritten(tmp_path, cli_error):
     out = tmp_path / "run"
     out.mkdir()
     (out / "keep.txt").write_text("x")
-    assert "exists; pass --overwrite" in exit_message(capsys, cli("sac", out, 400))
+    assert cli_error(main, cli("sac", out, 400)) == (2, f"python -m train: error: results directory {str(out)!r} "
+                                                       "exists; pass --overwrite to replace it")
     # not a run directory (no config.json): refused even with --overwrite
-    assert "holds no config.json" in exit_message(capsys, cli("ppo", out, 200, "--overwrite"))
-    assert (out / "keep.txt").exists()
-    assert "config.json not found" in exit_message(capsys, cli("sac", tmp_path / "missing", 400, "--resume"))
+    status, line = cli_error(main, cli("ppo", out, 200, "--overwrite"))
+    assert status == 2 and "holds no config.json" in line and (out / "keep.txt").exists()
+    status, line = cli_error(main, cli("sac", tmp_path / "missing", 400, "--resume"))
+    assert status == 2 and "config.json not found" in line
     run_dir = tmp_path / "ppo"
     main(cli("ppo", run_dir, 200, "--eval-freq", "0", "--checkpoint-freq", "0"))
     (run_dir / "old.txt").write_text("from the first run")
@@ -128,8 +118,8 @@ def test_output_dir_not_overwritten(tmp_path, capsys):
     (["--hp", "bogus=1"], "unknown ppo hyper-parameter 'bogus'"),
     (["--n-eval", "1000"], "--n-eval must be at most 100"),
 ])
-def test_bad_arguments_end_with_one_line_and_status_2_leaving_nothing(tmp_path, capsys, args, message):
+def test_bad_arguments_end_with_one_line_and_status_2_leaving_nothing(tmp_path, cli_error, args, message):
     out = tmp_path / "run"
-    base = ["--algo", "ppo", "--steps", "100", "--out", str(out), "--no-progress"]
-    assert message in exit_message(capsys, [*base, *args])
+    status, line = cli_error(main, ["--algo", "ppo", "--steps", "100", "--out", str(out), "--no-progress", *args])
+    assert status == 2 and message in line
     assert list(tmp_path.iterdir()) == []  # no output directory, not even an empty one

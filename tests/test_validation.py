@@ -362,19 +362,6 @@ def test_an_unknown_controller_parameter_lists_the_valid_names() -> None:
 
 
 # ------------------------------------------------------------------ command lines
-def cli_status(main: Any, argv: list[str], capsys: pytest.CaptureFixture) -> tuple[int, str]:
-    """``main(argv)``'s exit status (argparse's ``SystemExit`` included) and its one error line; no traceback."""
-    try:
-        status = main(argv)
-    except SystemExit as exc:
-        status = exc.code
-    err = capsys.readouterr().err
-    assert "Traceback" not in err, err
-    lines = [line for line in err.strip().splitlines() if "error:" in line]
-    assert len(lines) == 1, err
-    return status, lines[0]
-
-
 EVALUATE_FAST = ["--scenario", "paper-example-1", "--policies", "M1", "--set", "duration=0.05", "--no-figures",
                  "--no-progress", "--workers", "1"]
 
@@ -393,9 +380,9 @@ EVALUATE_FAST = ["--scenario", "paper-example-1", "--policies", "M1", "--set", "
     (["--set", "dt=1e-9"], "duration / dt gives 5e+07 control steps per episode, above the limit of 1e+07"),
     (["--set", "reward={'w_position': -1}"], "reward.w_position must be finite and >= 0, got -1"),
 ])
-def test_evaluate_bad_arguments_end_with_one_line_and_status_2(tmp_path: Path, capsys: pytest.CaptureFixture,
-                                                               args: list[str], message: str) -> None:
-    status, line = cli_status(evaluate_cli.main, [*EVALUATE_FAST, "--out", str(tmp_path / "out"), *args], capsys)
+def test_evaluate_bad_arguments_end_with_one_line_and_status_2(tmp_path: Path, cli_error: Any, args: list[str],
+                                                               message: str) -> None:
+    status, line = cli_error(evaluate_cli.main, [*EVALUATE_FAST, "--out", str(tmp_path / "out"), *args])
     assert status == 2 and message in line
     assert list(tmp_path.iterdir()) == []  # nothing written, not even an empty or a partial directory
 
@@ -406,15 +393,15 @@ def test_evaluate_bad_arguments_end_with_one_line_and_status_2(tmp_path: Path, c
     (["--speeds", "fast"], "--speeds expects numbers, got 'fast'"),
     (["--band-abs", "inf"], "argument --band-abs: must be finite and >= 0, got inf"),
 ])
-def test_robustness_bad_arguments_end_with_one_line_and_status_2(tmp_path: Path, capsys: pytest.CaptureFixture,
-                                                                 args: list[str], message: str) -> None:
-    status, line = cli_status(robustness.main, ["--out", str(tmp_path / "out"), "--no-progress", *args], capsys)
+def test_robustness_bad_arguments_end_with_one_line_and_status_2(tmp_path: Path, cli_error: Any, args: list[str],
+                                                                 message: str) -> None:
+    status, line = cli_error(robustness.main, ["--out", str(tmp_path / "out"), "--no-progress", *args])
     assert status == 2 and message in line
     assert list(tmp_path.iterdir()) == []
 
 
 def test_a_failed_write_leaves_nothing_behind_and_overwrite_still_works(
-        tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch) -> None:
+        tmp_path: Path, cli_error: Any, monkeypatch: pytest.MonkeyPatch) -> None:
     from evaluate import tables
 
     out = tmp_path / "out"
@@ -425,14 +412,14 @@ def test_a_failed_write_leaves_nothing_behind_and_overwrite_still_works(
 
     with monkeypatch.context() as m:
         m.setattr(tables, "to_json", broken)
-        status, line = cli_status(evaluate_cli.main, argv, capsys)
+        status, line = cli_error(evaluate_cli.main, argv)
     assert status == 2 and "not JSON compliant" in line
     assert list(tmp_path.iterdir()) == []  # no partial directory: the next run needs no --overwrite
     assert evaluate_cli.main(argv) == 0 and (out / "results.json").is_file()
     stamp = (out / "config.json").read_text()
     with monkeypatch.context() as m:  # a failed --overwrite keeps the old results intact
         m.setattr(tables, "to_json", broken)
-        assert cli_status(evaluate_cli.main, [*argv, "--overwrite"], capsys)[0] == 2
+        assert cli_error(evaluate_cli.main, [*argv, "--overwrite"])[0] == 2
     assert (out / "config.json").read_text() == stamp and sorted(p.name for p in tmp_path.iterdir()) == ["out"]
     assert evaluate_cli.main([*argv, "--overwrite"]) == 0 and (out / "config.json").read_text() != stamp
 
