@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.base import observation_batch
 from rov_gym.wrappers import is_reward_only
 
 SB3_ALGORITHMS = ("SAC", "TD3", "PPO", "A2C", "DDPG")
@@ -429,6 +430,7 @@ class SB3Policy:
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        observation_batch(observation)  # NaN, inf or |x| > 1e9 refused, named, as for every agent
         obs = np.asarray(observation)
         if self.obs_normalizer is not None:
             obs = self.obs_normalizer.normalize_obs(obs)

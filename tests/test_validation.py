@@ -353,6 +353,20 @@ def test_a_non_finite_measurement_is_refused_naming_its_slice(name: str, index: 
     assert np.isfinite(action).all()
 
 
+def test_a_saved_sb3_policy_refuses_a_non_finite_measurement_too() -> None:
+    sb3 = pytest.importorskip("stable_baselines3")
+    from agents.sb3_policy import SB3Policy
+
+    env = ROVTrackEnv(**FAST)
+    policy = SB3Policy(sb3.PPO("MlpPolicy", env, n_steps=16, batch_size=16, device="cpu", seed=0))
+    obs, _ = env.reset(seed=0)
+    bad = obs.copy()
+    bad[30] = np.nan
+    with pytest.raises(ValueError, match=r"observation holds non-finite values \(NaN or inf\) in t \[30:31\]"):
+        policy.predict(bad)
+    assert np.isfinite(policy.predict(obs)[0]).all()
+
+
 def test_an_unknown_controller_parameter_lists_the_valid_names() -> None:
     with pytest.raises(ValueError, match=r"unknown PredefinedTimeFuzzySMC \(M4\) parameter\(s\) \['bogus'\]; "
                                          r"valid parameters: \['action_scale', 'alpha', .*'gamma', .*'vehicle'"):
