@@ -34,6 +34,7 @@ import numpy as np
 
 from evaluate import metrics as m
 from evaluate.policies import jsonable, resolve_policy
+from rov_gym import validation
 
 #: Memory allowed for the full-rate arrays of one batch of episodes (bytes); more seeds run in several batches.
 MEMORY_BUDGET = 1.0e9
@@ -386,8 +387,12 @@ def _batches(spec: RunSpec) -> list[list[int]]:
 
 
 def episode_record_bytes(n_steps: int) -> int:
-    """Memory of one episode's full-rate records (four ``(T+1, 6)`` float arrays and two flag rows)."""
-    return 4 * (n_steps + 1) * 6 * 8 + 2 * (n_steps + 1)
+    """Memory of one episode's full-rate records (four ``(T+1, 6)`` float arrays and two flag rows); an episode
+    whose records alone exceed :data:`MEMORY_BUDGET` is refused here, before anything is allocated."""
+    size = 4 * (n_steps + 1) * 6 * 8 + 2 * (n_steps + 1)
+    validation.check_size(f"an episode of {n_steps} control steps", size, MEMORY_BUDGET, "bytes of full-rate records",
+                          "shorten duration or raise dt (the metrics use every step)")
+    return size
 
 
 def merge_parts(parts: Sequence[RunResult]) -> RunResult:

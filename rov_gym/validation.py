@@ -23,9 +23,10 @@ from typing import Any
 import numpy as np
 
 #: Longest episode (control steps) a scenario may ask for: the reference is tabulated per step
-#: (144 bytes a step) and the evaluation stores series per step, so a mistyped ``dt`` (1e-9) must
-#: fail here rather than in a multi-GiB allocation.
-MAX_EPISODE_STEPS = 10_000_000
+#: (144 bytes a step, 720 MB here) and the evaluation keeps full-rate records of every step (194 bytes
+#: a step, within its 1 GB budget), so a mistyped ``dt`` (1e-9) fails here rather than in a
+#: multi-GiB allocation. 5e6 steps: 5,000 s at 1 ms, 50 s at 10 µs.
+MAX_EPISODE_STEPS = 5_000_000
 
 #: Largest allocation (bytes) a simulator or an evaluation run may ask for in one piece.
 MAX_ALLOCATION_BYTES = 4 * 2**30

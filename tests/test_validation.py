@@ -252,7 +252,7 @@ def test_one_noise_key_keeps_the_scenarios_other_noise_and_randomisation() -> No
     pytest.param(lambda: ROVTrackEnv(**FAST, wrench_limit=-1.0), ValueError,
                  r"wrench_limit must be > 0 in every entry", id="wrench_limit-negative"),
     pytest.param(lambda: ROVTrackEnv("paper-example-2", dt=1e-9), ValueError,
-                 r"duration / dt gives 7e\+10 control steps per episode, above the limit of 1e\+07; raise dt",
+                 r"duration / dt gives 7e\+10 control steps per episode, above the limit of 5e\+06; raise dt",
                  id="steps-cap"),
     pytest.param(lambda: ROVTrackVectorEnv("4", **FAST), TypeError, r"num_envs must be an integer, got str '4'",
                  id="num_envs-string"),
@@ -306,6 +306,15 @@ def test_reset_options_and_seeds_are_validated(kwargs: dict, error: type, match:
         ROVTrackEnv(**FAST).reset(**kwargs)
     with pytest.raises(error, match=match):
         ROVTrackVectorEnv(2, **FAST).reset(**kwargs)
+
+
+def test_evaluate_refuses_an_episode_whose_records_exceed_the_memory_budget() -> None:
+    from evaluate.runner import MEMORY_BUDGET, episode_record_bytes
+
+    assert episode_record_bytes(MAX_EPISODE_STEPS) <= MEMORY_BUDGET  # every episode the env allows fits
+    with pytest.raises(ValueError, match=r"an episode of 6000000 control steps gives 1\.164e\+09 bytes of full-rate "
+                                         r"records, above the limit of 1e\+09"):
+        episode_record_bytes(6_000_000)
 
 
 def test_vector_env_checks_every_seed_of_a_list() -> None:
@@ -391,7 +400,7 @@ EVALUATE_FAST = ["--scenario", "paper-example-1", "--policies", "M1", "--set", "
     (["--workers", "0"], "argument --workers: must be an integer >= 1, got 0"),
     (["--policies", "os:getcwd"], "os:getcwd is a builtin_function_or_method, not a policy class"),
     (["--policies", "M4:bogus=1"], "unknown PredefinedTimeFuzzySMC (M4) parameter(s) ['bogus']; valid parameters:"),
-    (["--set", "dt=1e-9"], "duration / dt gives 5e+07 control steps per episode, above the limit of 1e+07"),
+    (["--set", "dt=1e-9"], "duration / dt gives 5e+07 control steps per episode, above the limit of 5e+06"),
     (["--set", "reward={'w_position': -1}"], "reward.w_position must be finite and >= 0, got -1"),
 ])
 def test_evaluate_bad_arguments_end_with_one_line_and_status_2(tmp_path: Path, cli_error: Any, args: list[str],
