@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from evaluate.cli_common import prepare_out_dir, results_directory
 from evaluate.metrics import paired_difference_ci
-from evaluate.outputs import clear_out_dir, prepare_out_dir
 from evaluate.provenance import provenance
 from evaluate.rl_stats import aggregate_with_ci, probability_of_improvement
 from evaluate.runner import RunSpec
@@ -207,15 +207,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = "python -m evaluate learned " + " ".join(shlex.quote(a) for a in argv)
     meta = {"n_episodes": len(seeds), "seeds": f"{seeds[0]}..{seeds[-1]}", "tc": sc.tc, "tss": sc.t_ss,
             "wall_time_s": wall, "command": command}
-    clear_out_dir(out)
-    write_tables(rows, seeds_stats, out, meta)
-    (out / "episodes.json").write_text(json.dumps(
-        {lab: {k: [None if not np.isfinite(v) else float(v) for v in np.asarray(a, dtype=float)]
-               for k, a in e.items()} for lab, e in eps.items()}, indent=0))
     config = {"scenario": "field", "seeds": seeds, "policies": labels, "summary": rows, "across_seeds": seeds_stats,
               **provenance(["python -m evaluate learned", *argv]), "wall_time_s": round(wall, 1),
               "policy_params": {lab: r.policy for lab, r in zip(labels, results, strict=True)}}
-    (out / "config.json").write_text(json.dumps(config, indent=1, default=str))
+    with results_directory(out, args.overwrite) as tmp:
+        write_tables(rows, seeds_stats, tmp, meta)
+        (tmp / "episodes.json").write_text(json.dumps(
+            {lab: {k: [None if not np.isfinite(v) else float(v) for v in np.asarray(a, dtype=float)]
+                   for k, a in e.items()} for lab, e in eps.items()}, indent=0))
+        (tmp / "config.json").write_text(json.dumps(config, indent=1, default=str))
     print((out / "learned.md").read_text())
     return 0
 

@@ -34,17 +34,26 @@ import json
 import os
 import re
 import shlex
-import shutil
 import signal
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from agents.residual_features import ResidualConfig
+from agents.residual_features import ResidualConfig, ZeroPolicy
+from evaluate.cli_common import (
+    integer_type,
+    prepare_out_dir,
+    real_type,
+    results_directory,
+    run_checked,
+    scenario_type,
+)
 from rov_gym.scenarios import get_scenario
-from train.envs import NO_BASE
 from train.residual_env import RewardShaping
+
+#: ``--base none``: no base controller, the learner's action is the whole normalised wrench (from scratch).
+NO_BASE = ZeroPolicy.name
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -53,40 +62,56 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--algo", choices=("sac", "td3", "ppo"), default="ppo")
     p.add_argument("--base", default="M4",
                    help="base controller (a name of agents.make_policy, e.g. M4), or 'none' to learn from scratch")
-    p.add_argument("--base-kwargs", default="{}", metavar="JSON",
+    p.add_argument("--base-kwargs", type=_json_object, default={}, metavar="JSON",
                    help='base controller options, e.g. \'{"gamma": [0, 0, 0, 1.6, 1.6, 1.6]}\'')
-    p.add_argument("--steps", type=int, required=True, help="total RL steps (transitions) of the run")
+    p.add_argument("--steps", type=integer_type(1), required=True, help="total RL steps (transitions) of the run")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--resume", action="store_true", help="continue the run in --out (step count continues)")
-    p.add_argument("--overwrite", action="store_true", help="delete an existing --out first")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--n-envs", type=int, default=256, help="environments of the batched training env (default 256)")
-    p.add_argument("--scenario", default="field")
-    p.add_argument("--train-duration", type=float, default=None,
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing run directory --out (once the new run is complete)")
+    p.add_argument("--seed", type=integer_type(0), default=0)
+    p.add_argument("--n-envs", type=integer_type(1), default=256,
+                   help="environments of the batched training env (default 256)")
+    p.add_argument("--scenario", type=scenario_type, default="field")
+    p.add_argument("--train-duration", type=real_type(0.0, strict_minimum=True), default=None,
                    help="training episode length (s; default the scenario's full duration, as validation runs: "
                         "M4's wound-up state after 20 s is out of the distribution of shorter episodes)")
-    p.add_argument("--eval-duration", type=float, default=None,
+    p.add_argument("--eval-duration", type=real_type(0.0, strict_minimum=True), default=None,
                    help="evaluation episode length (s); default the scenario's full duration")
-    p.add_argument("--authority", type=float, nargs="+", default=None,
-                   help="residual authority, fraction of the wrench range (1 or 6 values in [0, 2])")
-    p.add_argument("--hold", type=int, default=None, help="control steps per RL step (default 5)")
-    p.add_argument("--base-state", type=int, choices=(0, 1), default=None,
+    p.add_argument("--authority", type=real_type(0.0), nargs="+", default=None,
+                   help="residual authority, fraction of the wrench range (1 or 6 values in [0, 2]; default "
+                        "TRAIN_DEFAULTS)")
+    p.add_argument("--hold", type=integer_type(1), default=None, help="control steps per RL step (default 5)")
+    p.add_argument("--base-state", type=integer_type(0), choices=(0, 1), default=None,
                    help="1: M4's state (fuzzy term, no-fuzzy command change, surface) in the features")
     for name in ("reward_scale", "env_weight", "effort_weight", "l1_weight", "log_weight", "log_pos_scale",
                  "log_att_scale", "log_att_weight", "window_start", "divergence_penalty"):
-        p.add_argument("--" + name.replace("_", "-"), type=float, default=None, help="RewardShaping." + name)
+        p.add_argument("--" + name.replace("_", "-"), type=real_type(0.0), default=None,
+                       help=f"RewardShaping.{name} (default TRAIN_DEFAULTS)")
     p.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE",
                    help="hyper-parameter override (VALUE parsed as JSON), repeatable; see train.algos.DEFAULTS")
-    p.add_argument("--eval-freq", type=int, default=250_000, help="RL steps between evaluations (0: none)")
-    p.add_argument("--n-eval", type=int, default=50,
+    p.add_argument("--eval-freq", type=integer_type(0), default=250_000,
+                   help="RL steps between evaluations (0: none)")
+    p.add_argument("--n-eval", type=integer_type(1), default=50,
                    help="validation episodes per evaluation (the scenario's first validation seeds, one batch)")
-    p.add_argument("--checkpoint-freq", type=int, default=500_000, help="RL steps between checkpoints")
-    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    p.add_argument("--sim-threads", type=int, default=None,
+    p.add_argument("--checkpoint-freq", type=integer_type(0), default=500_000,
+                   help="RL steps between checkpoints (0: none)")
+    p.add_argument("--threads", type=integer_type(1), default=1, help="torch threads (default 1)")
+    p.add_argument("--sim-threads", type=integer_type(1), default=None,
                    help="numba threads of the simulator (default numba's: all cores; 1 is faster on a busy machine)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--verbose", type=int, default=1)
+    p.add_argument("--verbose", type=integer_type(0), default=1)
     return p
+
+
+def _json_object(text: str) -> dict[str, Any]:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r} ({exc})") from exc
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r}")
+    return value
 
 
 #: Defaults of ``train`` per base (ResidualConfig's and RewardShaping's own defaults where not listed); see README.
@@ -94,12 +119,13 @@ def build_parser() -> argparse.ArgumentParser:
 #: where it winds up; none on attitude, which M4 already holds best), M4's state in the features, the robust
 #: log tracking loss. From scratch: full authority, ROVTrack-v0's own (squared) reward plus the L1 error: from metres
 #: away the log loss's gradient (2 / |e|) is too weak to pull the vehicle to the path (measured: 2 M PPO steps with
-#: it left 3-14 m of position error on the validation episodes).
+#: it left 3-14 m of position error on the validation episodes). Both: a divergence penalty above a whole
+#: episode's loss (with less, PPO from scratch learned to end its episodes early).
 TRAIN_DEFAULTS: dict[str, dict[str, dict[str, Any]]] = {
     "M4": {"residual": {"authority": (1.5, 1.5, 1.5, 0.0, 0.0, 0.0), "hold": 5, "base_state": True},
            "reward": {"reward_scale": 0.002, "env_weight": 0.0, "log_weight": 1.0, "divergence_penalty": 1e5}},
-    "none": {"residual": {"authority": 1.0, "hold": 5, "base_state": False},
-             "reward": {"reward_scale": 0.002, "env_weight": 1.0, "l1_weight": 1.0, "divergence_penalty": 1e5}},
+    NO_BASE: {"residual": {"authority": 1.0, "hold": 5, "base_state": False},
+              "reward": {"reward_scale": 0.002, "env_weight": 1.0, "l1_weight": 1.0, "divergence_penalty": 1e5}},
 }
 
 
@@ -113,7 +139,7 @@ def _parse_hp(items: list[str]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for item in items:
         if "=" not in item:
-            raise SystemExit(f"--hp expects KEY=VALUE, got {item!r}")
+            raise ValueError(f"--hp expects KEY=VALUE, got {item!r}")
         k, v = item.split("=", 1)
         try:
             out[k] = json.loads(v)
@@ -139,8 +165,60 @@ def _latest(out: Path, config: dict[str, Any]) -> tuple[int, Path, Path | None]:
     return max(cands, key=lambda c: (c[0], c[1].name == "model.zip"))
 
 
+def residual_config(args: argparse.Namespace) -> tuple[ResidualConfig, RewardShaping]:
+    """The residual configuration and reward of a new run: :data:`TRAIN_DEFAULTS` with the command line's values."""
+    defaults = TRAIN_DEFAULTS[NO_BASE if args.base == NO_BASE else "M4"]
+    res_kwargs = dict(defaults["residual"])
+    if args.authority is not None:
+        res_kwargs["authority"] = args.authority[0] if len(args.authority) == 1 else tuple(args.authority)
+    if args.hold is not None:
+        res_kwargs["hold"] = args.hold
+    if args.base_state is not None:
+        res_kwargs["base_state"] = bool(args.base_state)
+    rew_kwargs = dict(defaults["reward"])
+    for key in RewardShaping.__dataclass_fields__:
+        if getattr(args, key, None) is not None:
+            rew_kwargs[key] = getattr(args, key)
+    return ResidualConfig(**res_kwargs), RewardShaping(**rew_kwargs)
+
+
+def check_arguments(args: argparse.Namespace) -> None:
+    """Refuse bad arguments before anything is written or trained (:func:`main` makes them exit status 2)."""
+    from train.algos import hyperparameters
+
+    out = Path(args.out)
+    if args.resume:
+        if not (out / "config.json").exists():
+            raise ValueError(f"--resume: {out / 'config.json'} not found")
+        return
+    prepare_out_dir(out, args.overwrite)
+    residual_config(args)
+    hyperparameters(args.algo, _parse_hp(args.hp), n_envs=args.n_envs)
+    n_seeds = len(get_scenario(args.scenario).validation_seeds)
+    if args.eval_freq > 0 and args.n_eval > n_seeds:
+        raise ValueError(f"--n-eval must be at most {n_seeds} (the validation_seeds of scenario "
+                         f"{args.scenario!r}), got {args.n_eval}")
+
+
 def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[str, Any], Any]:
-    """Train as the command line says; returns ``(saved configuration, trained model)``."""
+    """Train as the command line says; returns ``(saved configuration, trained model)``.
+
+    A new run is written atomically (:func:`evaluate.cli_common.results_directory`): into a hidden sibling of
+    ``--out``, moved into place when training ends (also when interrupted: the model is saved first), so a run
+    that fails leaves nothing behind and ``--overwrite`` replaces the old run only then. ``--resume`` continues
+    the run in place.
+    """
+    if args.resume:
+        result = _train(args, argv, Path(args.out))
+    else:
+        with results_directory(args.out, args.overwrite) as tmp:
+            result = _train(args, argv, tmp)
+    print(f"saved {args.out} ({result[0]['num_timesteps']} steps, {result[0]['wall_time_s']:.0f} s)", flush=True)
+    return result
+
+
+def _train(args: argparse.Namespace, argv: list[str] | None, out: Path) -> tuple[dict[str, Any], Any]:
+    """Train into ``out`` (the run directory, or the temporary one of a new run)."""
     import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.logger import configure
@@ -156,17 +234,9 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[s
         import numba
 
         numba.set_num_threads(args.sim_threads)
-    out = Path(args.out)
     command = "python -m train " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
-    exists = out.exists() and any(out.iterdir())
-    if exists and not args.resume:
-        if not args.overwrite:
-            raise SystemExit(f"output directory {out} exists and is not empty: pass --resume to continue it or "
-                             "--overwrite to replace it")
-        shutil.rmtree(out)
     if args.resume and not (out / "config.json").exists():
         raise SystemExit(f"--resume: {out / 'config.json'} not found")
-    out.mkdir(parents=True, exist_ok=True)
 
     if args.resume:
         config = json.loads((out / "config.json").read_text())
@@ -180,25 +250,12 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[s
         hp = config["hyperparameters"]
     else:
         algo = args.algo
-        defaults = TRAIN_DEFAULTS[NO_BASE if args.base == NO_BASE else "M4"]
-        res_kwargs = dict(defaults["residual"])
-        if args.authority is not None:
-            res_kwargs["authority"] = args.authority[0] if len(args.authority) == 1 else tuple(args.authority)
-        if args.hold is not None:
-            res_kwargs["hold"] = args.hold
-        if args.base_state is not None:
-            res_kwargs["base_state"] = bool(args.base_state)
-        residual = ResidualConfig(**res_kwargs)
-        rew_kwargs = dict(defaults["reward"])
-        for key in RewardShaping.__dataclass_fields__:
-            if getattr(args, key) is not None:
-                rew_kwargs[key] = getattr(args, key)
-        reward = RewardShaping(**rew_kwargs)
+        residual, reward = residual_config(args)
         hp = hyperparameters(algo, _parse_hp(args.hp), n_envs=args.n_envs)
         sc = get_scenario(args.scenario)
         config = {
             "algo": algo, "hyperparameters": hp, "residual": residual.as_dict(), "reward": reward.as_dict(),
-            "base": args.base, "base_kwargs": json.loads(args.base_kwargs),
+            "base": args.base, "base_kwargs": dict(args.base_kwargs),
             "scenario": args.scenario, "dt": sc.dt, "train_duration": args.train_duration,
             "eval_duration": args.eval_duration if args.eval_duration is not None else sc.duration,
             "n_envs": args.n_envs, "seed": args.seed,
@@ -298,7 +355,6 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[s
     train_env.close()
     if eval_env is not None:
         eval_env.close()
-    print(f"saved {out} ({config['num_timesteps']} steps, {config['wall_time_s']:.0f} s)", flush=True)
     return config, model
 
 
@@ -308,7 +364,11 @@ def main(argv: list[str] | None = None) -> int:
         from train.sweep import main as sweep_main
 
         return sweep_main([a for a in argv if a != "--sweep"])
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    status = run_checked(parser, lambda: check_arguments(args))  # one line, exit status 2
+    if status:
+        return status
     run(args, argv)
     return 0
 

@@ -23,7 +23,7 @@ from rov_gym.scenarios import get_scenario
 from train.residual_env import ResidualVecEnv, RewardShaping
 
 #: The base-controller name of a policy trained from scratch (no base controller: the residual is the action).
-NO_BASE = "none"
+NO_BASE = ZeroPolicy.name
 
 
 def base_factory(base: str = "M4", base_kwargs: dict[str, Any] | None = None):
