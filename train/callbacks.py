@@ -75,7 +75,7 @@ class ResidualEvalCallback(EvalCallback):
                 "pos_rmse": float(np.mean([m["pos_rmse"] for m in ms])) if ms else float("nan"),
                 "pos_rmse_std": float(np.std([m["pos_rmse"] for m in ms])) if ms else float("nan"),
                 "att_rmse": float(np.mean([m["att_rmse"] for m in ms])) if ms else float("nan"),
-                **{k: float(np.nanmean([m.get(k, np.nan) for m in ms])) if ms else float("nan")
+                **{k: _mean_or_nan([m.get(k, np.nan) for m in ms])
                    for k in ("pos_rmse_tc", "pos_rmse_ss", "att_rmse_tc", "att_rmse_ss")},
                 "effort": float(np.mean([m["effort"] for m in ms])) if ms else float("nan"),
                 "saturated_fraction": float(np.mean([m["saturated_fraction"] for m in ms])) if ms else float("nan"),
@@ -92,6 +92,12 @@ class ResidualEvalCallback(EvalCallback):
                       f"t>=t_ss {row['pos_rmse_ss']:.4f}; att t>=Tc {row['att_rmse_tc']:.4f} rad; "
                       f"effort={row['effort']:.0f} reward={row['mean_reward']:.2f}", flush=True)
         return cont
+
+
+def _mean_or_nan(values: list[float]) -> float:
+    """Mean of the finite values (a window that starts after a short episode's end has none): NaN if none."""
+    finite = [v for v in values if np.isfinite(v)]
+    return float(np.mean(finite)) if finite else float("nan")
 
 
 def read_eval_csv(path: str | os.PathLike) -> list[dict[str, str]]:
