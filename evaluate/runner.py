@@ -388,10 +388,11 @@ def _batches(spec: RunSpec) -> list[list[int]]:
 
 def episode_record_bytes(n_steps: int) -> int:
     """Memory of one episode's full-rate records (four ``(T+1, 6)`` float arrays and two flag rows); an episode
-    whose records alone exceed :data:`MEMORY_BUDGET` is refused here, before anything is allocated."""
+    whose records alone exceed ``rov_gym.validation.MAX_ALLOCATION_BYTES`` is refused here, before anything is
+    allocated (the batches keep several episodes within :data:`MEMORY_BUDGET`)."""
     size = 4 * (n_steps + 1) * 6 * 8 + 2 * (n_steps + 1)
-    validation.check_size(f"an episode of {n_steps} control steps", size, MEMORY_BUDGET, "bytes of full-rate records",
-                          "shorten duration or raise dt (the metrics use every step)")
+    validation.check_size(f"an episode of {n_steps} control steps", size, validation.MAX_ALLOCATION_BYTES,
+                          "bytes of full-rate records", "shorten duration or raise dt (the metrics use every step)")
     return size
 
 

@@ -38,6 +38,13 @@ FAST = {"scenario": "paper-example-1", "duration": 0.05}
 REWARD_KEYS = [f.name for f in dataclasses.fields(RewardConfig)]
 RANDOMIZATION_KEYS = [f.name for f in dataclasses.fields(Randomization)]
 
+_ENV = ROVTrackEnv("field")
+_OBS0, _ = _ENV.reset(seed=0)
+# Compile (or load) the simulator and controller kernels here, not inside a deadline-bounded example.
+_ENV.step(np.zeros(6))
+for _name in POLICIES:
+    make_policy(_name, _ENV).predict(_OBS0)
+
 floats_any = st.floats(allow_nan=True, allow_infinity=True)
 #: Values of every kind a user might type where a number is expected.
 anything = st.one_of(
@@ -159,8 +166,6 @@ def test_random_reset_options_and_seeds_raise_named_errors_or_give_finite_episod
         assert np.isfinite(obs).all() and math.isfinite(reward) and terminated == info["diverged"]
 
 
-_ENV = ROVTrackEnv("field")
-_OBS0, _ = _ENV.reset(seed=0)
 observation_entries = st.one_of(st.floats(-MAX_ABS_OBSERVATION, MAX_ABS_OBSERVATION), st.floats(-10, 10), floats_any)
 
 
@@ -308,13 +313,13 @@ def test_reset_options_and_seeds_are_validated(kwargs: dict, error: type, match:
         ROVTrackVectorEnv(2, **FAST).reset(**kwargs)
 
 
-def test_evaluate_refuses_an_episode_whose_records_exceed_the_memory_budget() -> None:
+def test_evaluate_refuses_an_episode_whose_records_exceed_the_allocation_limit() -> None:
     from evaluate.runner import MEMORY_BUDGET, episode_record_bytes
 
-    assert episode_record_bytes(MAX_EPISODE_STEPS) <= MEMORY_BUDGET  # every episode the env allows fits
-    with pytest.raises(ValueError, match=r"an episode of 6000000 control steps gives 1\.164e\+09 bytes of full-rate "
-                                         r"records, above the limit of 1e\+09"):
-        episode_record_bytes(6_000_000)
+    assert episode_record_bytes(MAX_EPISODE_STEPS) <= MEMORY_BUDGET  # every episode the env allows fits a batch
+    with pytest.raises(ValueError, match=r"an episode of 30000000 control steps gives 5\.82e\+09 bytes of full-rate "
+                                         r"records, above the limit of 4\.295e\+09"):
+        episode_record_bytes(30_000_000)
 
 
 def test_vector_env_checks_every_seed_of_a_list() -> None:
