@@ -98,8 +98,10 @@ class RewardConfig:
     def worst_reward(self, max_position_error: float) -> float:
         """The lowest reward a step can give: position error ``max_position_error`` per axis, attitude
         error ``pi`` per angle, ``|a_i| = 1``, and the divergence penalty."""
-        return -(self.w_position * 3.0 * max_position_error**2 + self.w_attitude * 3.0 * np.pi**2
-                 + self.w_effort * 6.0 + self.divergence_penalty)
+        limit = np.float64(max_position_error)
+        with np.errstate(over="ignore"):  # an unbounded worst case is inf, for the caller to refuse
+            worst = self.w_position * 3.0 * limit * limit + self.w_attitude * 3.0 * np.pi**2 + self.w_effort * 6.0
+        return -float(worst + self.divergence_penalty)
 
 
 #: Randomization fields that scale a coefficient by ``1 + U(-rel, rel)``: must stay below 1.

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from agents import POLICIES, make_policy
@@ -31,7 +31,7 @@ from rov_gym.validation import MAX_EPISODE_STEPS
 
 #: Hypothesis settings of every property here: a fixed example budget, reproducible examples, a generous
 #: per-example deadline (a loaded 2-core CI machine), no example database in the source tree.
-BOUNDED = settings(max_examples=60, deadline=timedelta(seconds=5), derandomize=True, database=None,
+BOUNDED = settings(max_examples=150, deadline=timedelta(seconds=5), derandomize=True, database=None,
                    suppress_health_check=[HealthCheck.too_slow])
 #: A short, fast episode (50 control steps).
 FAST = {"scenario": "paper-example-1", "duration": 0.05}
@@ -54,14 +54,28 @@ anything = st.one_of(
 )
 
 
+def mostly(good: st.SearchStrategy) -> st.SearchStrategy:
+    """Half the draws from ``good`` (plausible values, so that the finite-output branch is exercised), half bad."""
+    return st.booleans().flatmap(lambda ok: good if ok else anything)
+
+
+def some_fields(fields: dict[str, st.SearchStrategy], extra: str, max_size: int = 3) -> st.SearchStrategy:
+    """Dicts of up to ``max_size`` of ``fields`` (each value :func:`mostly` plausible) or the unknown key ``extra``."""
+    keys = st.lists(st.sampled_from([*fields, extra]), unique=True, max_size=max_size)
+    return keys.flatmap(lambda ks: st.fixed_dictionaries({k: mostly(fields.get(k, st.floats(0, 1))) for k in ks}))
+
+
 def outcome(call: Any, *names: str) -> tuple[Exception | None, Any]:
     """``(None, call())``, or ``(exc, None)`` for a ValueError/TypeError, whose message must name one of ``names``."""
     try:
-        return None, call()
+        result = call()
     except (ValueError, TypeError) as exc:
         message = str(exc)
         assert any(n in message for n in names), f"{type(exc).__name__} does not name {names}: {message}"
+        event(f"refused with a named {type(exc).__name__}")  # the split shows with --hypothesis-show-statistics
         return exc, None
+    event("accepted: outputs checked finite")
+    return None, result
 
 
 def run_episode(env: ROVTrackEnv, actions: np.ndarray, options: dict | None = None) -> None:
@@ -79,7 +93,7 @@ def run_episode(env: ROVTrackEnv, actions: np.ndarray, options: dict | None = No
 
 # ------------------------------------------------------------------ properties
 @BOUNDED
-@given(config=st.dictionaries(st.sampled_from([*REWARD_KEYS, "w_pos"]), anything, max_size=4),
+@given(config=some_fields({k: st.floats(0, 1e3) for k in REWARD_KEYS}, "w_pos"),
        start=st.sampled_from([None, 1e200, -1e100, 60.0]))
 def test_random_reward_configs_raise_named_errors_or_give_finite_rewards(config: dict, start: float | None) -> None:
     """Any reward dict: a named error at construction, or finite rewards <= 0 even from an extreme start."""
@@ -90,7 +104,7 @@ def test_random_reward_configs_raise_named_errors_or_give_finite_rewards(config:
 
 
 @BOUNDED
-@given(config=st.dictionaries(st.sampled_from([*RANDOMIZATION_KEYS, "noise"]), anything, max_size=4))
+@given(config=some_fields({k: st.floats(0, 0.9) for k in RANDOMIZATION_KEYS}, "noise"))
 def test_random_randomization_configs_raise_named_errors_at_construction_or_give_finite_observations(
         config: dict) -> None:
     exc, env = outcome(lambda: ROVTrackEnv("field", duration=0.1, randomization=config), "randomization")
@@ -104,16 +118,26 @@ def test_random_randomization_configs_raise_named_errors_at_construction_or_give
             assert getattr(rnd, key) == expected, key
 
 
-SCENARIO_FIELDS = ("dt", "duration", "tc", "substeps", "eta0", "nu0", "current_ned", "wrench_limit",
-                   "max_position_error", "max_speed", "max_pitch", "t_ss")
+def six(low: float, high: float) -> st.SearchStrategy:
+    return st.lists(st.floats(low, high), min_size=6, max_size=6)
+
+
+#: Plausible values of the scenario fields (and extreme ones: 1e-12 s steps, 1e250 m starts).
+SCENARIO_FIELDS = {
+    "dt": st.one_of(st.floats(1e-4, 0.05), st.floats(1e-12, 1e12)), "duration": st.floats(0.01, 0.2),
+    "tc": st.floats(0.1, 10), "substeps": st.integers(-1, 5), "eta0": st.one_of(six(-5, 5), six(-1e250, 1e250)),
+    "nu0": st.one_of(six(-2, 2), six(-1e250, 1e250)), "current_ned": st.lists(st.floats(-1, 1), min_size=3, max_size=3),
+    "wrench_limit": st.one_of(st.floats(0, 1e5), six(-10, 1e5)), "max_position_error": st.floats(0, 100),
+    "max_speed": st.floats(0, 50), "max_pitch": st.floats(0, 2), "t_ss": st.floats(-1, 10),
+}
 
 
 @BOUNDED
-@given(overrides=st.dictionaries(st.sampled_from(SCENARIO_FIELDS), st.one_of(
-    anything, st.floats(1e-12, 1e12), st.lists(st.floats(-1e300, 1e300), min_size=6, max_size=6)), max_size=3))
+@given(overrides=some_fields(SCENARIO_FIELDS, "ddt"))
 def test_random_scenario_overrides_raise_named_errors_or_give_finite_outputs(overrides: dict) -> None:
     overrides = {"duration": 0.05, **overrides}
-    exc, env = outcome(lambda: ROVTrackEnv("paper-example-1", **overrides), *overrides, "duration / dt")
+    exc, env = outcome(lambda: ROVTrackEnv("paper-example-1", **overrides), *overrides, "duration / dt",
+                       "unknown scenario field")
     if exc is None:
         assert env.n_steps <= MAX_EPISODE_STEPS
         run_episode(env, np.full((3, 6), 0.5))
