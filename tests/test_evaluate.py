@@ -205,7 +205,9 @@ def test_divergence_is_recorded(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_memory_batches_give_the_same_results(monkeypatch: pytest.MonkeyPatch) -> None:
     spec = RunSpec("field", PD, seeds=[1, 2, 3], overrides={"duration": 0.2})
     whole = run(spec)
-    monkeypatch.setattr(runner, "MEMORY_BUDGET", 1.0)  # one episode per batch
+    one = runner.episode_record_bytes(spec.built_scenario.n_steps)
+    monkeypatch.setattr(runner, "MEMORY_BUDGET", 1.5 * one)  # one episode per batch
+    assert runner._batches(spec) == [[1], [2], [3]]
     parts = run(spec)
     assert parts.fingerprints == whole.fingerprints and parts.seeds == [1, 2, 3]
     np.testing.assert_allclose(parts.metrics["rmse[t>=0.0s]"], whole.metrics["rmse[t>=0.0s]"], rtol=1e-12)
