@@ -205,6 +205,10 @@ class BatchSimulator:
         self._outputs_handed_out = True
         return self.last_obs, self.last_info
 
+    def flags_copy(self) -> np.ndarray:
+        """A copy of ``[saturated, diverged, pitch_singular]`` ``(3, N)`` bool (one copy for the three)."""
+        return self._flags.copy()
+
     def set_observations(self, idx: np.ndarray) -> None:
         """``last_obs[idx] = observe(idx)`` (after a reset)."""
         self._writable_outputs()

@@ -86,6 +86,8 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs: list[np.random.Generator] | None = None
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
+        self._all_present = np.ones(self.num_envs, dtype=bool)  # the infos' "_key" masks (read-only, shared)
+        self._all_present.setflags(write=False)
 
     # ------------------------------------------------------------------ reset
     def _seed(self, seed: int | Sequence[int | None] | None) -> None:
@@ -156,9 +158,9 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
         restart = self._needs_reset
         if self.autoreset_mode == AutoresetMode.NEXT_STEP and restart.any():
             # Environments that finished last step are reset instead of stepped.
-            sim.step(actions, self._rngs, active=~restart)
+            sim.advance(actions, self._rngs, active=~restart)
         else:
-            sim.step(actions, self._rngs)
+            sim.advance(actions, self._rngs)
         terminated = sim.diverged.copy()
         truncated = sim.truncated() & ~terminated
         reward = sim.last_reward.copy()
@@ -195,21 +197,16 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
 
     def _infos(self) -> dict[str, Any]:
         sim = self.sim
-        ones = np.ones(self.num_envs, dtype=bool)
+        ones = self._all_present
         # Handed out as views (the observation too): fresh every step, never written again by the simulator.
         block = sim.hand_out_outputs()[1]
-        flags = np.stack([sim.saturated, sim.diverged, sim.pitch_singular])
-        values = {
-            "t": sim.step_count * sim.dt,
-            **{key: block[:, part] for key, part in INFO_SLICES.items()},
-            "saturated": flags[0],
-            "diverged": flags[1],
-            "pitch_singular": flags[2],
-        }
-        infos: dict[str, Any] = {}
-        for k, v in values.items():
-            infos[k] = v
-            infos["_" + k] = ones
+        saturated, diverged, pitch = sim.flags_copy()
+        infos: dict[str, Any] = {"t": sim.step_count * sim.dt, "_t": ones}
+        for key, part in INFO_SLICES.items():
+            infos[key] = block[:, part]
+            infos["_" + key] = ones
+        infos.update(saturated=saturated, _saturated=ones, diverged=diverged, _diverged=ones,
+                     pitch_singular=pitch, _pitch_singular=ones)
         return infos
 
     def close_extras(self, **kwargs: Any) -> None:
