@@ -89,14 +89,37 @@ def test_resume_continues_step_count(tmp_path):
     assert steps == sorted(steps) and steps[0] == 0 and steps[-1] > first["num_timesteps"]
 
 
-def test_output_dir_not_overwritten(tmp_path):
+def test_output_dir_not_overwritten(tmp_path, cli_error):
     out = tmp_path / "run"
     out.mkdir()
     (out / "keep.txt").write_text("x")
-    with pytest.raises(SystemExit, match="exists"):
-        main(cli("sac", out, 400))
-    assert (out / "keep.txt").exists()
-    with pytest.raises(SystemExit, match="config.json"):
-        main(cli("sac", tmp_path / "missing", 400, "--resume"))
-    main(cli("ppo", out, 200, "--overwrite", "--eval-freq", "0", "--checkpoint-freq", "0"))
-    assert not (out / "keep.txt").exists() and (out / "model.zip").exists()
+    assert cli_error(main, cli("sac", out, 400)) == (2, f"python -m train: error: results directory {str(out)!r} "
+                                                       "exists; pass --overwrite to replace it")
+    # not a run directory (no config.json): refused even with --overwrite
+    status, line = cli_error(main, cli("ppo", out, 200, "--overwrite"))
+    assert status == 2 and "holds no config.json" in line and (out / "keep.txt").exists()
+    status, line = cli_error(main, cli("sac", tmp_path / "missing", 400, "--resume"))
+    assert status == 2 and "config.json not found" in line
+    run_dir = tmp_path / "ppo"
+    main(cli("ppo", run_dir, 200, "--eval-freq", "0", "--checkpoint-freq", "0"))
+    (run_dir / "old.txt").write_text("from the first run")
+    main(cli("ppo", run_dir, 200, "--overwrite", "--eval-freq", "0", "--checkpoint-freq", "0"))
+    assert (run_dir / "model.zip").exists() and not (run_dir / "old.txt").exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no partial directory left
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--scenario", "nope"], "argument --scenario: unknown scenario 'nope'; valid names: ['field'"),
+    (["--n-envs", "0"], "argument --n-envs: must be an integer >= 1, got 0"),
+    (["--steps", "-5"], "argument --steps: must be an integer >= 1, got -5"),
+    (["--seed", "-1"], "argument --seed: must be an integer >= 0, got -1"),
+    (["--train-duration", "nan"], "argument --train-duration: must be finite and > 0, got nan"),
+    (["--hp", "learning_rate"], "--hp expects KEY=VALUE, got 'learning_rate'"),
+    (["--hp", "bogus=1"], "unknown ppo hyper-parameter 'bogus'"),
+    (["--n-eval", "1000"], "--n-eval must be at most 100"),
+])
+def test_bad_arguments_end_with_one_line_and_status_2_leaving_nothing(tmp_path, cli_error, args, message):
+    out = tmp_path / "run"
+    status, line = cli_error(main, ["--algo", "ppo", "--steps", "100", "--out", str(out), "--no-progress", *args])
+    assert status == 2 and message in line
+    assert list(tmp_path.iterdir()) == []  # no output directory, not even an empty one
