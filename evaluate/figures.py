@@ -32,6 +32,13 @@ def _to_plot_units(x: np.ndarray) -> np.ndarray:
     return y
 
 
+def _margins(fig: plt.Figure, *, top: float = 0.94, bottom: float = 0.05, left: float = 0.07,
+             right: float = 0.985, hspace: float = 0.25, wspace: float = 0.22) -> None:
+    """Fixed margins (fractions of the figure) instead of ``tight_layout``, which draws the figure an extra
+    time to measure its labels: about a third of the time of writing the figures."""
+    fig.subplots_adjust(top=top, bottom=bottom, left=left, right=right, hspace=hspace, wspace=wspace)
+
+
 def _save(fig: plt.Figure, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI)
@@ -66,7 +73,7 @@ def trajectory_3d(runs: Sequence[RunResult], path: Path, title: str = "") -> Pat
     ax.invert_zaxis()
     ax.legend(loc="upper left", fontsize=8)
     ax.set_title(title, fontsize=10)
-    fig.tight_layout()
+    _margins(fig, top=0.95, bottom=0.03, left=0.0, right=0.97)
     return _save(fig, path)
 
 
@@ -90,7 +97,7 @@ def tracking(runs: Sequence[RunResult], path: Path, title: str = "", zoom_start:
         _error_column(runs, axes[:, 1], zoom_start, absolute=False)
         axes[0, 1].set_title(f"tracking error, zoom t ≥ {zoom_start:g} s", fontsize=9)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    _margins(fig, left=0.08 if ncol == 2 else 0.13)
     return _save(fig, path)
 
 
@@ -133,7 +140,7 @@ def errors(runs: Sequence[RunResult], path: Path, zoom_start: float | Sequence[f
         axes[0, c].set_title(f"zoom, t ≥ {z:g} s", fontsize=9)
     axes[0, 0].legend(fontsize=7, ncol=min(4, len(runs)))
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    _margins(fig, left=0.06)
     return _save(fig, path)
 
 
@@ -155,7 +162,7 @@ def control(runs: Sequence[RunResult], path: Path, title: str = "") -> Path:
     for ax in axes[-1]:
         ax.set_xlabel("t (s)")
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    _margins(fig)
     return _save(fig, path)
 
 
@@ -189,7 +196,7 @@ def rmse_bars(runs: Sequence[RunResult], path: Path, title: str = "",
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(8, len(labels)), fontsize=8, frameon=False)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    _margins(fig, top=0.86, bottom=0.2, left=0.07 if len(roles) > 1 else 0.16, wspace=0.08)
     return _save(fig, path)
 
 
@@ -220,7 +227,7 @@ def convergence_sweep(runs: Sequence[RunResult], path: Path, title: str = "") ->
     for ax in (axes[2], axes[5]):
         ax.set_xlabel("t (s)")
     fig.suptitle(title + "\n(dashed: Tc; dotted: convergence band; dot: measured convergence time)", fontsize=10)
-    fig.tight_layout()
+    _margins(fig, top=0.91, bottom=0.06, left=0.08, hspace=0.15, wspace=0.2)
     return _save(fig, path)
 
 
