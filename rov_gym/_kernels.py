@@ -269,7 +269,7 @@ def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, para
     order = act.shape[0]
     act_a, act_b, act_c = act[:, :order], act[:, order], act[:, order + 1]
     tau_req, tau_app = taus[0], taus[1]
-    saturated, diverged, pitch_flag = flags[0], flags[1], flags[2]
+    saturated, diverged, pitch_flag, truncated = flags[0], flags[1], flags[2], flags[3]
     ns = state.shape[1]
     k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
     tmp, tau, before = np.empty(ns), np.empty(7), np.empty(ns)
@@ -332,6 +332,7 @@ def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, para
         bad = bad or pitch
         diverged[i] = bad
         pitch_flag[i] = pitch
+        truncated[i] = step_count[i] >= n_ref and not bad
         if bad:
             for j in range(ns):
                 state[i, j] = before[j]
@@ -391,7 +392,8 @@ def control_step_serial(active, action, cfg, mats, u_lim, act, state, u, params,
     Packed arguments: ``cfg`` (:func:`pack_step_config`), ``mats = [pinv_t, alloc]`` ``(2, 6, n_act)``,
     ``u_lim = [u_min, u_max]`` ``(2, n_act)``, ``act = [A | b | c]`` ``(order, order + 2)`` of the
     actuator dynamics; ``taus = [requested, applied]`` ``(2, N, 6)``; ``flags = [saturated, diverged,
-    pitch_singular]`` ``(3, N)``; ``info`` ``(N, INFO_SIZE)``, the per-step data of ``info`` dicts.
+    pitch_singular, truncated]`` ``(4, N)`` (truncated: at the scenario's duration and not diverged);
+    ``info`` ``(N, INFO_SIZE)``, the per-step data of ``info`` dicts.
     """
     if not _actions_finite(active, action):
         return False

@@ -114,7 +114,7 @@ class BatchSimulator:
         # Outputs the kernel writes, packed (one argument each) and exposed as views.
         self._taus = np.zeros((2, n, 6))
         self.tau_request, self.tau_applied = self._taus[0], self._taus[1]
-        self._flags = np.zeros((3, n), dtype=bool)
+        self._flags = np.zeros((4, n), dtype=bool)  # saturated, diverged, pitch_singular, truncated
         self.saturated, self.diverged, self.pitch_singular = self._flags[0], self._flags[1], self._flags[2]
         self.current_base = np.broadcast_to(np.asarray(scenario.current_ned, dtype=float), (n, 3)).copy()
         self.current_params = np.zeros((n, 4))  # mean speed, heading, phase of speed, phase of heading
@@ -173,6 +173,7 @@ class BatchSimulator:
         self.tau_request[idx] = 0.0
         self.tau_applied[idx] = 0.0
         self.saturated[idx] = False
+        self._flags[3, idx] = False  # not truncated
         self.step_count[idx] = 0
         self._writable_outputs()
         self.last_info[idx, INFO_SLICES["eta"]] = self.state[idx, :6]
@@ -206,7 +207,10 @@ class BatchSimulator:
         return self.last_obs, self.last_info
 
     def flags_copy(self) -> np.ndarray:
-        """A copy of ``[saturated, diverged, pitch_singular]`` ``(3, N)`` bool (one copy for the three)."""
+        """A copy of ``[saturated, diverged, pitch_singular, truncated]`` ``(4, N)`` bool (one copy for all).
+
+        ``truncated``: the environment reached the scenario's duration on its last step and did not diverge.
+        """
         return self._flags.copy()
 
     def set_observations(self, idx: np.ndarray) -> None:

@@ -161,8 +161,7 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
             sim.advance(actions, self._rngs, active=~restart)
         else:
             sim.advance(actions, self._rngs)
-        terminated = sim.diverged.copy()
-        truncated = sim.truncated() & ~terminated
+        _, terminated, _, truncated = sim.flags_copy()
         reward = sim.last_reward.copy()
         done = terminated | truncated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
@@ -200,7 +199,7 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
         ones = self._all_present
         # Handed out as views (the observation too): fresh every step, never written again by the simulator.
         block = sim.hand_out_outputs()[1]
-        saturated, diverged, pitch = sim.flags_copy()
+        saturated, diverged, pitch, _ = sim.flags_copy()
         infos: dict[str, Any] = {"t": sim.step_count * sim.dt, "_t": ones}
         for key, part in INFO_SLICES.items():
             infos[key] = block[:, part]
