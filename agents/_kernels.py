@@ -54,8 +54,6 @@ RULES_JOINT, RULES_PER_DOF = 0, 1
 M_MASS, M_DLIN, M_DQUAD = 0, 6, 12
 M_WEIGHT, M_BUOYANCY, M_RG, M_RB, M_RESTORING = 18, 19, 20, 23, 26
 MODEL_SIZE = 27
-#: Below this many environments the serial kernel is faster than the threaded one.
-PARALLEL_THRESHOLD = 64
 
 
 @nb.njit(inline="always", **_JIT)

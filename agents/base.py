@@ -36,6 +36,7 @@ import numpy as np
 from agents import _kernels
 from agents.nominal import NominalModel
 from rov_gym import validation
+from rov_gym.kernel_dispatch import SerialOrThreaded
 from rov_gym.kinematics import kinematic_terms, ssa
 from rov_gym.params import VehicleParams, as_vehicle
 from rov_gym.spaces import OBS_DIM, OBS_SLICES, split_observation
@@ -230,6 +231,7 @@ class Controller(ABC):
         self.tc = validation.real_number(tc, "tc", minimum=0.0, strict_minimum=True)
         self.action_scale = None if action_scale is None else as_gain(action_scale, "action_scale")
         self._packed_law: tuple | None = None
+        self._kernel = SerialOrThreaded(_kernels.control_serial, _kernels.control_parallel)
 
     @property
     def action_scale(self) -> np.ndarray | None:
@@ -343,10 +345,9 @@ class Controller(ABC):
         else:
             scale, action = _NO_SCALE, _NO_ACTION
         tau = np.empty((n, 6))
-        kernel = _kernels.control_parallel if n >= _kernels.PARALLEL_THRESHOLD else _kernels.control_serial
-        ok = kernel(law, np.ascontiguousarray(obs), _NO_MASK if mask is None else mask, self._weights_for_kernel(),
-                    self.nominal.packed, self.nominal.mass_matrix, gains, scalars, centres, rules, switching, tau,
-                    action, scale)
+        ok = self._kernel(n, law, np.ascontiguousarray(obs), _NO_MASK if mask is None else mask,
+                          self._weights_for_kernel(), self.nominal.packed, self.nominal.mass_matrix, gains, scalars,
+                          centres, rules, switching, tau, action, scale)
         if not ok:
             kinematic_terms(obs[:, 0:6], obs[:, 6:12])  # raises the reference's KinematicSingularityError
         return tau, (action if with_action else None)

@@ -35,7 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import rov_gym  # noqa: E402
 from agents import make_policy  # noqa: E402
 from rov_gym import ROVTrackEnv, ROVTrackVectorEnv  # noqa: E402
-from rov_gym.simulator import PARALLEL_THRESHOLD  # noqa: E402
+from rov_gym.kernel_dispatch import PARALLEL_THRESHOLD  # noqa: E402
 
 ENV_KW = {"scenario": "paper-example-1", "actuator": "ideal", "dt": 1e-3, "wrench_limit": (200, 200, 200, 50, 50, 50)}
 CTRL_SCENARIO = "paper-example-2"

@@ -21,6 +21,7 @@ import numpy as np
 
 from rov_gym import _kernels, validation
 from rov_gym.actuators import Actuator, make_actuator
+from rov_gym.kernel_dispatch import SerialOrThreaded
 from rov_gym.kinetics import pack_params
 from rov_gym.params import VehicleParams, load_vehicle
 from rov_gym.scenarios import Randomization, Scenario
@@ -34,8 +35,6 @@ INFO_SLICES = {"eta": slice(_kernels.INFO_ETA, _kernels.INFO_ETA + 6),
                "eta_d": slice(_kernels.INFO_ETA_D, _kernels.INFO_ETA_D + 6),
                "tau_request": slice(_kernels.INFO_TAU_REQUEST, _kernels.INFO_TAU_REQUEST + 6),
                "tau_applied": slice(_kernels.INFO_TAU_APPLIED, _kernels.INFO_TAU_APPLIED + 6)}
-#: Below this many environments the serial kernel is faster than the threaded one.
-PARALLEL_THRESHOLD = 64
 
 
 def _as_batch(value: np.ndarray | Sequence[float] | None, n: int, name: str) -> np.ndarray | None:
@@ -119,8 +118,7 @@ class BatchSimulator:
         self.current_base = np.broadcast_to(np.asarray(scenario.current_ned, dtype=float), (n, 3)).copy()
         self.current_params = np.zeros((n, 4))  # mean speed, heading, phase of speed, phase of heading
         self.noise_block = np.zeros((n, NOISE_BLOCK, 12)) if self._noise else None
-        parallel = n >= PARALLEL_THRESHOLD
-        self._step_kernel = _kernels.control_step_parallel if parallel else _kernels.control_step_serial
+        self._step_kernel = SerialOrThreaded(_kernels.control_step_serial, _kernels.control_step_parallel)
         self._all_active = np.ones(n, dtype=bool)
         self.last_reward = np.zeros(n)
         # The last observation and info rows (true eta, nu, eta_d, requested and applied wrench; INFO_SLICES).
@@ -285,8 +283,8 @@ class BatchSimulator:
         if active is not self._all_active:  # the environments not stepped keep their outputs
             idle = ~active
             obs[idle], info[idle] = self.last_obs[idle], self.last_info[idle]
-        if not self._step_kernel(active, action, self._cfg, self._mats, self._u_lim, self._act_k, self.state, self.u,
-                                 self.params, cur, self.step_count, self.reference_table, self._noise_block_k,
+        if not self._step_kernel(self.n, active, action, self._cfg, self._mats, self._u_lim, self._act_k, self.state,
+                                 self.u, self.params, cur, self.step_count, self.reference_table, self._noise_block_k,
                                  self._taus, self._flags, self.last_reward, obs, info):
             _non_finite_action()
         self._spare_outputs = (self.last_obs, self.last_info)

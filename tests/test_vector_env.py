@@ -1,6 +1,7 @@
 """The native vector env: N single envs to 1e-9, autoreset modes, make_vec, the SB3 adapter."""
 
 import copy
+import time
 
 import gymnasium as gym
 import numpy as np
@@ -195,3 +196,36 @@ def test_returned_arrays_are_never_written_again(mode, rng):
         obs, *_ = venv.step(np.zeros((3, 6)))
         seen.add(id(obs))
     assert len(seen) == 2
+
+
+def test_serial_and_threaded_kernels_are_bit_identical_and_chosen_by_speed(rng):
+    """The simulator picks its serial or threaded kernel by measured speed: both must give the same bits."""
+    from rov_gym.kernel_dispatch import SerialOrThreaded
+
+    runs = {}
+    for force in ("serial", "threaded", None):
+        venv = ROVTrackVectorEnv(70, **FIELD_SHORT)
+        venv.sim._step_kernel.force = force
+        obs, _ = venv.reset(seed=3)
+        out = [obs]
+        for a in np.random.default_rng(0).uniform(-1, 1, (130, 70, 6)):
+            out.append(venv.step(a)[0])
+        runs[force] = np.array(out)
+    np.testing.assert_array_equal(runs["serial"], runs["threaded"])
+    np.testing.assert_array_equal(runs[None], runs["serial"])
+    # the chooser: a version that is slower loses its turn, and is probed again later
+    calls = []
+
+    def fast(x):
+        calls.append("fast")
+        return x
+
+    def slow(x):
+        calls.append("slow")
+        time.sleep(2e-3)
+        return x
+
+    chooser = SerialOrThreaded(slow, fast, probe_every=8)
+    assert [chooser(1000, i) for i in range(200)] == list(range(200))
+    assert chooser.using_threads and calls.count("fast") > 180 and 3 <= calls.count("slow") <= 12
+    assert chooser(10, 0) == 0 and calls[-1] == "slow"  # small batches: always the serial version
