@@ -87,8 +87,12 @@ def vector_loop(venv: gym.vector.VectorEnv, policy: object | None) -> Callable[[
     return run
 
 
-def threads_for(n_envs: int) -> int:
-    return numba.get_num_threads() if n_envs >= PARALLEL_THRESHOLD else 1
+def threads_for(n_envs: int, *choosers: object) -> int:
+    """Threads a configuration ran on: numba's, if a kernel chose its threaded version (see kernel_dispatch)."""
+    if n_envs < PARALLEL_THRESHOLD:
+        return 1
+    threaded = any(getattr(c, "using_threads", True) for c in choosers) if choosers else True
+    return numba.get_num_threads() if threaded else 1
 
 
 def evaluate_rate(policy: str, seeds: int, duration: float) -> tuple[float, int, float]:
@@ -135,8 +139,9 @@ def main(argv: list[str] | None = None) -> None:
         sync_rate = steps_per_second(vector_loop(sync, None), n, sec / 2, min_calls=2)
         sync.close()
         add("env", f"`SyncVectorEnv`, {n} envs", sync_rate, 1, dt_env, f"{sync_rate / base:.2f} × single")
-        native = steps_per_second(vector_loop(ROVTrackVectorEnv(n, **ENV_KW), None), n, sec)
-        add("env", f"native `ROVTrackVectorEnv`, {n} envs", native, threads_for(n), dt_env,
+        native_env = ROVTrackVectorEnv(n, **ENV_KW)
+        native = steps_per_second(vector_loop(native_env, None), n, sec)
+        add("env", f"native `ROVTrackVectorEnv`, {n} envs", native, threads_for(n, native_env.sim._step_kernel), dt_env,
             f"{native / sync_rate:.0f} × Sync, {native / base:.0f} × single")
 
     # ---------------------------------------------------------------- env + controller
@@ -151,11 +156,12 @@ def main(argv: list[str] | None = None) -> None:
     for n in args.sizes:
         venv = ROVTrackVectorEnv(n, CTRL_SCENARIO)
         bare_n = steps_per_second(vector_loop(venv, None), n, sec)
-        add("env + M4", f"native vector env, {n} envs, no controller", bare_n, threads_for(n), dt_ctrl,
-            f"{bare_n / bare:.0f} × single")
-        rate = steps_per_second(vector_loop(venv, make_policy("M4", venv)), n, sec)
-        add("env + M4", f"native vector env, {n} envs + batched `M4.predict`", rate, threads_for(n), dt_ctrl,
-            f"{rate / bare_n:.2f} × no controller")
+        add("env + M4", f"native vector env, {n} envs, no controller", bare_n, threads_for(n, venv.sim._step_kernel),
+            dt_ctrl, f"{bare_n / bare:.0f} × single")
+        m4 = make_policy("M4", venv)
+        rate = steps_per_second(vector_loop(venv, m4), n, sec)
+        add("env + M4", f"native vector env, {n} envs + batched `M4.predict`", rate,
+            threads_for(n, venv.sim._step_kernel, m4._kernel), dt_ctrl, f"{rate / bare_n:.2f} × no controller")
 
     # ---------------------------------------------------------------- evaluate end to end
     for seeds in (1, 16):
