@@ -59,33 +59,67 @@ def write_series(results: Sequence[RunResult], out: Path) -> list[Path]:
     return paths
 
 
-def make_figures(results: Sequence[RunResult], out: Path) -> dict[tuple[str, str], dict[str, Path]]:
-    """The figures of every (experiment, variant) group; returns their paths."""
-    from evaluate import figures as F
+def make_figures(results: Sequence[RunResult], out: Path, workers: int | None = None
+                 ) -> dict[tuple[str, str], dict[str, Path]]:
+    """The figures of every (experiment, variant) group; returns their paths.
 
+    The figures are independent: drawn in ``workers`` processes (default: up to 2, one per CPU).
+    """
     figs: dict[tuple[str, str], dict[str, Path]] = {}
+    jobs: list[tuple[tuple[str, str], str, str, tuple, dict]] = []  # (group, name, figure function, args, kwargs)
     d = out / "figures"
     for (exp, var), rs in tables.groups(results).items():
         stem = f"{_slug(exp)}_{_slug(var)}"
         sc = rs[0].scenario
-        entry: dict[str, Path] = {}
+        figs[(exp, var)] = {}
         if exp == P.EX1:
-            entry["convergence"] = F.convergence_sweep(rs, d / f"{stem}_convergence.png",
-                                                       f"Example 1, {var}: M4 tracking error per DOF for each Tc")
+            title = f"Example 1, {var}: M4 tracking error per DOF for each Tc"
+            jobs.append(((exp, var), "convergence", "convergence_sweep", (rs, d / f"{stem}_convergence.png", title),
+                         {}))
         else:
             title = f"{exp} / {var} (scenario {sc['name']}, actuator {sc['actuator']})"
             tc = max(float(r.tc) for r in rs)  # the runs' own Tc: zoom in after the slowest
             zoom = tc if tc < float(sc["duration"]) else 0.0
-            entry["trajectory"] = F.trajectory_3d(rs, d / f"{stem}_trajectory3d.png", title)
-            entry["tracking"] = F.tracking(rs, d / f"{stem}_tracking.png", title, zoom_start=zoom)
             zooms = [z for z in dict.fromkeys([zoom, float(sc["t_ss"])]) if 0.0 < z < float(sc["duration"])] or [0.0]
-            entry["errors"] = F.errors(rs, d / f"{stem}_errors.png", zooms, title)
-            entry["control"] = F.control(rs, d / f"{stem}_control.png", title)
             paper = ({k: v for k, v in P.PAPER_TABLE4.items() if k in {r.label for r in rs}}
                      if exp == P.EX2 and var == P.EX2_PAPER_VARIANT else None)
-            entry["rmse"] = F.rmse_bars(rs, d / f"{stem}_rmse.png", title, paper=paper)
-        figs[(exp, var)] = entry
+            jobs += [((exp, var), "trajectory", "trajectory_3d", (rs, d / f"{stem}_trajectory3d.png", title), {}),
+                     ((exp, var), "tracking", "tracking", (rs, d / f"{stem}_tracking.png", title),
+                      {"zoom_start": zoom}),
+                     ((exp, var), "errors", "errors", (rs, d / f"{stem}_errors.png", zooms, title), {}),
+                     ((exp, var), "control", "control", (rs, d / f"{stem}_control.png", title), {}),
+                     ((exp, var), "rmse", "rmse_bars", (rs, d / f"{stem}_rmse.png", title), {"paper": paper})]
+    for (group, name, *_), path in zip(jobs, _draw_figures([j[2:] for j in jobs], workers), strict=True):
+        figs[group][name] = path
     return figs
+
+
+# The figure jobs of the pool's children, inherited through fork (results are not pickled to them).
+_FIGURE_JOBS: list[tuple[str, tuple, dict]] = []
+
+
+def _draw_one(i: int) -> Path:
+    from evaluate import figures as F
+
+    function, args, kwargs = _FIGURE_JOBS[i]
+    return getattr(F, function)(*args, **kwargs)
+
+
+def _draw_figures(jobs: list[tuple[str, tuple, dict]], workers: int | None) -> list[Path]:
+    """Draw ``(figure function, args, kwargs)`` jobs, in forked processes when there are several CPUs."""
+    import multiprocessing as mp
+    import os
+
+    global _FIGURE_JOBS
+    n = min(2, os.cpu_count() or 1) if workers is None else int(workers)
+    _FIGURE_JOBS = jobs
+    try:
+        if n > 1 and len(jobs) > 1 and "fork" in mp.get_all_start_methods():
+            with mp.get_context("fork").Pool(n) as pool:
+                return pool.map(_draw_one, range(len(jobs)), chunksize=1)
+        return [_draw_one(i) for i in range(len(jobs))]
+    finally:
+        _FIGURE_JOBS = []
 
 
 def header(config: Mapping[str, Any], title: str, wall_time: float | None) -> str:
