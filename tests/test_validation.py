@@ -12,6 +12,7 @@ import dataclasses
 import math
 import warnings
 from datetime import timedelta
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -21,6 +22,9 @@ from hypothesis import strategies as st
 
 from agents import POLICIES, make_policy
 from agents.base import MAX_ABS_OBSERVATION
+from evaluate import cli as evaluate_cli
+from evaluate import robustness
+from evaluate.cli_common import OutputExistsError, results_directory
 from rov_gym import OBS_DIM, RewardConfig, ROVTrackEnv, ROVTrackVectorEnv, get_scenario
 from rov_gym.scenarios import Randomization
 from rov_gym.validation import MAX_EPISODE_STEPS
@@ -248,7 +252,7 @@ def test_one_noise_key_keeps_the_scenarios_other_noise_and_randomisation() -> No
     pytest.param(lambda: ROVTrackEnv(**FAST, wrench_limit=-1.0), ValueError,
                  r"wrench_limit must be > 0 in every entry", id="wrench_limit-negative"),
     pytest.param(lambda: ROVTrackEnv("paper-example-2", dt=1e-9), ValueError,
-                 r"duration / dt gives 7e\+10 control steps per episode, above the limit of 1e\+07; raise dt",
+                 r"duration / dt gives 7e\+10 control steps per episode, above the limit of 5e\+06; raise dt",
                  id="steps-cap"),
     pytest.param(lambda: ROVTrackVectorEnv("4", **FAST), TypeError, r"num_envs must be an integer, got str '4'",
                  id="num_envs-string"),
@@ -304,6 +308,15 @@ def test_reset_options_and_seeds_are_validated(kwargs: dict, error: type, match:
         ROVTrackVectorEnv(2, **FAST).reset(**kwargs)
 
 
+def test_evaluate_refuses_an_episode_whose_records_exceed_the_memory_budget() -> None:
+    from evaluate.runner import MEMORY_BUDGET, episode_record_bytes
+
+    assert episode_record_bytes(MAX_EPISODE_STEPS) <= MEMORY_BUDGET  # every episode the env allows fits
+    with pytest.raises(ValueError, match=r"an episode of 6000000 control steps gives 1\.164e\+09 bytes of full-rate "
+                                         r"records, above the limit of 1e\+09"):
+        episode_record_bytes(6_000_000)
+
+
 def test_vector_env_checks_every_seed_of_a_list() -> None:
     with pytest.raises(ValueError, match=r"seed\[1\] must be None or an integer >= 0, got -3"):
         ROVTrackVectorEnv(2, **FAST).reset(seed=[0, -3])
@@ -349,9 +362,109 @@ def test_a_non_finite_measurement_is_refused_naming_its_slice(name: str, index: 
     assert np.isfinite(action).all()
 
 
+def test_a_saved_sb3_policy_refuses_a_non_finite_measurement_too() -> None:
+    sb3 = pytest.importorskip("stable_baselines3")
+    from agents.sb3_policy import SB3Policy
+
+    env = ROVTrackEnv(**FAST)
+    policy = SB3Policy(sb3.PPO("MlpPolicy", env, n_steps=16, batch_size=16, device="cpu", seed=0))
+    obs, _ = env.reset(seed=0)
+    bad = obs.copy()
+    bad[30] = np.nan
+    with pytest.raises(ValueError, match=r"observation holds non-finite values \(NaN or inf\) in t \[30:31\]"):
+        policy.predict(bad)
+    assert np.isfinite(policy.predict(obs)[0]).all()
+
+
 def test_an_unknown_controller_parameter_lists_the_valid_names() -> None:
     with pytest.raises(ValueError, match=r"unknown PredefinedTimeFuzzySMC \(M4\) parameter\(s\) \['bogus'\]; "
                                          r"valid parameters: \['action_scale', 'alpha', .*'gamma', .*'vehicle'"):
         make_policy("M4", _ENV, bogus=1)
     with pytest.raises(ValueError, match=r"valid parameters: .*'k10', 'k11', 'k12'"):
         make_policy("M1", kp=1)
+
+
+# ------------------------------------------------------------------ command lines
+EVALUATE_FAST = ["--scenario", "paper-example-1", "--policies", "M1", "--set", "duration=0.05", "--no-figures",
+                 "--no-progress", "--workers", "1"]
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--seeds", "10-5"], "argument --seeds: bad seed range '10-5': the end (5) is below the start (10); write 5-10"),
+    (["--seeds", "-3"], "argument --seeds: bad seed '-3': seeds must be integers >= 0"),
+    (["--seeds", "x"], "argument --seeds: bad seed 'x': expected an integer >= 0 or a range like 0-9"),
+    (["--decimate", "0"], "argument --decimate: must be an integer >= 1, got 0"),
+    (["--decimate", "-5"], "argument --decimate: must be an integer >= 1, got -5"),
+    (["--band-rel", "nan"], "argument --band-rel: must be finite and >= 0, got nan"),
+    (["--t-ss", "-5"], "argument --t-ss: must be finite and >= 0, got -5.0"),
+    (["--workers", "0"], "argument --workers: must be an integer >= 1, got 0"),
+    (["--policies", "os:getcwd"], "os:getcwd is a builtin_function_or_method, not a policy class"),
+    (["--policies", "M4:bogus=1"], "unknown PredefinedTimeFuzzySMC (M4) parameter(s) ['bogus']; valid parameters:"),
+    (["--set", "dt=1e-9"], "duration / dt gives 5e+07 control steps per episode, above the limit of 5e+06"),
+    (["--set", "reward={'w_position': -1}"], "reward.w_position must be finite and >= 0, got -1"),
+])
+def test_evaluate_bad_arguments_end_with_one_line_and_status_2(tmp_path: Path, cli_error: Any, args: list[str],
+                                                               message: str) -> None:
+    status, line = cli_error(evaluate_cli.main, [*EVALUATE_FAST, "--out", str(tmp_path / "out"), *args])
+    assert status == 2 and message in line
+    assert list(tmp_path.iterdir()) == []  # nothing written, not even an empty or a partial directory
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--cell-episodes", "0"], "argument --cell-episodes: must be an integer >= 1, got 0"),
+    (["--field-seeds", "5-1"], "argument --field-seeds: bad seed range '5-1'"),
+    (["--speeds", "fast"], "--speeds expects numbers, got 'fast'"),
+    (["--band-abs", "inf"], "argument --band-abs: must be finite and >= 0, got inf"),
+])
+def test_robustness_bad_arguments_end_with_one_line_and_status_2(tmp_path: Path, cli_error: Any, args: list[str],
+                                                                 message: str) -> None:
+    status, line = cli_error(robustness.main, ["--out", str(tmp_path / "out"), "--no-progress", *args])
+    assert status == 2 and message in line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_write_leaves_nothing_behind_and_overwrite_still_works(
+        tmp_path: Path, cli_error: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    from evaluate import tables
+
+    out = tmp_path / "out"
+    argv = [*EVALUATE_FAST, "--out", str(out)]
+
+    def broken(*args: Any, **kwargs: Any) -> None:
+        raise ValueError("Out of range float values are not JSON compliant")
+
+    with monkeypatch.context() as m:
+        m.setattr(tables, "to_json", broken)
+        status, line = cli_error(evaluate_cli.main, argv)
+    assert status == 2 and "not JSON compliant" in line
+    assert list(tmp_path.iterdir()) == []  # no partial directory: the next run needs no --overwrite
+    assert evaluate_cli.main(argv) == 0 and (out / "results.json").is_file()
+    stamp = (out / "config.json").read_text()
+    with monkeypatch.context() as m:  # a failed --overwrite keeps the old results intact
+        m.setattr(tables, "to_json", broken)
+        assert cli_error(evaluate_cli.main, [*argv, "--overwrite"])[0] == 2
+    assert (out / "config.json").read_text() == stamp and sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    assert evaluate_cli.main([*argv, "--overwrite"]) == 0 and (out / "config.json").read_text() != stamp
+
+
+def test_results_directory_moves_into_place_only_when_complete(tmp_path: Path) -> None:
+    out = tmp_path / "res"
+    with pytest.raises(KeyboardInterrupt), results_directory(out) as tmp:
+        (tmp / "half.txt").write_text("x")
+        raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
+    with results_directory(out) as tmp:
+        (tmp / "config.json").write_text("{}")
+        assert not out.exists()  # not visible before it is complete
+    assert (out / "config.json").is_file()
+    with pytest.raises(OutputExistsError, match="exists; pass --overwrite"), results_directory(out):
+        pass
+    with results_directory(out, overwrite=True) as tmp:
+        (tmp / "config.json").write_text('{"new": 1}')
+    assert (out / "config.json").read_text() == '{"new": 1}' and [p.name for p in tmp_path.iterdir()] == ["res"]
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep")
+    with pytest.raises(OutputExistsError, match="holds no config.json"), results_directory(mine, overwrite=True):
+        pass
+    assert (mine / "notes.txt").read_text() == "keep"
