@@ -86,11 +86,17 @@ class SB3Files:
 
     @property
     def label(self) -> str:
-        """A short name for tables: the run directory's name for generic model names, else the file's stem."""
+        """A short name for tables: the run directory's name for generic model names (``<algo>/<run>`` for an
+        rl_zoo3 run, whose directories are ``<log folder>/<algo>/<env_id>_<n>``), else the file's stem."""
         generic = self.model.name in SB3_MODEL_FILES or (
             self.zoo_params is not None and self.model.stem == self.zoo_params.name)
-        name = self.model.parent.name if generic else self.model.stem
-        return f"{name}[best]" if self.layout == "rl_zoo3" and self.model.name == "best_model.zip" else name
+        if not generic:
+            return self.model.stem
+        run = self.model.parent
+        if self.layout != "rl_zoo3":
+            return run.name
+        name = f"{run.parent.name}/{run.name}" if run.parent.name else run.name
+        return f"{name}[best]" if self.model.name == "best_model.zip" else name
 
 
 def zoo_params_dir(run_dir: Path) -> Path | None:

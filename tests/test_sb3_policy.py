@@ -103,13 +103,13 @@ def test_zoo_run_directory_means_the_final_model_and_which_best_the_best(tmp_pat
     run = zoo_run(tmp_path, artefacts)
     env = ROVTrackEnv(**SHORT)
     final = resolve_policy(str(run), env)
-    assert final.kind == "sb3" and final.label == f"{ENV_ID}_1"
+    assert final.kind == "sb3" and final.label == f"ppo/{ENV_ID}_1"  # logs/<algo>/<env_id>_<n>
     p = final.params
     assert (p["model_file"], p["layout"], p["which"]) == (str(run / f"{ENV_ID}.zip"), "rl_zoo3", "final")
     assert p["statistics_file"] == str(run / ENV_ID / "vecnormalize.pkl")
     assert np.array_equal(_weights(final.policy), _saved_weights(artefacts["model"]))
     best = resolve_policy(f"{run}:which=best", env)
-    assert best.params["model_file"] == str(run / "best_model.zip") and best.label == f"{ENV_ID}_1[best]"
+    assert best.params["model_file"] == str(run / "best_model.zip") and best.label == f"ppo/{ENV_ID}_1[best]"
     assert best.params["statistics_file"] == str(run / ENV_ID / "vecnormalize.pkl")
     assert np.array_equal(_weights(best.policy), _saved_weights(artefacts["other"]))
     # the same through the dict form, and a model file of the run picks up the run's statistics
@@ -196,8 +196,8 @@ def test_report_and_config_name_model_and_statistics(tmp_path: Path, artefacts: 
     report = (out / "report.md").read_text()
     runs = {r["policy"]["label"]: r["policy"]["params"] for r in json.loads((out / "config.json").read_text())["runs"]}
     stats = str(run / ENV_ID / "vecnormalize.pkl")
-    assert runs[f"{ENV_ID}_1"]["statistics_file"] == stats
-    assert runs[f"{ENV_ID}_1"]["model_file"] == str(run / f"{ENV_ID}.zip")
+    assert runs[f"ppo/{ENV_ID}_1"]["statistics_file"] == stats
+    assert runs[f"ppo/{ENV_ID}_1"]["model_file"] == str(run / f"{ENV_ID}.zip")
     assert runs["agent"]["statistics_file"] is None and runs["agent"]["statistics"].startswith("none found")
     assert f"`{run / f'{ENV_ID}.zip'}`" in report and f"statistics: `{stats}`" in report
     assert f"`{bare / 'agent.zip'}`" in report and "statistics: none found (looked for" in report
