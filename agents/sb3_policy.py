@@ -484,10 +484,13 @@ def _warnings(files: SB3Files, normalizer: Any, scenario: Any) -> list[str]:
                            "scenario: " + "; ".join(diff))
         for key, value in zoo.env_changing.items():
             out.append(f"rl_zoo3 trained with {key}: {value}, which this evaluation does not apply")
+        checkpoint = files.model.name != f"{files.zoo_params.name}.zip"  # best_model.zip, rl_model_<N>_steps.zip
+        stats = files.statistics
+        if checkpoint and stats is not None and stats.parent == files.zoo_params and \
+                stats.stat().st_mtime > files.model.stat().st_mtime + 1.0:
+            out.append(f"rl_zoo3 rewrites vecnormalize.pkl at the end of training: {files.model.name} runs with the "
+                       "final statistics, not those of its checkpoint (as rl_zoo3's enjoy --load-best does)")
         if files.model.name == "best_model.zip":
-            if files.statistics is not None and files.statistics.stat().st_mtime > files.model.stat().st_mtime + 1.0:
-                out.append("rl_zoo3 rewrites vecnormalize.pkl at the end of training: best_model.zip runs with the "
-                           "final statistics, not those of its checkpoint (as rl_zoo3's enjoy --load-best does)")
             if zoo.eval_env_kwargs != zoo.env_kwargs:
                 out.append(f"rl_zoo3 chose best_model.zip on evaluation env kwargs {zoo.eval_env_kwargs or '{}'} "
                            f"(training: {zoo.env_kwargs or '{}'})")

@@ -252,3 +252,16 @@ def test_survival_bonus_changes_only_the_reward() -> None:
         SurvivalBonus(ROVTrackEnv(**SHORT), bonus=-1)
     assert is_reward_only("rov_gym.wrappers.SurvivalBonus")
     assert not is_reward_only("gymnasium.wrappers.TimeLimit") and not is_reward_only("rov_gym.wrappers.is_reward_only")
+
+
+def test_a_checkpoint_with_the_runs_final_statistics_is_warned(tmp_path: Path, artefacts: dict[str, Path]) -> None:
+    import os
+
+    run = zoo_run(tmp_path, artefacts)
+    stats = run / ENV_ID / "vecnormalize.pkl"
+    t = (run / "best_model.zip").stat().st_mtime
+    os.utime(stats, (t + 60, t + 60))  # rl_zoo3 wrote the statistics again at the end of training
+    env = ROVTrackEnv(**SHORT)
+    best = resolve_policy(f"{run}:which=best", env).params["warnings"]
+    assert any("best_model.zip runs with the final statistics" in w for w in best), best
+    assert resolve_policy(str(run), env).params["warnings"] == []  # the final model: its own statistics
