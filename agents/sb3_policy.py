@@ -432,7 +432,7 @@ class SB3Policy:
                 raise ValueError(f"statistics {str(files.statistics)!r} are for observations of shape {shape}; "
                                  f"the environment's observation space is {env_obs}")
         return cls(model, normalizer, str(files.model), files=files,
-                   warnings=_warnings(files, normalizer, getattr(env, "scenario", None)))
+                   warnings=_warnings(files, getattr(env, "scenario", None)))
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
@@ -468,7 +468,8 @@ class SB3Policy:
                 "vecnormalize": self.obs_normalizer is not None, "warnings": list(self.warnings)}
 
 
-def _warnings(files: SB3Files, normalizer: Any, scenario: Any) -> list[str]:
+def _warnings(files: SB3Files, scenario: Any) -> list[str]:
+    """Why results of this model may not mean what they seem (rl_zoo3 runs: what its config.yml/args.yml say)."""
     out: list[str] = []
     zoo = ZooRun.read(files.zoo_params) if files.zoo_params is not None else None
     if zoo is not None:
