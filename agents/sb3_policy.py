@@ -86,11 +86,17 @@ class SB3Files:
 
     @property
     def label(self) -> str:
-        """A short name for tables: the run directory's name for generic model names, else the file's stem."""
+        """A short name for tables: the run directory's name for generic model names (``<algo>/<run>`` for an
+        rl_zoo3 run, whose directories are ``<log folder>/<algo>/<env_id>_<n>``), else the file's stem."""
         generic = self.model.name in SB3_MODEL_FILES or (
             self.zoo_params is not None and self.model.stem == self.zoo_params.name)
-        name = self.model.parent.name if generic else self.model.stem
-        return f"{name}[best]" if self.layout == "rl_zoo3" and self.model.name == "best_model.zip" else name
+        if not generic:
+            return self.model.stem
+        run = self.model.parent
+        if self.layout != "rl_zoo3":
+            return run.name
+        name = f"{run.parent.name}/{run.name}" if run.parent.name else run.name
+        return f"{name}[best]" if self.model.name == "best_model.zip" else name
 
 
 def zoo_params_dir(run_dir: Path) -> Path | None:
@@ -426,7 +432,7 @@ class SB3Policy:
                 raise ValueError(f"statistics {str(files.statistics)!r} are for observations of shape {shape}; "
                                  f"the environment's observation space is {env_obs}")
         return cls(model, normalizer, str(files.model), files=files,
-                   warnings=_warnings(files, normalizer, getattr(env, "scenario", None)))
+                   warnings=_warnings(files, getattr(env, "scenario", None)))
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
@@ -462,7 +468,8 @@ class SB3Policy:
                 "vecnormalize": self.obs_normalizer is not None, "warnings": list(self.warnings)}
 
 
-def _warnings(files: SB3Files, normalizer: Any, scenario: Any) -> list[str]:
+def _warnings(files: SB3Files, scenario: Any) -> list[str]:
+    """Why results of this model may not mean what they seem (rl_zoo3 runs: what its config.yml/args.yml say)."""
     out: list[str] = []
     zoo = ZooRun.read(files.zoo_params) if files.zoo_params is not None else None
     if zoo is not None:
@@ -478,10 +485,13 @@ def _warnings(files: SB3Files, normalizer: Any, scenario: Any) -> list[str]:
                            "scenario: " + "; ".join(diff))
         for key, value in zoo.env_changing.items():
             out.append(f"rl_zoo3 trained with {key}: {value}, which this evaluation does not apply")
+        checkpoint = files.model.name != f"{files.zoo_params.name}.zip"  # best_model.zip, rl_model_<N>_steps.zip
+        stats = files.statistics
+        if checkpoint and stats is not None and stats.parent == files.zoo_params and \
+                stats.stat().st_mtime > files.model.stat().st_mtime + 1.0:
+            out.append(f"rl_zoo3 rewrites vecnormalize.pkl at the end of training: {files.model.name} runs with the "
+                       "final statistics, not those of its checkpoint (as rl_zoo3's enjoy --load-best does)")
         if files.model.name == "best_model.zip":
-            if files.statistics is not None and files.statistics.stat().st_mtime > files.model.stat().st_mtime + 1.0:
-                out.append("rl_zoo3 rewrites vecnormalize.pkl at the end of training: best_model.zip runs with the "
-                           "final statistics, not those of its checkpoint (as rl_zoo3's enjoy --load-best does)")
             if zoo.eval_env_kwargs != zoo.env_kwargs:
                 out.append(f"rl_zoo3 chose best_model.zip on evaluation env kwargs {zoo.eval_env_kwargs or '{}'} "
                            f"(training: {zoo.env_kwargs or '{}'})")
