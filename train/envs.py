@@ -4,7 +4,7 @@ controller (M4, or ``"none"`` for a policy trained from scratch).
 * Training: ``n_envs`` environments on the scenario's ``train_seeds`` (a permutation fixed by the run's seed),
   episodes optionally shortened to ``train_duration`` seconds (``python -m train`` runs full episodes: a residual
   trained on 20 s episodes of ``field`` met states of M4's adaptive weights after 20 s it had never seen and
-  raised the t >= 10 s error on 40 s validation episodes by 3x).
+  raised the t >= t_ss error on 40 s validation episodes 4.5-fold).
 * Validation: the first ``n_eval`` of the scenario's ``validation_seeds``, one environment per episode (the whole
   validation is one batched rollout), full duration, the same episodes at every evaluation (the env restarts its
   seed list on ``reset()``). Test seeds are never used here.
