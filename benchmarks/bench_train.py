@@ -52,7 +52,7 @@ def env_only_single(seconds: float) -> float:
 
 def make_env(n_envs: int, base: str = "M4") -> Any:
     from agents.residual_features import ResidualConfig
-    from train.__main__ import TRAIN_DEFAULTS
+    from train.cli import TRAIN_DEFAULTS
     from train.envs import make_train_env
     from train.residual_env import RewardShaping
 

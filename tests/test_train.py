@@ -12,8 +12,9 @@ torch = pytest.importorskip("torch")
 
 from agents.residual import NumpyActor, ResidualPolicy  # noqa: E402
 from agents.residual_features import FEATURE_DIM, ResidualConfig, residual_features  # noqa: E402
-from train.__main__ import build_parser, main, run  # noqa: E402
+from train.__main__ import main  # noqa: E402
 from train.algos import ALGORITHMS, build_model, hyperparameters  # noqa: E402
+from train.cli import build_parser, run  # noqa: E402
 from train.envs import make_train_env  # noqa: E402
 
 TINY = {

@@ -5,7 +5,7 @@ Example::
     python -m train.sweep --algo ppo --seeds 0 1 --grid learning_rate=3e-4,1e-4 --steps 200000 --out runs/sweep \\
         [--select-episodes 100] [--which best] [-- --n-envs 16 --hp n_epochs=5]
 
-Every trial is one ``python -m train`` run (:func:`train.__main__.run`, same defaults, same outputs) with its seed
+Every trial is one ``python -m train`` run (:func:`train.cli.run`, same defaults, same outputs) with its seed
 and grid point, in ``OUT/trials/<seed..._key=value...>/`` (``config.json``, ``model.zip``, ``best/``,
 ``eval_metrics.csv``, ``learning_curve.png``, exported actors), plus ``trial.json`` (seed, grid point, the train
 command line) and ``selection.json``. After training, the trial's policy (``--which best``: the EvalCallback's best
@@ -67,7 +67,7 @@ def parse_grid(items: list[str]) -> dict[str, list[Any]]:
 
 
 def _train_options() -> dict[str, argparse.Action]:
-    from train.__main__ import build_parser
+    from train.cli import build_parser
 
     return {a.dest: a for a in build_parser()._actions if a.option_strings}
 
