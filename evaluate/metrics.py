@@ -49,6 +49,7 @@ __all__ = [
     "tracking_error",
     "metric_windows",
     "episode_metrics",
+    "RunningTrackingMetrics",
 ]
 
 
@@ -412,3 +413,53 @@ def episode_metrics(t: np.ndarray, e: np.ndarray, tau_request: np.ndarray, tau_a
     out["max_abs_tau_applied"] = max_abs(tau_applied)
     out["saturated_fraction"] = saturated_fraction(saturated[..., :-1])
     return out
+
+
+class RunningTrackingMetrics:
+    """The tracking metrics of a batch of episodes accumulated step by step (for a training environment, which
+    keeps no records): per environment, position / attitude RMSE (:func:`tracking_error`, the root of the summed
+    per-DOF mean squares as :func:`episode_metrics`' ``rmse_position`` / ``rmse_attitude``) over the whole
+    episode and over the windows ``t >= start`` (:func:`in_window`) of ``windows`` (keys ``pos_rmse_<name>``...),
+    the effort ``∫ ||tau||² dt``, the saturated fraction and the step count. :meth:`pop` returns one
+    environment's figures and starts it afresh."""
+
+    def __init__(self, n: int, dt: float, windows: Mapping[str, float] | None = None) -> None:
+        self.dt = float(dt)
+        self.windows = {"": 0.0, **{"_" + k: float(v) for k, v in (windows or {}).items()}}
+        self.sums = {w: np.zeros((3, n)) for w in self.windows}  # sum e_p^2, sum e_att^2, samples
+        self.effort = np.zeros(n)
+        self.sat = np.zeros(n)
+        self.steps = np.zeros(n, dtype=np.int64)
+
+    def add(self, alive: np.ndarray, eta: np.ndarray, eta_d: np.ndarray, tau: np.ndarray, saturated: np.ndarray,
+            t: np.ndarray | float) -> None:
+        """One control step of every environment (``alive`` masks those still running); ``t`` is the time of
+        ``eta`` (scalar or per environment)."""
+        e = tracking_error(eta, eta_d)
+        ep2 = np.sum(e[:, :3] ** 2, axis=1)
+        ea2 = np.sum(e[:, 3:] ** 2, axis=1)
+        for w, start in self.windows.items():
+            mask = alive & in_window(np.asarray(t), start)
+            acc = self.sums[w]
+            acc[0] += np.where(mask, ep2, 0.0)
+            acc[1] += np.where(mask, ea2, 0.0)
+            acc[2] += mask
+        self.effort += np.where(alive, np.sum(np.asarray(tau) ** 2, axis=1) * self.dt, 0.0)
+        self.sat += np.where(alive, saturated, 0.0)
+        self.steps += alive
+
+    def pop(self, i: int) -> dict[str, float]:
+        """Environment ``i``'s figures (``nan`` for a window it never reached); its sums restart at zero."""
+        k = max(int(self.steps[i]), 1)
+        out: dict[str, float] = {}
+        for w, acc in self.sums.items():
+            kw = acc[2, i]
+            out["pos_rmse" + w] = float(np.sqrt(acc[0, i] / kw)) if kw > 0 else math.nan
+            out["att_rmse" + w] = float(np.sqrt(acc[1, i] / kw)) if kw > 0 else math.nan
+            acc[:, i] = 0.0
+        out.update({"effort": float(self.effort[i]), "saturated_fraction": float(self.sat[i] / k),
+                    "steps": int(self.steps[i])})
+        self.effort[i] = self.sat[i] = 0.0
+        self.steps[i] = 0
+        return out
+

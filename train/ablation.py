@@ -23,7 +23,7 @@ import numpy as np
 from agents import make_policy
 from agents.residual import ResidualPolicy
 from agents.residual_features import FEATURE_DIM, ResidualConfig
-from rov_gym.kinematics import ssa
+from evaluate.metrics import RunningTrackingMetrics
 from rov_gym.scenarios import get_scenario
 from rov_gym.vector_env import ROVTrackVectorEnv
 
@@ -43,26 +43,26 @@ class PartialCancellation:
 
 
 def rollout(make: Callable[[Any], Any], seeds: list[int]) -> dict[str, np.ndarray]:
-    """Per-episode position / attitude RMSE over the whole run, t >= Tc, t >= t_ss, and effort ``sum |tau|^2 dt``."""
+    """Per-episode position / attitude RMSE over the whole run, t >= Tc, t >= t_ss, and effort ``sum |tau|^2 dt``
+    (:class:`evaluate.metrics.RunningTrackingMetrics` over the samples after each control step)."""
     env = ROVTrackVectorEnv(len(seeds), scenario="field", autoreset_mode="disabled")
     policy = make(env)
     obs, _ = env.reset(seed=seeds)
     sc = env.scenario
-    n, steps = len(seeds), env.n_steps
-    ep, ea, effort = np.zeros((steps, n)), np.zeros((steps, n)), np.zeros(n)
+    n = len(seeds)
+    stats = RunningTrackingMetrics(n, env.dt, {"tc": sc.tc, "ss": sc.t_ss})
+    alive = np.ones(n, dtype=bool)
     start = np.ones(n, dtype=bool)
-    for k in range(steps):
+    for _ in range(env.n_steps):
         action, _ = policy.predict(obs, episode_start=start)
         start[:] = False
         obs, _, _, _, info = env.step(action)
-        e = info["eta"] - info["eta_d"]
-        ep[k], ea[k] = np.sum(e[:, :3] ** 2, axis=1), np.sum(ssa(e[:, 3:]) ** 2, axis=1)
-        effort += np.sum(info["tau_applied"] ** 2, axis=1) * env.dt
-    t = (np.arange(steps) + 1) * env.dt
-    out = {"effort": effort}
-    for name, t0 in (("whole", 0.0), ("tc", sc.tc), ("ss", sc.t_ss)):
-        m = t >= t0 - 1e-9
-        out[f"pos_{name}"], out[f"att_{name}"] = np.sqrt(ep[m].mean(axis=0)), np.sqrt(ea[m].mean(axis=0))
+        stats.add(alive, info["eta"], info["eta_d"], info["tau_applied"], info["saturated"], info["t"])
+    per = [stats.pop(i) for i in range(n)]
+    out = {"effort": np.array([p["effort"] for p in per])}
+    for name, suffix in (("whole", ""), ("tc", "_tc"), ("ss", "_ss")):
+        out[f"pos_{name}"] = np.array([p["pos_rmse" + suffix] for p in per])
+        out[f"att_{name}"] = np.array([p["att_rmse" + suffix] for p in per])
     return out
 
 

@@ -54,8 +54,8 @@ from gymnasium import spaces
 from gymnasium.vector.vector_env import AutoresetMode
 
 from agents.residual_features import ResidualConfig, ResidualStepper, residual_features
+from evaluate.metrics import RunningTrackingMetrics, tracking_error
 from rov_gym.env import ScenarioAttributes
-from rov_gym.kinematics import ssa
 from rov_gym.scenarios import Scenario
 from rov_gym.spaces import OBS_DIM
 from rov_gym.vecenv_common import SharedSimulatorVecEnvMethods
@@ -130,9 +130,9 @@ class RewardShaping:
         if self.l1_weight > 0:
             r = r - self.l1_weight * _l1_error(info["eta"], info["eta_d"])
         if self.log_weight > 0:
-            e = info["eta"] - info["eta_d"]
+            e = tracking_error(info["eta"], info["eta_d"])
             ep2 = np.sum(e[:, :3] ** 2, axis=1)
-            ea2 = np.sum(ssa(e[:, 3:]) ** 2, axis=1)
+            ea2 = np.sum(e[:, 3:] ** 2, axis=1)
             r = r - self.log_weight * (np.log1p(ep2 / self.log_pos_scale**2)
                                        + self.log_att_weight * np.log1p(ea2 / self.log_att_scale**2))
         if self.window_start > 0:
@@ -144,51 +144,8 @@ class RewardShaping:
 
 def _l1_error(eta: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
     """``|p - p_d| + |ssa(Theta - Theta_d)|`` per environment, ``(n,)``."""
-    e = eta - eta_d
-    return np.linalg.norm(e[:, :3], axis=1) + np.linalg.norm(ssa(e[:, 3:]), axis=1)
-
-
-class EpisodeStats:
-    """Per-environment running sums for ``info["episode_metrics"]``: position / attitude RMSE over the whole
-    episode and over the windows ``t >= start`` of ``windows`` (``{"tc": Tc, "ss": t_ss}``: keys
-    ``pos_rmse_tc``...), effort, saturated fraction, steps."""
-
-    def __init__(self, n: int, dt: float, windows: dict[str, float] | None = None) -> None:
-        self.dt = dt
-        self.windows = {"": 0.0, **{"_" + k: float(v) for k, v in (windows or {}).items()}}
-        self.sums = {w: np.zeros((3, n)) for w in self.windows}  # e_p^2, e_att^2, steps
-        self.effort = np.zeros(n)
-        self.sat = np.zeros(n)
-        self.steps = np.zeros(n, dtype=np.int64)
-
-    def add(self, alive: np.ndarray, eta: np.ndarray, eta_d: np.ndarray, tau: np.ndarray, sat: np.ndarray,
-            t: np.ndarray) -> None:
-        e = eta - eta_d
-        ep2 = np.sum(e[:, :3] ** 2, axis=1)
-        ea2 = np.sum(ssa(e[:, 3:]) ** 2, axis=1)
-        for w, start in self.windows.items():
-            m = alive & (np.asarray(t) >= start - 1e-9)
-            acc = self.sums[w]
-            acc[0] += np.where(m, ep2, 0.0)
-            acc[1] += np.where(m, ea2, 0.0)
-            acc[2] += m
-        self.effort += np.where(alive, np.sum(tau**2, axis=1) * self.dt, 0.0)
-        self.sat += np.where(alive, sat, 0.0)
-        self.steps += alive
-
-    def pop(self, i: int) -> dict[str, float]:
-        k = max(int(self.steps[i]), 1)
-        out: dict[str, float] = {}
-        for w, acc in self.sums.items():
-            kw = acc[2, i]
-            out["pos_rmse" + w] = float(np.sqrt(acc[0, i] / kw)) if kw > 0 else float("nan")
-            out["att_rmse" + w] = float(np.sqrt(acc[1, i] / kw)) if kw > 0 else float("nan")
-            acc[:, i] = 0.0
-        out.update({"effort": float(self.effort[i]), "saturated_fraction": float(self.sat[i] / k),
-                    "steps": int(self.steps[i])})
-        self.effort[i] = self.sat[i] = 0.0
-        self.steps[i] = 0
-        return out
+    e = tracking_error(eta, eta_d)
+    return np.linalg.norm(e[:, :3], axis=1) + np.linalg.norm(e[:, 3:], axis=1)
 
 
 class SeedList:
@@ -242,7 +199,7 @@ class ResidualBatch:
         self.reward = reward if isinstance(reward, RewardShaping) else RewardShaping.from_dict(reward)
         self.n = venv.num_envs
         sc = venv.scenario
-        self.stats = EpisodeStats(self.n, float(venv.dt), {"tc": float(sc.tc), "ss": float(sc.t_ss)})
+        self.stats = RunningTrackingMetrics(self.n, float(venv.dt), {"tc": float(sc.tc), "ss": float(sc.t_ss)})
         self.raw = np.zeros((self.n, OBS_DIM))
         self.reset_info: dict[str, Any] = {}
 
