@@ -55,6 +55,7 @@ from gymnasium.vector.vector_env import AutoresetMode
 
 from agents.residual_features import ResidualConfig, ResidualStepper, residual_features
 from evaluate.metrics import RunningTrackingMetrics, tracking_error
+from rov_gym import validation
 from rov_gym.env import ScenarioAttributes
 from rov_gym.scenarios import Scenario
 from rov_gym.spaces import OBS_DIM
@@ -104,10 +105,10 @@ class RewardShaping:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            v = float(getattr(self, f.name))
             positive = f.name in ("reward_scale", "log_pos_scale", "log_att_scale")
-            if not np.isfinite(v) or v < 0 or (positive and v == 0):
-                raise ValueError(f"{f.name} must be finite and {'> 0' if positive else '>= 0'}, got {v!r}")
+            value = validation.real_number(getattr(self, f.name), f"reward shaping {f.name}", minimum=0.0,
+                                           strict_minimum=positive)
+            object.__setattr__(self, f.name, value)  # frozen dataclass: store the checked float
 
     def as_dict(self) -> dict[str, float]:
         return dataclasses.asdict(self)
