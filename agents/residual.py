@@ -39,11 +39,27 @@ from typing import Any
 import numpy as np
 
 from agents.base import episode_start_mask, observation_batch
-from agents.residual_features import FEATURE_DIM, ResidualConfig, ResidualStepper
+from agents.residual_features import ResidualConfig, ResidualStepper, ZeroPolicy
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 #: The shipped residual policy (exported actor + metadata).
 PRETRAINED = PRETRAINED_DIR / "m4_residual.json"
+#: The shipped learned policies by name (exported actors, NumPy only): the residual on M4 and the policies
+#: trained from scratch on ``ROVTrack-v0`` (``field``). ``<name>:seed=<k>`` names training seed ``k``'s actor
+#: (``agents/pretrained/seeds/``), for statistics across training seeds.
+SHIPPED = {"M4+residual": PRETRAINED, "PPO": PRETRAINED_DIR / "ppo.json", "SAC": PRETRAINED_DIR / "sac.json"}
+
+
+def shipped_path(name: str, seed: int | None = None) -> Path:
+    """The exported actor of a shipped learned policy (:data:`SHIPPED`), or of one of its training seeds."""
+    if name not in SHIPPED:
+        raise ValueError(f"unknown shipped policy {name!r}; valid: {sorted(SHIPPED)}")
+    path = SHIPPED[name]
+    if seed is not None:
+        path = PRETRAINED_DIR / "seeds" / f"{path.stem}_seed{int(seed)}.json"
+    if not path.exists():
+        raise FileNotFoundError(f"{name}{'' if seed is None else f' seed {seed}'}: {path} is not shipped")
+    return path
 
 _ACTIVATIONS = {
     "relu": lambda x: np.maximum(x, 0.0),
@@ -126,7 +142,9 @@ class ResidualPolicy:
         """``base`` with an all-zero residual (reproduces the base controller exactly)."""
         from agents import make_policy
 
-        return cls(make_policy(base, env, **base_kwargs), NumpyActor.zeros(FEATURE_DIM), config,
+        cfg = config if isinstance(config, ResidualConfig) else ResidualConfig.from_dict(config)
+        actor = NumpyActor.zeros(cfg.feature_dim, out_dim=cfg.action_dim)
+        return cls(make_policy(base, env, **base_kwargs), actor, cfg,
                    dt=_env_dt(env), name=f"{base}+zero-residual")
 
     @classmethod
@@ -177,8 +195,14 @@ class ResidualPolicy:
             model = getattr(stable_baselines3, meta["algo"].upper()).load(zip_path, device="cpu")
             actor = SB3Actor(model)
         kwargs = {**meta.get("base_kwargs", {}), **(base_kwargs or {})}
-        base = make_policy(meta.get("base", "M4"), env, **kwargs)
-        policy = cls(base, actor, meta["residual"], dt=_env_dt(env), name=f"{meta.get('base', 'M4')}+residual")
+        base_name = meta.get("base", "M4")
+        if base_name == ZeroPolicy.name:  # trained from scratch: the actor is the whole policy
+            base: Any = ZeroPolicy()
+            name = meta.get("name") or meta.get("algo", "learned").upper()
+        else:
+            base = make_policy(base_name, env, **kwargs)
+            name = meta.get("name") or f"{base_name}+residual"
+        policy = cls(base, actor, meta["residual"], dt=_env_dt(env), name=name)
         policy.metadata = meta
         trained_dt = meta.get("dt")
         if trained_dt is not None and env is not None and not math.isclose(float(trained_dt), policy.dt, rel_tol=1e-9):
@@ -220,7 +244,7 @@ class ResidualPolicy:
         if due.any():
             idx = np.flatnonzero(due)
             # float32 as SB3 hands actions to the environment during training
-            raw = np.asarray(self.actor(self.stepper.features(idx))).astype(np.float32).reshape(len(idx), 6)
+            raw = np.asarray(self.actor(self.stepper.features(idx))).astype(np.float32).reshape(len(idx), -1)
             self.stepper.hold(raw, idx)
         action = self.stepper.act()
         return (action[0] if single else action), state

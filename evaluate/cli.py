@@ -32,7 +32,7 @@ from evaluate.cli_common import (
 )
 from evaluate.policies import named_policies, parse_value, resolve_policy
 
-SUBCOMMANDS = ("run", "paper", "list")
+SUBCOMMANDS = ("run", "paper", "list", "learned")
 
 
 def parse_sets(items: Sequence[str] | None) -> dict[str, Any]:
@@ -91,6 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
                          help="skip the beyond-the-paper variant (M4 with restoring forces in its nominal model)")
     _common(paper_p)
     sub.add_parser("list", help="list scenarios, named policies and vehicles")
+    sub.add_parser("learned", help="the learned-baselines table on field's test seeds (python -m evaluate learned -h)",
+                   add_help=False)
     return parser
 
 
@@ -116,6 +118,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or (argv[0] not in SUBCOMMANDS and argv[0] not in ("-h", "--help")):
         argv = ["run", *argv]
+    if argv[0] == "learned":  # the learned-baselines table on the test seeds (its own options)
+        from evaluate.learned import main as learned_main
+
+        return learned_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     command = ["python -m evaluate", *(shlex.quote(a) for a in argv)]
@@ -158,7 +164,7 @@ def _evaluate(args: argparse.Namespace, command: list[str]) -> int:
         specs = []
         for sc in args.scenarios:
             scenario = get_scenario(sc, **sets)
-            sc_seeds = seeds or list(scenario.eval_seeds) or [0]
+            sc_seeds = seeds or list(scenario.test_seeds) or [0]
             for pol in args.policies:
                 specs.append(RunSpec(sc, pol, seeds=sc_seeds, overrides=sets, variant=sc, experiment="run",
                                      decimate=args.decimate, rel_band=args.band_rel, abs_band=args.band_abs,

@@ -98,8 +98,10 @@ class RewardConfig:
     def worst_reward(self, max_position_error: float) -> float:
         """The lowest reward a step can give: position error ``max_position_error`` per axis, attitude
         error ``pi`` per angle, ``|a_i| = 1``, and the divergence penalty."""
-        return -(self.w_position * 3.0 * max_position_error**2 + self.w_attitude * 3.0 * np.pi**2
-                 + self.w_effort * 6.0 + self.divergence_penalty)
+        limit = np.float64(max_position_error)
+        with np.errstate(over="ignore"):  # an unbounded worst case is inf, for the caller to refuse
+            worst = self.w_position * 3.0 * limit * limit + self.w_attitude * 3.0 * np.pi**2 + self.w_effort * 6.0
+        return -float(worst + self.divergence_penalty)
 
 
 #: Randomization fields that scale a coefficient by ``1 + U(-rel, rel)``: must stay below 1.
@@ -142,7 +144,9 @@ class Scenario:
         reward: Reward weights.
         t_ss: Start of the steady-state window for metrics (s).
         max_position_error, max_speed, max_pitch: Divergence limits (m, m/s or rad/s, rad).
-        train_seeds, eval_seeds: Published seed lists (randomised scenarios).
+        train_seeds, validation_seeds, test_seeds: Published, disjoint seed lists (randomised scenarios):
+            training uses ``train_seeds``; early stopping, checkpoint choice and sweeps use
+            ``validation_seeds``; reported numbers use ``test_seeds`` only, which touched neither.
 
     Every field is validated at construction (types, ranges, sizes; ``duration / dt`` at most
     :data:`rov_gym.validation.MAX_EPISODE_STEPS` steps); the errors name the field, the value and
@@ -170,7 +174,8 @@ class Scenario:
     max_speed: float = 20.0
     max_pitch: float = 1.4
     train_seeds: tuple[int, ...] = ()
-    eval_seeds: tuple[int, ...] = ()
+    validation_seeds: tuple[int, ...] = ()
+    test_seeds: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__  # frozen: normalise the validated values in place
@@ -203,11 +208,24 @@ class Scenario:
             raise ValueError(f"reward weights {dataclasses.asdict(self.reward)} with max_position_error "
                              f"{self.max_position_error:g} m give an unbounded (infinite) worst-case reward; "
                              "lower the weights")
-        for key in ("train_seeds", "eval_seeds"):
+        sets = {}
+        for key in ("train_seeds", "validation_seeds", "test_seeds"):
             seeds = tuple(getattr(self, key))
             for i, s in enumerate(seeds):
                 validation.seed(s, f"{key}[{i}]")
             set_(self, key, seeds)
+            sets[key] = set(seeds)
+        names = list(sets)
+        for i, a in enumerate(names):
+            for b in names[i + 1:]:
+                common = sets[a] & sets[b]
+                if common:
+                    raise ValueError(f"{a} and {b} must be disjoint; both hold {sorted(common)[:5]}")
+
+    @property
+    def eval_seeds(self) -> tuple[int, ...]:
+        """The former name of :attr:`validation_seeds` (held-out seeds for selection, not for reported numbers)."""
+        return self.validation_seeds
 
     @property
     def n_steps(self) -> int:
@@ -286,7 +304,8 @@ SCENARIOS: dict[str, Scenario] = {
             randomization=_FIELD_RANDOMIZATION,
             t_ss=10.0,
             train_seeds=tuple(range(0, 1000)),
-            eval_seeds=tuple(range(100_000, 100_100)),
+            validation_seeds=tuple(range(100_000, 100_100)),
+            test_seeds=tuple(range(300_000, 300_200)),
         ),
     )
 }

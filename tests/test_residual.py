@@ -12,9 +12,11 @@ pytest.importorskip("stable_baselines3")
 from agents import make_policy  # noqa: E402
 from agents.residual import NumpyActor, ResidualPolicy  # noqa: E402
 from agents.residual_features import (  # noqa: E402
+    BASE_STATE_NAMES,
     FEATURE_DIM,
     FEATURE_NAMES,
     ResidualConfig,
+    base_state_features,
     combine_actions,
     residual_features,
 )
@@ -210,23 +212,27 @@ def run_blocked(code: str) -> str:
     return proc.stdout
 
 
-def test_shipped_residual_runs_without_torch_sb3_or_train():
+def test_shipped_policies_run_without_torch_sb3_or_train():
+    """M4+residual, PPO and SAC (and every shipped training seed) load and predict with NumPy only."""
     out = run_blocked("""
 import numpy as np
-from agents.residual import load_pretrained
+from agents.residual import PRETRAINED_DIR, SHIPPED, ResidualPolicy, shipped_path
 from rov_gym.vector_env import ROVTrackVectorEnv
 env = ROVTrackVectorEnv(2, scenario="field", duration=0.2)
-policy = load_pretrained(env)
-obs, _ = env.reset(seed=[100000, 100001])
-for _ in range(5):
-    a, _ = policy.predict(obs)
-    obs, *_ = env.step(a)
-assert a.shape == (2, 6) and np.all(np.isfinite(a))
+paths = [shipped_path(name) for name in SHIPPED] + sorted((PRETRAINED_DIR / "seeds").glob("*.json"))
+assert len(paths) >= 3
+for path in paths:
+    policy = ResidualPolicy.load(path, env)
+    obs, _ = env.reset(seed=[300000, 300001])
+    for _ in range(6):
+        a, _ = policy.predict(obs)
+        obs, *_ = env.step(a)
+    assert a.shape == (2, 6) and np.all(np.isfinite(a)), path
 import sys
 assert not any(m.split(".")[0] in ("torch", "stable_baselines3", "train") for m in sys.modules)
-print("ok")
+print("ok", len(paths))
 """)
-    assert out.strip() == "ok"
+    assert out.startswith("ok")
 
 
 def test_import_blocker_blocks():
@@ -237,3 +243,44 @@ def test_import_blocker_blocks():
     proc = subprocess.run([sys.executable, "-c", BLOCKER + "import train.residual_env"], capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode != 0 and "blocked import" in proc.stderr
+
+
+def test_zero_residual_with_m4_state_features_reproduces_m4_exactly():
+    """With M4's state in the features and per-DOF authority (the training default), r = 0 is still M4."""
+    n = len(SEEDS)
+    cfg = ResidualConfig(authority=(1.5, 1.5, 1.5, 0.0, 0.0, 0.0), base_state=True)
+    env_a = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
+    env_b = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
+    base, policy = m4(env_a), ResidualPolicy.zero(env_b, cfg)
+    assert policy.actor.layers[0][0].shape[1] == cfg.feature_dim == FEATURE_DIM + len(BASE_STATE_NAMES)
+    obs_a, _ = env_a.reset(seed=SEEDS)
+    obs_b, _ = env_b.reset(seed=SEEDS)
+    start = np.ones(n, dtype=bool)
+    for _ in range(env_a.n_steps):
+        a, _ = base.predict(obs_a, episode_start=start)
+        b, _ = policy.predict(obs_b, episode_start=start)
+        assert np.array_equal(a, b)
+        start = np.zeros(n, dtype=bool)
+        obs_a, *_ = env_a.step(a)
+        obs_b, *_ = env_b.step(b)
+
+
+def test_no_fuzzy_delta_is_m4_without_its_adaptive_term():
+    """base + no_fuzzy_delta = M4's command with zero fuzzy weights, for M4's wound-up weights mid-episode."""
+    n = len(SEEDS)
+    env = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
+    ctrl = m4(env)
+    obs, _ = env.reset(seed=SEEDS)
+    start = np.ones(n, dtype=bool)
+    for _ in range(60):
+        a, _ = ctrl.predict(obs, episode_start=start)
+        start[:] = False
+        obs, *_ = env.step(a)
+    weights = ctrl.weights
+    assert np.abs(weights).max() > 1e-3  # wound up
+    state = base_state_features(ctrl, obs, weights)
+    scale = np.asarray(env.action_scale)
+    with_w = np.clip(ctrl.control_terms(obs, weights)["tau"] / scale, -1, 1)
+    without = np.clip(ctrl.control_terms(obs, np.zeros_like(weights))["tau"] / scale, -1, 1)
+    assert np.allclose(with_w + state[:, :6], without, atol=1e-9)
+    assert np.abs(state[:, :6]).max() > 1e-3

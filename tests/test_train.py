@@ -11,9 +11,10 @@ pytest.importorskip("stable_baselines3")
 torch = pytest.importorskip("torch")
 
 from agents.residual import NumpyActor, ResidualPolicy  # noqa: E402
-from agents.residual_features import FEATURE_DIM, ResidualConfig  # noqa: E402
-from train.__main__ import build_parser, main, run  # noqa: E402
+from agents.residual_features import FEATURE_DIM, ResidualConfig, residual_features  # noqa: E402
+from train.__main__ import main  # noqa: E402
 from train.algos import ALGORITHMS, build_model, hyperparameters  # noqa: E402
+from train.cli import build_parser, run  # noqa: E402
 from train.envs import make_train_env  # noqa: E402
 
 TINY = {
@@ -32,8 +33,8 @@ def cli(algo: str, out, steps: int, *extra: str) -> list[str]:
     return args
 
 
-def features(n: int = 32) -> np.ndarray:
-    return np.random.default_rng(0).uniform(-3, 3, (n, FEATURE_DIM)).astype(np.float32)
+def features(n: int = 32, dim: int = FEATURE_DIM) -> np.ndarray:
+    return np.random.default_rng(0).uniform(-3, 3, (n, dim)).astype(np.float32)
 
 
 @pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
@@ -42,7 +43,7 @@ def test_fresh_model_outputs_exactly_zero_residual(algo):
     hp = hyperparameters(algo, {k: json.loads(v) if v[0] in "{[" else v
                                 for k, v in (h.split("=", 1) for h in TINY[algo][:1])}, n_envs=2)
     model = build_model(algo, env, hp, seed=0)
-    action, _ = model.predict(features(), deterministic=True)
+    action, _ = model.predict(features(dim=model.observation_space.shape[0]), deterministic=True)
     assert np.array_equal(action, np.zeros_like(action))
 
 
@@ -59,7 +60,7 @@ def test_short_training_saves_and_reloads(algo, tmp_path):
     assert list((out / "logs" / "run_1").glob("events.out.tfevents.*")) and (out / "logs/run_1/progress.csv").exists()
     saved = json.loads((out / "config.json").read_text())
     assert saved["seed"] == 0 and saved["segments"][0]["wall_time_s"] > 0 and "torch" in saved["versions"]
-    obs = features()
+    obs = features(dim=model.observation_space.shape[0])
     a, _ = model.predict(obs, deterministic=True)
     reloaded = ALGORITHMS[algo].load(out / "model.zip", device="cpu")
     b, _ = reloaded.predict(obs, deterministic=True)
@@ -123,3 +124,22 @@ def test_bad_arguments_end_with_one_line_and_status_2_leaving_nothing(tmp_path, 
     status, line = cli_error(main, ["--algo", "ppo", "--steps", "100", "--out", str(out), "--no-progress", *args])
     assert status == 2 and message in line
     assert list(tmp_path.iterdir()) == []  # no output directory, not even an empty one
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_from_scratch_run_exports_a_numpy_policy(algo, tmp_path):
+    """``--base none``: no base controller; the exported actor is the whole policy (named after the algorithm)."""
+    from rov_gym.vector_env import ROVTrackVectorEnv
+
+    out = tmp_path / algo
+    argv = cli(algo, out, 400, "--base", "none", "--eval-freq", "0", "--checkpoint-freq", "0")
+    config, model = run(build_parser().parse_args(argv), argv)
+    assert config["base"] == "none" and config["residual"]["base_state"] is False
+    env = ROVTrackVectorEnv(2, scenario="field", duration=0.2)
+    policy = ResidualPolicy.load(out / "policy_final.json", env)
+    assert policy.name == algo.upper() and isinstance(policy.actor, NumpyActor)
+    obs, _ = env.reset(seed=[0, 1])
+    a, _ = policy.predict(obs)
+    feats = residual_features(obs, np.zeros((2, 6)), np.zeros((2, 6)), policy.config)
+    expected, _ = model.predict(feats, deterministic=True)
+    assert np.allclose(a, np.clip(expected, -1, 1), atol=1e-5) and np.abs(a).max() > 0
