@@ -1,6 +1,6 @@
 """Measure M4 against M4 + residual on identical held-out episodes (batched through the native vector env).
 
-    python -m train.compare                                   # the shipped policy, all 100 field eval seeds
+    python -m train.compare                                   # the shipped policy, the first 100 field test seeds
     python -m train.compare --policy runs/sac/policy_best.json --json out.json
 
 Both controllers run the same episodes through :mod:`evaluate`'s runner (same seeds: same plant, current,
@@ -11,8 +11,8 @@ noise and initial pose; checked by the episodes' fingerprints), and the metrics 
 * control effort ``int ||tau_applied||^2 dt`` (zero-order hold), and the saturated fraction;
 * the paired mean difference (residual - M4) over episodes with a Student-t 95 % CI, and relative changes.
 
-``--exclude-first K`` also reports the episodes after the first ``K`` eval seeds (by default the 20 that
-training's ``EvalCallback`` used to pick the best model), so that model selection cannot flatter the figure.
+The episodes are the scenario's ``test_seeds``, which training and checkpoint choice (``validation_seeds``)
+never see. ``--exclude-first K`` also reports the episodes after the first ``K`` (default 0: off).
 """
 
 from __future__ import annotations
@@ -54,15 +54,15 @@ def paired(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
 
 
 def compare(policy_path: str | None = None, scenario: str = "field", episodes: int = 100, batch: int = 100,
-            exclude_first: int = 20) -> dict[str, Any]:
+            exclude_first: int = 0) -> dict[str, Any]:
     from agents.residual import PRETRAINED
     from evaluate.runner import RunSpec, check_identical_episodes
     from evaluate.tasks import run_many
 
     sc = get_scenario(scenario)
-    seeds = list(sc.eval_seeds[:episodes])
+    seeds = list(sc.test_seeds[:episodes])  # reported figures: test seeds, never used for training or selection
     if len(seeds) < episodes:
-        raise SystemExit(f"scenario {scenario!r} has only {len(sc.eval_seeds)} eval seeds")
+        raise SystemExit(f"scenario {scenario!r} has only {len(sc.test_seeds)} test seeds")
     path = policy_path or str(PRETRAINED)
     runs = {"m4": RunSpec(scenario, "M4", seeds=seeds, label="M4", experiment="compare"),
             "residual": RunSpec(scenario, {"name": "M4+residual", "path": path}, seeds=seeds, label="M4+residual",
@@ -78,7 +78,7 @@ def compare(policy_path: str | None = None, scenario: str = "field", episodes: i
     mb, mr = episode_metrics(results["m4"]), episode_metrics(results["residual"])
     keys = ("pos_rmse", "pos_rmse_ss", "att_rmse", "effort", "saturated_fraction")
     report: dict[str, Any] = {
-        "policy": path, "scenario": scenario, "seeds": f"eval_seeds[0:{episodes}] ({seeds[0]}..{seeds[-1]})",
+        "policy": path, "scenario": scenario, "seeds": f"test_seeds[0:{episodes}] ({seeds[0]}..{seeds[-1]})",
         "t_ss": sc.t_ss, "wall_time_s": wall,
         "diverged": {"m4": int(mb["diverged"].sum()), "residual": int(mr["diverged"].sum())},
         "all": {k: paired(mb[k], mr[k]) for k in keys},
@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenario", default="field")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--batch", type=int, default=100, help="episodes simulated together")
-    p.add_argument("--exclude-first", type=int, default=20)
+    p.add_argument("--exclude-first", type=int, default=0)
     p.add_argument("--json", default=None, help="write the full report here")
     args = p.parse_args(argv)
     rep = compare(args.policy, args.scenario, args.episodes, args.batch, args.exclude_first)
