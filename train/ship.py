@@ -1,6 +1,7 @@
 """Copy a run's exported actor into ``agents/pretrained/`` with its provenance and measured figures.
 
     python -m train.ship RUN_DIR [--which best|final] [--name m4_residual] [--label M4+residual] [--dest DIR]
+    python -m train.ship RUN_SEED0 RUN_SEED1 RUN_SEED2 --name sac --label SAC   # one family over training seeds
 
 Writes ``agents/pretrained/<name>.npz`` (the actor's weights) and ``<name>.json`` (format, residual config,
 training command, seed, steps, wall time, versions and, with ``--compare``, the figures of
@@ -43,16 +44,49 @@ def ship(run_dir: str | Path, which: str = "best", name: str = "m4_residual", co
     return js
 
 
+def ship_family(runs: list[str | Path], name: str, label: str, dest: str | Path | None = None) -> Path:
+    """Ship a family of training runs (one per training seed): every seed's best validation checkpoint to
+    ``<dest>/seeds/<name>_seed<S>``, and the one with the highest mean validation return over the checkpoints
+    of all seeds (``EvalCallback`` on validation seeds; the test seeds play no part) as ``<dest>/<name>``, its
+    ``.json`` recording the rule and every candidate."""
+    from agents.residual import PRETRAINED_DIR
+    from train.callbacks import read_eval_csv
+
+    out_dir = Path(dest) if dest is not None else PRETRAINED_DIR
+    candidates = []
+    for run in map(Path, runs):
+        rows = read_eval_csv(run / "eval_metrics.csv")
+        if not rows:
+            raise SystemExit(f"{run}: no validation evaluations in eval_metrics.csv")
+        row = max(rows, key=lambda r: float(r["mean_reward"]))
+        which = "best" if (run / "policy_best.json").exists() else "final"
+        seed = json.loads((run / "config.json").read_text())["seed"]
+        ship(run, which, f"{name}_seed{seed}", dest=out_dir / "seeds", label=f"{label}:seed={seed}")
+        candidates.append({"run": str(run), "which": which, "best_validation_return": float(row["mean_reward"]),
+                           "best_at_steps": int(float(row["timesteps"]))})
+    chosen = max(candidates, key=lambda c: c["best_validation_return"])
+    js = ship(chosen["run"], chosen["which"], name, dest=out_dir, label=label)
+    meta = json.loads(js.read_text())
+    meta["selection"] = {"rule": "highest mean validation return over the checkpoints of all training seeds "
+                                 "(EvalCallback on the first validation seeds)",
+                         "candidates": candidates, "chosen": chosen["run"], "steps": chosen["best_at_steps"]}
+    js.write_text(json.dumps(meta, indent=2) + "\n")
+    return js
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m train.ship", description=__doc__.split("\n\n")[0])
-    p.add_argument("run_dir")
+    p.add_argument("run_dir", nargs="+", help="one run, or one run per training seed (then: the family's best)")
     p.add_argument("--which", choices=("best", "final"), default="best")
     p.add_argument("--name", default="m4_residual")
     p.add_argument("--compare", default=None, help="JSON written by python -m train.compare --json")
     p.add_argument("--dest", default=None, help="destination directory (default agents/pretrained)")
     p.add_argument("--label", default=None, help="the policy's name in tables (e.g. PPO)")
     args = p.parse_args(argv)
-    print(ship(args.run_dir, args.which, args.name, args.compare, args.dest, args.label))
+    if len(args.run_dir) > 1:
+        print(ship_family(args.run_dir, args.name, args.label or args.name, args.dest))
+    else:
+        print(ship(args.run_dir[0], args.which, args.name, args.compare, args.dest, args.label))
     return 0
 
 
