@@ -32,6 +32,7 @@ from evaluate.metrics import paired_difference_ci
 from evaluate.provenance import provenance
 from evaluate.rl_stats import aggregate_with_ci, probability_of_improvement
 from evaluate.runner import RunSpec
+from evaluate.tables import csv_text, markdown_table
 from evaluate.tasks import run_many
 
 #: The classical rows: the paper's four, sigma-modification, and M4 without adaptation on x, y, z (both one-line
@@ -81,9 +82,8 @@ def compare(base: dict[str, np.ndarray], other: dict[str, np.ndarray]) -> dict[s
             out[key] = {"relative": float("nan"), "low": float("nan"), "high": float("nan"), "n": int(len(a))}
             continue
         ci = paired_difference_ci(a, b)
-        mean_a = float(np.mean(a))
-        out[key] = {"relative": float(ci["relative"]), "low": float(ci["low"]) / mean_a,
-                    "high": float(ci["high"]) / mean_a, "n": int(ci["n"])}
+        out[key] = {"relative": float(ci["relative"]), "low": float(ci["relative_low"]),
+                    "high": float(ci["relative_high"]), "n": int(ci["n"])}
     return out
 
 
@@ -113,40 +113,41 @@ def _fmt(v: float, rel: dict[str, float] | None = None) -> str:
 
 def write_tables(rows: dict[str, dict[str, Any]], seeds_stats: dict[str, dict[str, Any]], out: Path,
                  meta: dict[str, Any]) -> None:
-    """``learned.md`` and ``learned.csv`` from the per-policy summaries."""
+    """``learned.md`` and ``learned.csv`` from the per-policy summaries (:func:`evaluate.tables.markdown_table`,
+    :func:`evaluate.tables.csv_text`)."""
     head = ["policy", "diverged"] + [c[3] for c in COLUMNS]
-    lines = [f"# Learned baselines on `field`, {meta['n_episodes']} test episodes (seeds {meta['seeds']})", "",
-             "Mean over episodes; in brackets the paired per-episode difference against M4 (relative, 95 % CI over "
-             "episodes). Windows: whole run, t ≥ Tc = {tc:g} s, t ≥ t_ss = {tss:g} s.".format(**meta), "",
-             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    csv = [",".join(["policy", "diverged"] + [c[0] for c in COLUMNS] + [f"{c[0]}_rel{s}" for c in COLUMNS
-                                                                          for s in ("", "_low", "_high")])]
+    rel_fields = [f"{c[0]}_rel{s}" for c in COLUMNS for s in ("", "_low", "_high")]
+    table, csv_rows = [], []
     for label, row in rows.items():
         cells = [label, f"{row['diverged']} / {row['n']}"]
         cells += [_fmt(row["mean"][c[0]], None if label == "M4" else row["vs_m4"][c[0]]) for c in COLUMNS]
-        lines.append("| " + " | ".join(cells) + " |")
+        table.append(cells)
         rel = [row["vs_m4"][c[0]].get(k, float("nan")) if label != "M4" else 0.0
                for c in COLUMNS for k in ("relative", "low", "high")]
-        csv.append(",".join([label, str(row["diverged"])] + [f"{row['mean'][c[0]]:.6g}" for c in COLUMNS]
-                            + [f"{v:.6g}" for v in rel]))
+        csv_rows.append({"policy": label, "diverged": str(row["diverged"]),
+                         **{c[0]: f"{row['mean'][c[0]]:.6g}" for c in COLUMNS},
+                         **{f: f"{v:.6g}" for f, v in zip(rel_fields, rel, strict=True)}})
+    lines = [f"# Learned baselines on `field`, {meta['n_episodes']} test episodes (seeds {meta['seeds']})", "",
+             "Mean over episodes; in brackets the paired per-episode difference against M4 (relative, 95 % CI over "
+             "episodes). Windows: whole run, t ≥ Tc = {tc:g} s, t ≥ t_ss = {tss:g} s.".format(**meta), "",
+             markdown_table(head, table)]
     for ref in REFERENCES:
         learned = [lab for lab in rows if lab in LEARNED and ref in rows[lab].get("vs", {})]
         if not learned:
             continue
-        lines += ["", f"## Learned policies against `{ref}` (paired per episode, relative, 95 % CI)", "",
-                  "| policy | " + " | ".join(c[3] for c in COLUMNS) + " |", "|" + "---|" * (len(COLUMNS) + 1)]
+        lines += ["", f"## Learned policies against `{ref}` (paired per episode, relative, 95 % CI)", ""]
+        ref_rows = []
         for lab in learned:
             rel = rows[lab]["vs"][ref]
-            lines.append(f"| {lab} | " + " | ".join(
-                f"{100 * rel[c[0]]['relative']:+.1f} % [{100 * rel[c[0]]['low']:+.1f}, {100 * rel[c[0]]['high']:+.1f}]"
-                for c in COLUMNS) + " |")
+            ref_rows.append([lab] + [f"{100 * rel[c[0]]['relative']:+.1f} % [{100 * rel[c[0]]['low']:+.1f}, "
+                                     f"{100 * rel[c[0]]['high']:+.1f}]" for c in COLUMNS])
+        lines.append(markdown_table(["policy", *(c[3] for c in COLUMNS)], ref_rows))
     if seeds_stats:
         lines += ["", "## Across training seeds", "",
                   "Per test episode, the relative improvement over M4 `(M4 - policy) / M4` (positive: better); its "
                   "interquartile mean over all (training seed, episode) pairs with a stratified-bootstrap 95 % CI, "
-                  "and the probability that a training seed's policy beats M4 on an episode, with its 95 % CI.", "",
-                  "| policy | training seeds | " + " | ".join(c[3] for c in COLUMNS) + " |",
-                  "|" + "---|" * (len(COLUMNS) + 2)]
+                  "and the probability that a training seed's policy beats M4 on an episode, with its 95 % CI.", ""]
+        seed_rows = []
         for label, st in seeds_stats.items():
             cells = [label, str(st["n_runs"])]
             for c in COLUMNS:
@@ -157,10 +158,11 @@ def write_tables(rows: dict[str, dict[str, Any]], seeds_stats: dict[str, dict[st
                 im, pi = s["improvement"], s["prob_improvement"]
                 cells.append(f"IQM {100 * im['iqm']:+.1f} % [{100 * im['iqm_low']:+.1f}, {100 * im['iqm_high']:+.1f}]"
                              f"; P(better) {pi['value']:.2f} [{pi['low']:.2f}, {pi['high']:.2f}]")
-            lines.append("| " + " | ".join(cells) + " |")
+            seed_rows.append(cells)
+        lines.append(markdown_table(["policy", "training seeds", *(c[3] for c in COLUMNS)], seed_rows))
     lines += ["", f"Wall time {meta['wall_time_s']:.0f} s ({meta['command']})."]
     (out / "learned.md").write_text("\n".join(lines) + "\n")
-    (out / "learned.csv").write_text("\n".join(csv) + "\n")
+    (out / "learned.csv").write_text(csv_text(csv_rows, ["policy", "diverged", *(c[0] for c in COLUMNS), *rel_fields]))
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -306,9 +306,10 @@ def paired_difference_ci(a: np.ndarray, b: np.ndarray, confidence: float = 0.95)
     ``a[i]`` and ``b[i]`` must come from the same episode (same seed / initial condition). Extra
     trailing axes (e.g. DOF) are handled elementwise.
 
-    Returns ``dict(mean, low, high, n, relative)`` where ``mean = mean(b - a)``,
-    ``[low, high] = mean ∓ t_{(1+confidence)/2, n-1} * std(b - a, ddof=1) / sqrt(n)`` and
-    ``relative = (mean(b) - mean(a)) / mean(a)`` (``inf``/``NaN`` where ``mean(a) == 0``).
+    Returns ``dict(mean, low, high, n, relative, relative_low, relative_high)`` where ``mean = mean(b - a)``,
+    ``[low, high] = mean ∓ t_{(1+confidence)/2, n-1} * std(b - a, ddof=1) / sqrt(n)``,
+    ``relative = (mean(b) - mean(a)) / mean(a)`` and ``[relative_low, relative_high] = [low, high] / mean(a)``
+    (``inf``/``NaN`` where ``mean(a) == 0``).
 
     Raises
     ------
@@ -331,12 +332,15 @@ def paired_difference_ci(a: np.ndarray, b: np.ndarray, confidence: float = 0.95)
     mean_a = aa.mean(axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         relative = (bb.mean(axis=0) - mean_a) / mean_a
+        relative_low, relative_high = (mean - half) / mean_a, (mean + half) / mean_a
     return {
         "mean": np.asarray(mean),
         "low": np.asarray(mean - half),
         "high": np.asarray(mean + half),
         "n": n,
         "relative": np.asarray(relative),
+        "relative_low": np.asarray(relative_low),
+        "relative_high": np.asarray(relative_high),
     }
 
 

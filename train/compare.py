@@ -50,7 +50,8 @@ def paired(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
     ma = float(np.mean(a))
     return {"m4": ma, "residual": float(np.mean(b)), "diff": float(d["mean"]), "ci_low": float(d["low"]),
             "ci_high": float(d["high"]), "relative": float(d["relative"]),
-            "ci_relative_low": float(d["low"]) / ma, "ci_relative_high": float(d["high"]) / ma, "n": int(d["n"])}
+            "ci_relative_low": float(d["relative_low"]), "ci_relative_high": float(d["relative_high"]),
+            "n": int(d["n"])}
 
 
 def compare(policy_path: str | None = None, scenario: str = "field", episodes: int = 100, batch: int = 100,
