@@ -67,8 +67,8 @@ def per_episode(result: Any) -> dict[str, np.ndarray]:
     """The table's per-episode columns of one :class:`~evaluate.runner.RunResult` (NaN where diverged)."""
     out = {"diverged": np.asarray(result.metrics["diverged"], dtype=bool)}
     for key, metric, role, _ in COLUMNS:
-        name = metric if role is None else f"{metric}[{result.window_roles[role]}]"
-        out[key] = np.asarray(result.metrics[name], dtype=float)
+        out[key] = (np.asarray(result.metrics[metric], dtype=float) if role is None
+                    else result.windowed(metric, role))
     return out
 
 

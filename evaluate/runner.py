@@ -151,6 +151,12 @@ class RunResult:
     def n_episodes(self) -> int:
         return len(self.seeds)
 
+    def windowed(self, metric: str, role: str) -> np.ndarray:
+        """Per-episode ``metric[<window>]`` of the window with ``role`` (``"whole"``, ``"tc"``, ``"ss"``); a window
+        that starts after the end of a (shortened) run falls back to the whole run."""
+        label = self.window_roles.get(role) or self.window_roles["whole"]
+        return np.asarray(self.metrics[f"{metric}[{label}]"], dtype=float)
+
 
 # --------------------------------------------------------------------------------------------------
 # running: one policy instance per "stream", several runs stepped in lockstep

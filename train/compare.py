@@ -30,13 +30,12 @@ from rov_gym.scenarios import get_scenario
 
 def episode_metrics(result: Any) -> dict[str, np.ndarray]:
     """The figures this comparison reports, per episode, from an :class:`evaluate.runner.RunResult`."""
-    met, roles = result.metrics, result.window_roles
-    whole, ss = roles["whole"], roles.get("ss", roles["whole"])
+    met = result.metrics
     return {
-        "pos_rmse": met[f"rmse_position[{whole}]"],
-        "pos_rmse_ss": met[f"rmse_position[{ss}]"],
-        "att_rmse": met[f"rmse_attitude[{whole}]"],
-        "rmse_dof": met[f"rmse[{whole}]"],
+        "pos_rmse": result.windowed("rmse_position", "whole"),
+        "pos_rmse_ss": result.windowed("rmse_position", "ss"),
+        "att_rmse": result.windowed("rmse_attitude", "whole"),
+        "rmse_dof": result.windowed("rmse", "whole"),
         "effort": met["effort_applied"],
         "saturated_fraction": met["saturated_fraction"],
         "diverged": np.asarray(met["diverged"], dtype=float),

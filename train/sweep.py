@@ -122,9 +122,9 @@ def select_metrics(policy_json: Path, scenario: str, seeds: list[int], duration:
 
 
 def _summary(res: Any, np: Any) -> dict[str, Any]:
-    whole = np.asarray(res.metrics[f"rmse_position[{res.window_roles['whole']}]"], dtype=float)
+    whole = res.windowed("rmse_position", "whole")
     ss_label = res.window_roles.get("ss", res.window_roles["whole"])
-    ss = np.asarray(res.metrics[f"rmse_position[{ss_label}]"], dtype=float)
+    ss = res.windowed("rmse_position", "ss")
     div = np.asarray(res.metrics["diverged"], dtype=bool)
     return {"pos_rmse": float(np.nanmean(whole)) if (~div).any() else float("inf"),
             "pos_rmse_std": float(np.nanstd(whole, ddof=1)) if (~div).sum() > 1 else 0.0,
