@@ -39,6 +39,8 @@ from rov_gym.kernel_dispatch import PARALLEL_THRESHOLD  # noqa: E402
 
 ENV_KW = {"scenario": "paper-example-1", "actuator": "ideal", "dt": 1e-3, "wrench_limit": (200, 200, 200, 50, 50, 50)}
 CTRL_SCENARIO = "paper-example-2"
+#: The reference-suite rows: per-episode families (batched NumPy per step) against field's shared table.
+SUITE_TASKS = ("suite-helix", "suite-survey", "suite-station", "suite-mixed")
 TABLE_START, TABLE_END = "<!-- speed-table:start -->", "<!-- speed-table:end -->"
 
 
@@ -114,6 +116,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[1024, 4096])
     parser.add_argument("--eval-duration", type=float, default=10.0, help="simulated s of each evaluate run")
     parser.add_argument("--readme", type=Path, help="rewrite the speed table of this file")
+    parser.add_argument("--only", choices=("suite",), help="measure only this section")
     args = parser.parse_args(argv)
     sec = args.seconds
     load0 = os.getloadavg()
@@ -130,44 +133,58 @@ def main(argv: list[str] | None = None) -> None:
         print(f"  {section:12s} {name:52s} {rate:14,.0f} env-steps/s", flush=True)
 
     # ---------------------------------------------------------------- env only
-    base = steps_per_second(single_loop(ROVTrackEnv(**ENV_KW), None), 200, sec)
-    add("env", "single `ROVTrackEnv.step`", base, 1, dt_env, "1.0 (baseline)")
-    made = steps_per_second(single_loop(gym.make("ROVTrack-v0", **ENV_KW), None), 200, sec)
-    add("env", "single `gym.make(\"ROVTrack-v0\")`", made, 1, dt_env, f"{made / base:.2f} × single")
-    for n in args.sizes:
-        sync = gym.vector.SyncVectorEnv([lambda: ROVTrackEnv(**ENV_KW) for _ in range(n)])
-        sync_rate = steps_per_second(vector_loop(sync, None), n, sec / 2, min_calls=2)
-        sync.close()
-        add("env", f"`SyncVectorEnv`, {n} envs", sync_rate, 1, dt_env, f"{sync_rate / base:.2f} × single")
-        native_env = ROVTrackVectorEnv(n, **ENV_KW)
-        native = steps_per_second(vector_loop(native_env, None), n, sec)
-        add("env", f"native `ROVTrackVectorEnv`, {n} envs", native, threads_for(n, native_env.sim._step_kernel), dt_env,
-            f"{native / sync_rate:.0f} × Sync, {native / base:.0f} × single")
+    if args.only is None:
+        base = steps_per_second(single_loop(ROVTrackEnv(**ENV_KW), None), 200, sec)
+        add("env", "single `ROVTrackEnv.step`", base, 1, dt_env, "1.0 (baseline)")
+        made = steps_per_second(single_loop(gym.make("ROVTrack-v0", **ENV_KW), None), 200, sec)
+        add("env", "single `gym.make(\"ROVTrack-v0\")`", made, 1, dt_env, f"{made / base:.2f} × single")
+        for n in args.sizes:
+            sync = gym.vector.SyncVectorEnv([lambda: ROVTrackEnv(**ENV_KW) for _ in range(n)])
+            sync_rate = steps_per_second(vector_loop(sync, None), n, sec / 2, min_calls=2)
+            sync.close()
+            add("env", f"`SyncVectorEnv`, {n} envs", sync_rate, 1, dt_env, f"{sync_rate / base:.2f} × single")
+            native_env = ROVTrackVectorEnv(n, **ENV_KW)
+            native = steps_per_second(vector_loop(native_env, None), n, sec)
+            add("env", f"native `ROVTrackVectorEnv`, {n} envs", native, threads_for(n, native_env.sim._step_kernel),
+                dt_env, f"{native / sync_rate:.0f} × Sync, {native / base:.0f} × single")
 
-    # ---------------------------------------------------------------- env + controller
-    ctrl_env = gym.make("ROVTrack-v0", scenario=CTRL_SCENARIO)
-    bare = steps_per_second(single_loop(ctrl_env, None), 200, sec)
-    add("env + M4", f"single `gym.make`, no controller ({CTRL_SCENARIO})", bare, 1, dt_ctrl, "1.0 (baseline)")
-    for backend in ("numpy", "numba"):
-        pol = make_policy("M4", ctrl_env, backend=backend)
-        rate = steps_per_second(single_loop(ctrl_env, pol), 200, sec)
-        add("env + M4", f"single `gym.make` + `M4.predict` ({backend})", rate, 1, dt_ctrl,
-            f"{rate / bare:.2f} × no controller")
+        # ---------------------------------------------------------------- env + controller
+        ctrl_env = gym.make("ROVTrack-v0", scenario=CTRL_SCENARIO)
+        bare = steps_per_second(single_loop(ctrl_env, None), 200, sec)
+        add("env + M4", f"single `gym.make`, no controller ({CTRL_SCENARIO})", bare, 1, dt_ctrl, "1.0 (baseline)")
+        for backend in ("numpy", "numba"):
+            pol = make_policy("M4", ctrl_env, backend=backend)
+            rate = steps_per_second(single_loop(ctrl_env, pol), 200, sec)
+            add("env + M4", f"single `gym.make` + `M4.predict` ({backend})", rate, 1, dt_ctrl,
+                f"{rate / bare:.2f} × no controller")
+        for n in args.sizes:
+            venv = ROVTrackVectorEnv(n, CTRL_SCENARIO)
+            bare_n = steps_per_second(vector_loop(venv, None), n, sec)
+            add("env + M4", f"native vector env, {n} envs, no controller", bare_n,
+                threads_for(n, venv.sim._step_kernel), dt_ctrl, f"{bare_n / bare:.0f} × single")
+            m4 = make_policy("M4", venv)
+            rate = steps_per_second(vector_loop(venv, m4), n, sec)
+            add("env + M4", f"native vector env, {n} envs + batched `M4.predict`", rate,
+                threads_for(n, venv.sim._step_kernel, m4._kernel), dt_ctrl, f"{rate / bare_n:.2f} × no controller")
+
+    # ---------------------------------------------------------------- reference suite against field
     for n in args.sizes:
-        venv = ROVTrackVectorEnv(n, CTRL_SCENARIO)
-        bare_n = steps_per_second(vector_loop(venv, None), n, sec)
-        add("env + M4", f"native vector env, {n} envs, no controller", bare_n, threads_for(n, venv.sim._step_kernel),
-            dt_ctrl, f"{bare_n / bare:.0f} × single")
-        m4 = make_policy("M4", venv)
-        rate = steps_per_second(vector_loop(venv, m4), n, sec)
-        add("env + M4", f"native vector env, {n} envs + batched `M4.predict`", rate,
-            threads_for(n, venv.sim._step_kernel, m4._kernel), dt_ctrl, f"{rate / bare_n:.2f} × no controller")
+        field_env = ROVTrackVectorEnv(n, "field")
+        field_rate = steps_per_second(vector_loop(field_env, None), n, sec)
+        add("suite", f"native vector env, {n} envs, `field` (shared helix table)", field_rate,
+            threads_for(n, field_env.sim._step_kernel), field_env.dt, "1.0 (baseline)")
+        for task in SUITE_TASKS:
+            suite_env = ROVTrackVectorEnv(n, task)
+            rate = steps_per_second(vector_loop(suite_env, None), n, sec)
+            add("suite", f"native vector env, {n} envs, `{task}`", rate, threads_for(n, suite_env.sim._step_kernel),
+                suite_env.dt, f"{field_rate / rate:.2f} × field's time per step")
 
     # ---------------------------------------------------------------- evaluate end to end
-    for seeds in (1, 16):
-        rate, steps, dt = evaluate_rate("M4", seeds, args.eval_duration)
-        add("evaluate", f"`evaluate.runner.run` M4, {seeds} seed(s) × {args.eval_duration:g} s", rate,
-            threads_for(seeds), dt, f"{rate / bare:.2f} × single env")
+    if args.only is None:
+        for seeds in (1, 16):
+            rate, steps, dt = evaluate_rate("M4", seeds, args.eval_duration)
+            add("evaluate", f"`evaluate.runner.run` M4, {seeds} seed(s) × {args.eval_duration:g} s", rate,
+                threads_for(seeds), dt, f"{rate / bare:.2f} × single env")
 
     load1 = os.getloadavg()
     print(f"\nload average after: {load1[0]:.2f}\n")

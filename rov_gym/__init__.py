@@ -1,6 +1,7 @@
 """ROVTrack: a 6-DOF BlueROV2 simulator and the ``ROVTrack-v0`` Gymnasium environment.
 
-Importing the package registers ``ROVTrack-v0`` (idempotently)::
+Importing the package registers ``ROVTrack-v0`` and one id per named scenario (``ROVTrack-Field-v0``,
+``ROVTrack-Survey-v0``, ...: :func:`task_env_id`), idempotently::
 
     import gymnasium as gym
     import rov_gym  # noqa: F401
@@ -17,6 +18,7 @@ import gymnasium as gym
 
 from rov_gym.env import ROVTrackEnv
 from rov_gym.params import VehicleParams, available_vehicles, load_vehicle
+from rov_gym.references import FeasibilityReport, ReferenceFamily, check_feasible
 from rov_gym.scenarios import SCENARIOS, Randomization, RewardConfig, Scenario, available_scenarios, get_scenario
 from rov_gym.spaces import DOF_NAMES, OBS_DIM, OBS_SLICES, WRENCH_NAMES, split_observation
 from rov_gym.vector_env import ROVTrackVectorEnv
@@ -29,19 +31,29 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 ENV_ID = "ROVTrack-v0"
 
 
+def task_env_id(scenario: str) -> str:
+    """The Gymnasium id of a named scenario: ``field`` -> ``ROVTrack-Field-v0``, ``suite-survey`` ->
+    ``ROVTrack-Survey-v0``, ``paper-example-1`` -> ``ROVTrack-PaperExample1-v0``."""
+    words = scenario.removeprefix("suite-").split("-")
+    return "ROVTrack-" + "".join(w[:1].upper() + w[1:] for w in words) + "-v0"
+
+
 def register_envs() -> None:
-    """Register ``ROVTrack-v0`` with Gymnasium unless it is already registered."""
-    if ENV_ID not in gym.registry:
-        # No max_episode_steps: the scenario's duration truncates, and make_vec passes the
-        # spec kwargs through to the vector entry point unchanged.
-        gym.register(ENV_ID, entry_point="rov_gym.env:ROVTrackEnv",
-                     vector_entry_point="rov_gym.vector_env:ROVTrackVectorEnv")
+    """Register ``ROVTrack-v0`` and every named scenario's id with Gymnasium (those not registered yet)."""
+    # No max_episode_steps: the scenario's duration truncates, and make_vec passes the
+    # spec kwargs through to the vector entry point unchanged.
+    ids = {ENV_ID: {}, **{task_env_id(name): {"scenario": name} for name in SCENARIOS}}
+    for env_id, kwargs in ids.items():
+        if env_id not in gym.registry:
+            gym.register(env_id, entry_point="rov_gym.env:ROVTrackEnv",
+                         vector_entry_point="rov_gym.vector_env:ROVTrackVectorEnv", kwargs=kwargs)
 
 
 register_envs()
 
 __all__ = [
-    "DOF_NAMES", "ENV_ID", "OBS_DIM", "OBS_SLICES", "SCENARIOS", "WRENCH_NAMES", "ROVTrackEnv", "ROVTrackVectorEnv",
+    "DOF_NAMES", "ENV_ID", "FeasibilityReport", "ReferenceFamily", "check_feasible", "task_env_id",
+    "OBS_DIM", "OBS_SLICES", "SCENARIOS", "WRENCH_NAMES", "ROVTrackEnv", "ROVTrackVectorEnv",
     "Randomization", "RewardConfig", "Scenario", "VehicleParams", "__version__", "available_scenarios",
     "available_vehicles", "get_scenario", "load_vehicle", "register_envs", "split_observation",
 ]

@@ -40,16 +40,17 @@ C_WEIGHTS = 6  # reward: position, attitude, effort, divergence penalty
 C_SCALE = 10  # action scale (6)
 C_NOISE = 16  # 1.0 if the observation carries sensor noise
 C_NOISE_STD = 17  # (12)
-CFG_SIZE = 29
+C_NSTEPS = 29  # control steps in an episode (truncation)
+CFG_SIZE = 30
 # Layout of a row of the info array: eta (6), nu (6), eta_d, tau_request, tau_applied.
 INFO_ETA, INFO_NU, INFO_ETA_D, INFO_TAU_REQUEST, INFO_TAU_APPLIED = 0, 6, 12, 18, 24
 INFO_SIZE = 30
 
 
-def pack_step_config(dt, n_sub, act_d, limits, weights, scale, noise_std):
+def pack_step_config(dt, n_sub, act_d, limits, weights, scale, noise_std, n_steps):
     """The scalars and short vectors of a control step in one array (layout ``C_*``): one kernel argument."""
     cfg = np.zeros(CFG_SIZE)
-    cfg[C_DT], cfg[C_NSUB], cfg[C_ACT_D] = dt, n_sub, act_d
+    cfg[C_DT], cfg[C_NSUB], cfg[C_ACT_D], cfg[C_NSTEPS] = dt, n_sub, act_d, n_steps
     cfg[C_LIMITS:C_LIMITS + 3] = limits
     cfg[C_WEIGHTS:C_WEIGHTS + 4] = weights
     cfg[C_SCALE:C_SCALE + 6] = scale
@@ -260,7 +261,10 @@ def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_
 @nb.njit(**_JIT)
 def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, params, current, step_count, ref_table,
                    noise_block, taus, flags, reward, obs, info):
-    """Advance environments ``lo..hi-1`` with ``active[i]`` by one control period (see ``control_step_serial``)."""
+    """Advance environments ``lo..hi-1`` with ``active[i]`` by one control period (see ``control_step_serial``).
+
+    ``ref_table[i]`` is environment ``i``'s reference ``[eta_d, eta_d_dot, eta_d_ddot]`` at its time after the step.
+    """
     dt, n_sub, act_d = cfg[C_DT], int(cfg[C_NSUB]), cfg[C_ACT_D]
     limits, weights, scale = cfg[C_LIMITS:C_LIMITS + 3], cfg[C_WEIGHTS:C_WEIGHTS + 4], cfg[C_SCALE:C_SCALE + 6]
     noisy = cfg[C_NOISE] > 0.0
@@ -278,7 +282,7 @@ def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, para
         if not active[i]:
             continue
         n_act = u.shape[1]
-        n_ref = ref_table.shape[0] - 1
+        n_ref = int(cfg[C_NSTEPS])
         # normalised action -> requested wrench -> saturated actuator commands
         effort = 0.0
         for j in range(6):
@@ -315,7 +319,6 @@ def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, para
             for j in range(6):
                 tau_app[i, j] += alloc[j, k] * y
         # divergence: non-finite, too far, too fast, near the pitch singularity
-        row = min(step_count[i], n_ref)
         finite = True
         for j in range(ns):
             if not np.isfinite(state[i, j]):
@@ -323,7 +326,7 @@ def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, para
         bad = not finite
         if finite:
             for j in range(3):
-                if abs(state[i, j] - ref_table[row, j]) > limits[0]:
+                if abs(state[i, j] - ref_table[i, j]) > limits[0]:
                     bad = True
             for j in range(6, 12):
                 if abs(state[i, j]) > limits[1]:
@@ -342,10 +345,10 @@ def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, para
         ep, ea = 0.0, 0.0
         for j in range(3):
             # |d| <= max_position_error except on the step that diverges: the clip keeps its reward finite
-            d = min(max(state[i, j] - ref_table[row, j], -limits[0]), limits[0])
+            d = min(max(state[i, j] - ref_table[i, j], -limits[0]), limits[0])
             ep += d * d
         for j in range(3, 6):
-            d = state[i, j] - ref_table[row, j]
+            d = state[i, j] - ref_table[i, j]
             d = ssa_scalar(d)
             ea += d * d
         rew = -(weights[0] * ep + weights[1] * ea + weights[2] * effort)
@@ -360,13 +363,13 @@ def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, para
             else:
                 obs[i, j] = state[i, j]
         for j in range(18):
-            obs[i, 12 + j] = ref_table[row, j]
+            obs[i, 12 + j] = ref_table[i, j]
         obs[i, 30] = step_count[i] * dt
         # the info row: true eta, nu, eta_d, requested and applied wrench (layout INFO_*)
         for j in range(12):
             info[i, j] = state[i, j]
         for j in range(6):
-            info[i, INFO_ETA_D + j] = ref_table[row, j]
+            info[i, INFO_ETA_D + j] = ref_table[i, j]
             info[i, INFO_TAU_REQUEST + j] = tau_req[i, j]
             info[i, INFO_TAU_APPLIED + j] = tau_app[i, j]
 
@@ -389,6 +392,7 @@ def control_step_serial(active, action, cfg, mats, u_lim, act, state, u, params,
     Action -> wrench -> thrusters -> RK4 -> divergence checks, reward and observation. Returns ``False``,
     changing nothing, if an active environment's action is not finite.
 
+    ``ref_table`` ``(N, 18)``: each environment's reference at its time after this step.
     Packed arguments: ``cfg`` (:func:`pack_step_config`), ``mats = [pinv_t, alloc]`` ``(2, 6, n_act)``,
     ``u_lim = [u_min, u_max]`` ``(2, n_act)``, ``act = [A | b | c]`` ``(order, order + 2)`` of the
     actuator dynamics; ``taus = [requested, applied]`` ``(2, N, 6)``; ``flags = [saturated, diverged,

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from rov_gym import validation
+from rov_gym.suite import suite_task_fields
 
 
 @dataclass(frozen=True)
@@ -309,6 +310,11 @@ SCENARIOS: dict[str, Scenario] = {
         ),
     )
 }
+
+
+# The reference-suite tasks (rov_gym/suite.py): field conditions, other references, their own seeds.
+SCENARIOS.update({name: SCENARIOS["field"].replace(name=name, **changes)
+                  for name, changes in suite_task_fields().items()})
 
 
 def available_scenarios() -> list[str]:

@@ -24,6 +24,7 @@ from rov_gym.actuators import Actuator, make_actuator
 from rov_gym.kernel_dispatch import SerialOrThreaded
 from rov_gym.kinetics import pack_params
 from rov_gym.params import VehicleParams, load_vehicle
+from rov_gym.references import ReferenceFamily, ReferenceRows, TableRows, is_family_name, make_rows, rows_for
 from rov_gym.scenarios import Randomization, Scenario
 from rov_gym.spaces import OBS_DIM
 from rov_gym.trajectories import Trajectory, make_trajectory
@@ -64,13 +65,35 @@ def _check_randomization(rnd: Randomization, vehicle: VehicleParams) -> None:
                          f"{rnd.weight_minus_buoyancy:g}: a larger shift can make the buoyancy negative")
 
 
+def make_reference_rows(scenario: Scenario, trajectory: Trajectory | ReferenceFamily | None, n: int
+                        ) -> ReferenceRows:
+    """The reference source of ``n`` environments: the given trajectory or family, else the scenario's.
+
+    A reference of time alone is tabulated once on the episode grid (``n_steps + 1`` rows for all
+    environments); a family draws a parameter row per environment at reset (:mod:`rov_gym.references`).
+    """
+    n_steps, dt = scenario.n_steps, float(scenario.dt)
+    if isinstance(trajectory, ReferenceFamily):
+        return rows_for(trajectory, n, n_steps, dt)
+    if trajectory is None and is_family_name(scenario.trajectory):
+        return make_rows(scenario.trajectory, scenario.trajectory_kwargs, n, n_steps, dt)
+    traj = make_trajectory(trajectory) if trajectory is not None else make_trajectory(
+        scenario.trajectory, **scenario.trajectory_kwargs)
+    # The reference depends on time only, and time is step * dt: tabulate it once.
+    table = np.ascontiguousarray(np.concatenate(traj.evaluate(np.arange(n_steps + 1) * dt), axis=-1))
+    if table.shape != (n_steps + 1, 18) or not np.all(np.isfinite(table)):
+        raise ValueError("the trajectory must return finite values of shape (T, 6) within the scenario's duration")
+    return TableRows(table, n, n_steps, dt)
+
+
 class BatchSimulator:
     """N BlueROV2s on one scenario: state, actuator, reference, disturbances, reward.
 
     Args:
         scenario: The scenario (see :mod:`rov_gym.scenarios`).
         num_envs: Number of vehicles N.
-        trajectory: Optional trajectory (object or pose callable) overriding ``scenario.trajectory``.
+        trajectory: Optional trajectory (object or pose callable) or
+            :class:`~rov_gym.references.ReferenceFamily` overriding ``scenario.trajectory``.
         vehicle: Optional :class:`VehicleParams` overriding ``scenario.vehicle``.
     """
 
@@ -83,8 +106,6 @@ class BatchSimulator:
             _check_randomization(scenario.randomization, self.vehicle)
         self.actuator: Actuator = make_actuator(
             scenario.actuator, **({"wrench_limit": scenario.wrench_limit} if scenario.actuator == "ideal" else {}))
-        self.trajectory = make_trajectory(trajectory) if trajectory is not None else make_trajectory(
-            scenario.trajectory, **scenario.trajectory_kwargs)
         self.dt = float(scenario.dt)
         self.n_steps = scenario.n_steps
         # Refuse before allocating: per env the noise block and a few copies of state and observation.
@@ -95,11 +116,8 @@ class BatchSimulator:
                               validation.MAX_ALLOCATION_BYTES, "bytes of simulator state",
                               f"use fewer environments than {self.n} or shorter episodes")
         self.action_scale = self.actuator.wrench_limits
-        # The reference depends on time only, and time is step * dt: tabulate it once.
-        ref = self.trajectory.evaluate(np.arange(self.n_steps + 1) * self.dt)
-        self.reference_table = np.ascontiguousarray(np.concatenate(ref, axis=-1))  # (n_steps+1, 18)
-        if not np.all(np.isfinite(self.reference_table)):
-            raise ValueError("the trajectory returned non-finite values within the scenario's duration")
+        #: Each environment's reference, one (N, 18) block per step (rov_gym.references.rows).
+        self.reference_rows = make_reference_rows(scenario, trajectory, self.n)
         rnd = scenario.randomization
         self._randomized = rnd is not None
         self._noise = rnd is not None and rnd.has_noise
@@ -133,7 +151,8 @@ class BatchSimulator:
         self._cfg = _kernels.pack_step_config(
             self.dt, scenario.substeps, float(act.D),
             [scenario.max_position_error, scenario.max_speed, scenario.max_pitch],
-            [w.w_position, w.w_attitude, w.w_effort, w.divergence_penalty], self.action_scale, self._noise_std)
+            [w.w_position, w.w_attitude, w.w_effort, w.divergence_penalty], self.action_scale, self._noise_std,
+            self.n_steps)
         self._mats = np.ascontiguousarray(np.stack([act.pseudo_inverse_T, act.allocation]))
         self._u_lim = np.ascontiguousarray(np.stack([act.u_min, act.u_max]))
         self._act_k = np.ascontiguousarray(np.concatenate([act.A, act.B.reshape(-1, 1), act.C.reshape(-1, 1)], axis=1))
@@ -173,10 +192,12 @@ class BatchSimulator:
         self.saturated[idx] = False
         self._flags[3, idx] = False  # not truncated
         self.step_count[idx] = 0
+        idx = np.asarray(idx, dtype=np.int64)
+        self.reference_rows.reset(idx, rngs)  # the reference's draws come after the plant's, current's, noise's
         self._writable_outputs()
         self.last_info[idx, INFO_SLICES["eta"]] = self.state[idx, :6]
         self.last_info[idx, INFO_SLICES["nu"]] = self.state[idx, 6:12]
-        self.last_info[idx, INFO_SLICES["eta_d"]] = self.reference_table[0, :6]
+        self.last_info[idx, INFO_SLICES["eta_d"]] = self.reference_rows.rows(idx, self.step_count[idx])[:, :6]
         self.last_info[idx, INFO_SLICES["tau_request"]] = 0.0  # no wrench requested or applied yet
         self.last_info[idx, INFO_SLICES["tau_applied"]] = 0.0
 
@@ -283,10 +304,12 @@ class BatchSimulator:
         if active is not self._all_active:  # the environments not stepped keep their outputs
             idle = ~active
             obs[idle], info[idle] = self.last_obs[idle], self.last_info[idle]
+        ref = self.reference_rows.next_rows(self.step_count)  # every environment's reference after this step
         if not self._step_kernel(self.n, active, action, self._cfg, self._mats, self._u_lim, self._act_k, self.state,
-                                 self.u, self.params, cur, self.step_count, self.reference_table, self._noise_block_k,
+                                 self.u, self.params, cur, self.step_count, ref, self._noise_block_k,
                                  self._taus, self._flags, self.last_reward, obs, info):
             _non_finite_action()
+        self.reference_rows.commit(active)
         self._spare_outputs = (self.last_obs, self.last_info)
         self.last_obs, self.last_info, self._outputs_handed_out = obs, info, False
         return self.diverged, self.pitch_singular
@@ -294,7 +317,7 @@ class BatchSimulator:
     # ------------------------------------------------------------------ outputs
     def reference(self) -> np.ndarray:
         """``[eta_d, eta_d_dot, eta_d_ddot]`` (N, 18) at each environment's current time."""
-        return self.reference_table[np.minimum(self.step_count, self.n_steps)]
+        return self.reference_rows.rows(np.arange(self.n), self.step_count)
 
     @property
     def time(self) -> np.ndarray:
@@ -309,7 +332,7 @@ class BatchSimulator:
             rows = np.arange(self.n)[idx]
             nav = nav + self._noise_std * self.noise_block[rows, k]
         obs[:, :12] = nav
-        obs[:, 12:30] = self.reference_table[np.minimum(self.step_count[idx], self.n_steps)]
+        obs[:, 12:30] = self.reference_rows.rows(np.arange(self.n)[idx], self.step_count[idx])
         obs[:, 30] = self.step_count[idx] * self.dt
         return obs
 

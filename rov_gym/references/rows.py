@@ -1,0 +1,167 @@
+"""The reference rows the simulator hands to its compiled step: ``[eta_d, eta_d_dot, eta_d_ddot]`` ``(N, 18)``.
+
+Before each control step the simulator asks for every environment's reference at its time after the step
+(:meth:`ReferenceRows.next_rows`), passes the ``(N, 18)`` block to the kernel, and commits it
+(:meth:`ReferenceRows.commit`) for the environments that stepped. Three sources:
+
+* :class:`TableRows`: a reference of time alone (the paper's helix and setpoint, a user's trajectory),
+  tabulated once per episode grid (``n_steps + 1`` rows shared by all environments) and gathered per step;
+* :class:`FamilyRows`: a :class:`~rov_gym.references.base.ReferenceFamily` with one parameter row per
+  environment, evaluated in batched NumPy at each environment's time;
+* :class:`ModelRows`: a stateful family (the reference model), integrated one step per control period;
+* :class:`MixtureRows`: a family drawn per episode among several, each environment delegated to its family's rows.
+
+Memory: the table is one episode for all environments, the others ``O(N)``: no per-environment episode table.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from rov_gym.references.base import ReferenceFamily
+
+Index = np.ndarray
+
+
+class ReferenceRows:
+    """Interface of a reference source for ``n`` environments on the grid ``k dt``, ``k <= n_steps``."""
+
+    def __init__(self, n: int, n_steps: int, dt: float) -> None:
+        self.n, self.n_steps, self.dt = n, n_steps, dt
+
+    def reset(self, idx: Index, rngs: Sequence[np.random.Generator]) -> None:
+        """Draw the reference of each environment in ``idx`` from ``rngs[i]`` (after the simulator's draws)."""
+
+    def rows(self, idx: Index, steps: np.ndarray) -> np.ndarray:
+        """The reference ``(len(idx), 18)`` of environments ``idx`` at steps ``steps`` (clamped)."""
+        raise NotImplementedError
+
+    def next_rows(self, steps: np.ndarray, idx: Index | None = None) -> np.ndarray:
+        """The reference ``(n, 18)`` (C-contiguous) of every environment (or ``(len(idx), 18)`` of those in
+        ``idx``) one step after ``steps`` (``(n,)``, every environment's step)."""
+        raise NotImplementedError
+
+    def commit(self, active: np.ndarray) -> None:
+        """The environments ``active`` (bool ``(n,)``) took the step :meth:`next_rows` prepared."""
+
+    def _times(self, steps: np.ndarray) -> np.ndarray:
+        return np.minimum(steps, self.n_steps) * self.dt
+
+
+class TableRows(ReferenceRows):
+    """A time-only reference tabulated on the episode grid: ``table (n_steps + 1, 18)``."""
+
+    def __init__(self, table: np.ndarray, n: int, n_steps: int, dt: float) -> None:
+        super().__init__(n, n_steps, dt)
+        self.table = table
+
+    def rows(self, idx: Index, steps: np.ndarray) -> np.ndarray:
+        return self.table[np.minimum(steps, self.n_steps)]
+
+    def next_rows(self, steps: np.ndarray, idx: Index | None = None) -> np.ndarray:
+        return self.table[np.minimum((steps if idx is None else steps[idx]) + 1, self.n_steps)]
+
+
+class FamilyRows(ReferenceRows):
+    """A closed-form family, one parameter row per environment (``params (n, k)``, drawn at reset)."""
+
+    def __init__(self, family: ReferenceFamily, n: int, n_steps: int, dt: float) -> None:
+        super().__init__(n, n_steps, dt)
+        self.family = family
+        self.params = np.zeros((n, family.n_params))
+
+    def reset(self, idx: Index, rngs: Sequence[np.random.Generator]) -> None:
+        for i in idx:
+            self.params[i] = self.family.draw(rngs[i])
+        if not np.isfinite(self.params[idx]).all():
+            raise ValueError(f"the {self.family.name!r} family drew non-finite parameters")
+
+    def rows(self, idx: Index, steps: np.ndarray) -> np.ndarray:
+        return np.concatenate(self.family.evaluate(self.params[idx], self._times(steps)), axis=1)
+
+    def next_rows(self, steps: np.ndarray, idx: Index | None = None) -> np.ndarray:
+        if idx is None:
+            return np.concatenate(self.family.evaluate(self.params, self._times(steps + 1)), axis=1)
+        return np.concatenate(self.family.evaluate(self.params[idx], self._times(steps[idx] + 1)), axis=1)
+
+
+class ModelRows(FamilyRows):
+    """A stateful family: its state ``(n, ...)`` advances with the plant (held once the episode's end is reached)."""
+
+    def __init__(self, family: ReferenceFamily, n: int, n_steps: int, dt: float) -> None:
+        super().__init__(family, n, n_steps, dt)
+        self.state = family.initial_state(n)
+        self._staged: tuple[Index | None, np.ndarray] = (None, self.state.copy())
+
+    def reset(self, idx: Index, rngs: Sequence[np.random.Generator]) -> None:
+        super().reset(idx, rngs)
+        self.state[idx] = self.family.initial_state(len(idx))
+
+    def rows(self, idx: Index, steps: np.ndarray) -> np.ndarray:
+        return np.concatenate(self.family.output(self.state[idx]), axis=1)
+
+    def next_rows(self, steps: np.ndarray, idx: Index | None = None) -> np.ndarray:
+        sel = slice(None) if idx is None else idx
+        state, steps = self.state[sel], steps[sel]
+        advanced = self.family.advance(self.params[sel], state, self._times(steps), self.dt)
+        ended = (steps >= self.n_steps).reshape((-1,) + (1,) * (state.ndim - 1))
+        staged = np.where(ended, state, advanced)
+        self._staged = (idx, staged)
+        return np.concatenate(self.family.output(staged), axis=1)
+
+    def commit(self, active: np.ndarray) -> None:
+        idx, staged = self._staged
+        if idx is None:
+            self.state[active] = staged[active]
+        else:
+            mine = active[idx]
+            self.state[idx[mine]] = staged[mine]
+
+
+def rows_for(family: ReferenceFamily, n: int, n_steps: int, dt: float) -> FamilyRows:
+    """The rows of a family: :class:`ModelRows` for a stateful one, else :class:`FamilyRows`."""
+    return (ModelRows if family.stateful else FamilyRows)(family, n, n_steps, dt)
+
+
+class MixtureRows(ReferenceRows):
+    """One family per episode, drawn uniformly from ``families`` (first draw of the reference at reset)."""
+
+    def __init__(self, families: Sequence[ReferenceFamily], n: int, n_steps: int, dt: float) -> None:
+        super().__init__(n, n_steps, dt)
+        self.families = tuple(families)
+        self.parts = [rows_for(f, n, n_steps, dt) for f in self.families]
+        self.choice = np.zeros(n, dtype=np.int64)
+        self._parts_stepped: list[FamilyRows] = []
+
+    def reset(self, idx: Index, rngs: Sequence[np.random.Generator]) -> None:
+        for i in idx:
+            self.choice[i] = rngs[i].integers(len(self.families))
+        for f, part in enumerate(self.parts):
+            part.reset(idx[self.choice[idx] == f], rngs)
+
+    def rows(self, idx: Index, steps: np.ndarray) -> np.ndarray:
+        out = np.empty((len(idx), 18))
+        picks = self.choice[idx]
+        for f, part in enumerate(self.parts):
+            mine = picks == f
+            if mine.any():
+                out[mine] = part.rows(idx[mine], steps[mine])
+        return out
+
+    def next_rows(self, steps: np.ndarray, idx: Index | None = None) -> np.ndarray:
+        idx = np.arange(self.n) if idx is None else idx
+        out = np.empty((len(idx), 18))
+        picks = self.choice[idx]
+        self._parts_stepped = []
+        for f, part in enumerate(self.parts):
+            mine = picks == f
+            if mine.any():
+                out[mine] = part.next_rows(steps, idx[mine])
+                self._parts_stepped.append(part)
+        return out
+
+    def commit(self, active: np.ndarray) -> None:
+        for part in self._parts_stepped:
+            part.commit(active)
