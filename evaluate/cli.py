@@ -6,6 +6,7 @@ Subcommands (``run`` is the default when none is given)::
     python -m evaluate run --scenario field --policies M4 "M4:gamma=2" my_pkg.ctrl:MyController \\
         --seeds 100000-100009 --set tc=7 --out results/field --latex
     python -m evaluate paper --out results/paper [--overwrite]
+    python -m evaluate benchmark --policies M1 M2 M3 M4 PPO --out results/benchmark [--tasks ...] [--seeds ...]
     python -m evaluate list
 """
 
@@ -32,7 +33,7 @@ from evaluate.cli_common import (
 )
 from evaluate.policies import named_policies, parse_value, resolve_policy
 
-SUBCOMMANDS = ("run", "paper", "list", "learned")
+SUBCOMMANDS = ("run", "paper", "list", "learned", "benchmark")
 
 
 def parse_sets(items: Sequence[str] | None) -> dict[str, Any]:
@@ -93,6 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="list scenarios, named policies and vehicles")
     sub.add_parser("learned", help="the learned-baselines table on field's test seeds (python -m evaluate learned -h)",
                    add_help=False)
+    sub.add_parser("benchmark", help="policies across the reference suite's tasks, a leaderboard "
+                                     "(python -m evaluate benchmark -h)", add_help=False)
     return parser
 
 
@@ -122,6 +125,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from evaluate.learned import main as learned_main
 
         return learned_main(argv[1:])
+    if argv[0] == "benchmark":  # the reference suite's leaderboard (its own options)
+        from evaluate.benchmark import main as benchmark_main
+
+        return benchmark_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     command = ["python -m evaluate", *(shlex.quote(a) for a in argv)]

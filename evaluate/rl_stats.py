@@ -50,9 +50,15 @@ def stratified_bootstrap_ci(scores: np.ndarray, statistic: Callable[[np.ndarray]
     rng = np.random.default_rng(seed)
     cols = np.arange(n_tasks)
     values = np.empty(reps)
-    for r in range(reps):
-        rows = rng.integers(0, n_runs, size=(n_runs, n_tasks))
-        values[r] = statistic(x[rows, cols])
+    if statistic is iqm:  # the same draws in a few calls (the same stream), the trimmed means along an axis
+        step = max(1, int(4e6 // x.size))
+        for r0 in range(0, reps, step):
+            rows = rng.integers(0, n_runs, size=(min(step, reps - r0), n_runs, n_tasks))
+            values[r0:r0 + rows.shape[0]] = stats.trim_mean(x[rows, cols].reshape(rows.shape[0], -1), 0.25, axis=1)
+    else:
+        for r in range(reps):
+            rows = rng.integers(0, n_runs, size=(n_runs, n_tasks))
+            values[r] = statistic(x[rows, cols])
     a = (1 - confidence) / 2
     return float(np.quantile(values, a)), float(np.quantile(values, 1 - a))
 

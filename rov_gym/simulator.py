@@ -15,6 +15,7 @@ environments are batched.
 from __future__ import annotations
 
 import sys
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -24,7 +25,16 @@ from rov_gym.actuators import Actuator, make_actuator
 from rov_gym.kernel_dispatch import SerialOrThreaded
 from rov_gym.kinetics import pack_params
 from rov_gym.params import VehicleParams, load_vehicle
-from rov_gym.references import ReferenceFamily, ReferenceRows, TableRows, is_family_name, make_rows, rows_for
+from rov_gym.references import (
+    ReferenceFamily,
+    ReferenceRows,
+    TableRows,
+    check_feasible,
+    is_family_name,
+    make_rows,
+    rows_for,
+)
+from rov_gym.references.user import is_import_name, load_reference
 from rov_gym.scenarios import Randomization, Scenario
 from rov_gym.spaces import OBS_DIM
 from rov_gym.trajectories import Trajectory, make_trajectory
@@ -65,25 +75,50 @@ def _check_randomization(rnd: Randomization, vehicle: VehicleParams) -> None:
                          f"{rnd.weight_minus_buoyancy:g}: a larger shift can make the buoyancy negative")
 
 
-def make_reference_rows(scenario: Scenario, trajectory: Trajectory | ReferenceFamily | None, n: int
-                        ) -> ReferenceRows:
+def make_reference_rows(scenario: Scenario, trajectory: Trajectory | ReferenceFamily | str | None, n: int,
+                        vehicle: VehicleParams, actuator: Actuator) -> ReferenceRows:
     """The reference source of ``n`` environments: the given trajectory or family, else the scenario's.
+
+    ``trajectory`` (or, when ``None``, ``scenario.trajectory``) is a reference object, a pose callable, or a name:
+    a bundled trajectory (``"helix"``), a family (``"survey"``, ``"mixed"``) or ``"module:Name"`` to import.
+    A user's reference (an object or an imported one) is checked with :func:`rov_gym.check_feasible` (a warning).
 
     A reference of time alone is tabulated once on the episode grid (``n_steps + 1`` rows for all
     environments); a family draws a parameter row per environment at reset (:mod:`rov_gym.references`).
     """
     n_steps, dt = scenario.n_steps, float(scenario.dt)
+    kwargs = scenario.trajectory_kwargs if trajectory is None else {}
+    if trajectory is None:
+        trajectory = scenario.trajectory
+    user = not isinstance(trajectory, str) or is_import_name(trajectory)
+    if isinstance(trajectory, str) and is_import_name(trajectory):
+        trajectory, kwargs = load_reference(trajectory, kwargs), {}
+    if isinstance(trajectory, str) and is_family_name(trajectory):
+        return make_rows(trajectory, kwargs, n, n_steps, dt)
     if isinstance(trajectory, ReferenceFamily):
         return rows_for(trajectory, n, n_steps, dt)
-    if trajectory is None and is_family_name(scenario.trajectory):
-        return make_rows(scenario.trajectory, scenario.trajectory_kwargs, n, n_steps, dt)
-    traj = make_trajectory(trajectory) if trajectory is not None else make_trajectory(
-        scenario.trajectory, **scenario.trajectory_kwargs)
+    traj = make_trajectory(trajectory, **kwargs)
     # The reference depends on time only, and time is step * dt: tabulate it once.
     table = np.ascontiguousarray(np.concatenate(traj.evaluate(np.arange(n_steps + 1) * dt), axis=-1))
     if table.shape != (n_steps + 1, 18) or not np.all(np.isfinite(table)):
         raise ValueError("the trajectory must return finite values of shape (T, 6) within the scenario's duration")
+    if user:
+        warn_if_infeasible(scenario, vehicle, actuator, (table[:, :6], table[:, 6:12], table[:, 12:]))
     return TableRows(table, n, n_steps, dt)
+
+
+def warn_if_infeasible(scenario: Scenario, vehicle: VehicleParams, actuator: Actuator,
+                       samples: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    """Warn (once per simulator) when a user's reference asks more than the scenario's vehicle and actuator give
+    (:func:`rov_gym.check_feasible`, with the scenario's largest current as the margin)."""
+    rnd = scenario.randomization
+    current = float(np.linalg.norm(scenario.current_ned[:2]))
+    if rnd is not None:
+        current += rnd.current_speed_max * (1.0 + rnd.current_variation)
+    report = check_feasible(samples, vehicle, actuator, current_speed=current)
+    if not report.ok:
+        warnings.warn(f"the reference of scenario {scenario.name!r} asks more than the vehicle can give: "
+                      + "; ".join(report.violations()), stacklevel=3)
 
 
 class BatchSimulator:
@@ -117,7 +152,7 @@ class BatchSimulator:
                               f"use fewer environments than {self.n} or shorter episodes")
         self.action_scale = self.actuator.wrench_limits
         #: Each environment's reference, one (N, 18) block per step (rov_gym.references.rows).
-        self.reference_rows = make_reference_rows(scenario, trajectory, self.n)
+        self.reference_rows = make_reference_rows(scenario, trajectory, self.n, self.vehicle, self.actuator)
         rnd = scenario.randomization
         self._randomized = rnd is not None
         self._noise = rnd is not None and rnd.has_noise

@@ -21,7 +21,7 @@ HELD_OUT_TASK = FAMILY_TASKS[HELD_OUT_FAMILY]
 BENCHMARK_TASKS = tuple(FAMILY_TASKS.values())
 #: Seeds per set; each task's block starts at ``SEED_BLOCK * (k + 1)`` (``field`` uses 0 .. 300,199).
 SEED_BLOCK = 1_000_000
-N_TRAIN, N_VALIDATION, N_TEST = 1000, 100, 100
+N_TRAIN, N_VALIDATION, N_TEST = 1000, 100, 50
 
 
 def _seed_sets(k: int) -> dict[str, tuple[int, ...]]:
