@@ -26,6 +26,8 @@ from rov_gym.kernel_dispatch import SerialOrThreaded
 from rov_gym.kinetics import pack_params
 from rov_gym.params import VehicleParams, load_vehicle
 from rov_gym.references import (
+    FAMILIES,
+    MIXED,
     ReferenceFamily,
     ReferenceRows,
     TableRows,
@@ -37,7 +39,7 @@ from rov_gym.references import (
 from rov_gym.references.user import is_import_name, load_reference
 from rov_gym.scenarios import Randomization, Scenario
 from rov_gym.spaces import OBS_DIM
-from rov_gym.trajectories import Trajectory, make_trajectory
+from rov_gym.trajectories import TRAJECTORIES, Trajectory, make_trajectory
 
 NOISE_BLOCK = 256
 #: The arrays of an ``info`` dict in a row of :attr:`BatchSimulator.last_info`.
@@ -97,6 +99,9 @@ def make_reference_rows(scenario: Scenario, trajectory: Trajectory | ReferenceFa
         return make_rows(trajectory, kwargs, n, n_steps, dt)
     if isinstance(trajectory, ReferenceFamily):
         return rows_for(trajectory, n, n_steps, dt)
+    if isinstance(trajectory, str) and trajectory not in TRAJECTORIES:
+        raise ValueError(f"unknown trajectory {trajectory!r}; valid names: {sorted(TRAJECTORIES)}, the families "
+                         f"{sorted(FAMILIES)}, {MIXED!r}, or 'module:Name' of your own")
     traj = make_trajectory(trajectory, **kwargs)
     # The reference depends on time only, and time is step * dt: tabulate it once.
     table = np.ascontiguousarray(np.concatenate(traj.evaluate(np.arange(n_steps + 1) * dt), axis=-1))

@@ -340,7 +340,41 @@ def test_user_references_run_in_the_single_and_the_vector_env(reference):
      r"unknown survey family parameter key\(s\) \['speeed'\]"),
     (lambda: ROVTrackEnv("suite-mixed", trajectory_kwargs={"family": 1}), ValueError,
      r"unknown mixed trajectory_kwargs key\(s\) \['family'\]"),
+    (lambda: ROVTrackEnv("field", trajectory="circle"), ValueError,
+     r"unknown trajectory 'circle'; valid names: \['helix', 'setpoint'\], the families \['helix-family'"),
 ])
 def test_every_new_parameter_has_a_named_error(make, error, match):
     with pytest.raises(error, match=match):
         make()
+
+
+USER_MODULE = '''
+import numpy as np
+
+
+class Line:
+    """A straight line at ``speed`` m/s along x."""
+
+    def __init__(self, speed=0.2):
+        self.speed = speed
+
+    def evaluate(self, t):
+        t = np.asarray(t, dtype=float)
+        p, v, a = (np.zeros(t.shape + (6,)) for _ in range(3))
+        p[..., 0], v[..., 0] = self.speed * t, self.speed
+        return p, v, a
+'''
+
+
+def test_a_reference_named_module_colon_name_is_imported_and_checked(tmp_path):
+    module = tmp_path / "user_refs.py"
+    module.write_text(USER_MODULE)
+    env = ROVTrackEnv("field", trajectory=f"{module}:Line", duration=0.5)
+    env.reset(seed=0)
+    obs, *_ = env.step(np.zeros(6))
+    assert obs[12] == pytest.approx(0.2 * env.dt) and obs[18] == pytest.approx(0.2)
+    fast = get_scenario("field", trajectory=f"{module}:Line", trajectory_kwargs={"speed": 5.0}, duration=0.5)
+    with pytest.warns(UserWarning, match="asks more than the vehicle can give: horizontal speed"):
+        ROVTrackEnv(fast)
+    with pytest.raises(ValueError, match="has no attribute 'Circle'"):
+        ROVTrackEnv("field", trajectory=f"{module}:Circle")
