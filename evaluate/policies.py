@@ -27,12 +27,10 @@ from __future__ import annotations
 
 import ast
 import dataclasses
-import hashlib
 import importlib
 import importlib.util
 import inspect
 import re
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -315,22 +313,9 @@ def _resolve_named(name: str, overrides: dict[str, Any], env: Any, spec: Any) ->
 
 
 def _import_module(module: str) -> Any:
-    if module.endswith(".py"):
-        path = Path(module).resolve()
-        if not path.is_file():
-            raise ValueError(f"policy module file {module!r} not found")
-        mod_name = f"_rovtrack_user_{path.stem}_{hashlib.sha1(str(path).encode()).hexdigest()[:8]}"
-        if mod_name in sys.modules:
-            return sys.modules[mod_name]
-        spec = importlib.util.spec_from_file_location(mod_name, path)
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[mod_name] = mod
-        spec.loader.exec_module(mod)
-        return mod
-    try:
-        return importlib.import_module(module)
-    except ModuleNotFoundError as exc:
-        raise ValueError(f"cannot import policy module {module!r} ({exc}); {_policy_forms()}") from exc
+    from rov_gym.references.user import import_module
+
+    return import_module(module, "policy", _policy_forms())
 
 
 def _resolve_class(module: str, cls_name: str, kwargs: dict[str, Any], env: Any, spec: Any) -> ResolvedPolicy:

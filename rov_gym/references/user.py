@@ -15,6 +15,7 @@ import inspect
 import sys
 from collections.abc import Mapping
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 FORMS = "a reference is named 'module:Name' or 'path/to/file.py:Name'"
@@ -25,12 +26,17 @@ def is_import_name(name: str) -> bool:
     return ":" in name
 
 
-def _module(module: str) -> Any:
+def import_module(module: str, what: str = "reference", hint: str = FORMS) -> ModuleType:
+    """Import ``module`` (a dotted name, or a ``.py`` file path loaded once under a name derived from its path).
+
+    Raises:
+        ValueError: the file does not exist or the module cannot be imported (naming ``what`` and ``hint``).
+    """
     if module.endswith(".py"):
         path = Path(module).resolve()
         if not path.is_file():
-            raise ValueError(f"reference module file {module!r} not found; {FORMS}")
-        mod_name = f"_rovtrack_reference_{path.stem}_{hashlib.sha1(str(path).encode()).hexdigest()[:8]}"
+            raise ValueError(f"{what} module file {module!r} not found; {hint}")
+        mod_name = f"_rovtrack_user_{path.stem}_{hashlib.sha1(str(path).encode()).hexdigest()[:8]}"
         if mod_name not in sys.modules:
             spec = importlib.util.spec_from_file_location(mod_name, path)
             mod = importlib.util.module_from_spec(spec)
@@ -40,7 +46,7 @@ def _module(module: str) -> Any:
     try:
         return importlib.import_module(module)
     except ModuleNotFoundError as exc:
-        raise ValueError(f"cannot import reference module {module!r} ({exc}); {FORMS}") from exc
+        raise ValueError(f"cannot import {what} module {module!r} ({exc}); {hint}") from exc
 
 
 def load_reference(name: str, kwargs: Mapping[str, Any]) -> Any:
@@ -48,7 +54,7 @@ def load_reference(name: str, kwargs: Mapping[str, Any]) -> Any:
     module, _, attr = name.rpartition(":")
     if not module or not attr:
         raise ValueError(f"bad reference name {name!r}; {FORMS}")
-    obj: Any = _module(module)
+    obj: Any = import_module(module)
     for part in attr.split("."):
         if not hasattr(obj, part):
             raise ValueError(f"module {module!r} has no attribute {attr!r}; {FORMS}")
