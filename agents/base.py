@@ -29,7 +29,7 @@ import inspect
 import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
-from typing import Any, Self
+from typing import Any, Protocol, Self, runtime_checkable
 
 import numpy as np
 
@@ -197,6 +197,17 @@ def env_parameters(env: Any) -> dict[str, Any]:
     return out
 
 
+@runtime_checkable
+class PredefinedTimePolicy(Protocol):
+    """A policy that may state the time by which it converges (:class:`Controller`, the residual policy)."""
+
+    def predefined_time(self) -> float | None:
+        """The predefined time (s), or ``None``: the scenario's ``Tc`` applies."""
+
+    def predefined_time_source(self) -> str:
+        """Where the predefined time comes from (``"policy M4 (tcs=5, tcr=5)"``)."""
+
+
 class Controller(ABC):
     """Base class of the model-based controllers: nominal model, tracking errors, ``predict``.
 
@@ -270,6 +281,35 @@ class Controller(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name}, vehicle={self.vehicle.name!r}, dt={self.dt:g}, tc={self.tc:g})"
+
+    # ------------------------------------------------------------------ predefined time
+    def predefined_time(self) -> float | None:
+        """The time (s) by which the design makes every DOF converge, or ``None`` when it names none (M1, M2):
+        the scenario's ``Tc`` applies then. M3: ``tc``; M4: ``max(tcs, tcr)``."""
+        return None
+
+    def predefined_time_source(self) -> str:
+        """Where :meth:`predefined_time` comes from, for the results (``"policy M3 (tc=5)"``)."""
+        return f"policy {self.name} (tc={self.tc:g})"
+
+    def settling_time_bound(self) -> float | None:
+        """Upper bound (s) on the settling time of every DOF the design guarantees (``None``: no bound)."""
+        return None
+
+    def sliding_phase_bound(self) -> float | None:
+        """Upper bound (s) on the sliding phase (``None``: the design states none)."""
+        return None
+
+    def reaching_phase_bound(self) -> float | None:
+        """Upper bound (s) on the reaching phase (``None``: the design states none)."""
+        return None
+
+    def time_bounds(self) -> dict[str, float]:
+        """The stated bounds among :meth:`settling_time_bound`, :meth:`sliding_phase_bound` and
+        :meth:`reaching_phase_bound`, by method name (recorded with the results)."""
+        bounds = {"settling_time_bound": self.settling_time_bound(), "sliding_phase_bound": self.sliding_phase_bound(),
+                  "reaching_phase_bound": self.reaching_phase_bound()}
+        return {k: float(v) for k, v in bounds.items() if v is not None}
 
     # ------------------------------------------------------------------ errors
     #: The batch :meth:`predict` has checked, while it runs (the inner calls need not check it again).

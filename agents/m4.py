@@ -181,6 +181,13 @@ class PredefinedTimeFuzzySMC(Controller):
                 "leakage": self.leakage.tolist()}
 
     # ------------------------------------------------------------------ bounds
+    def predefined_time(self) -> float:
+        """``max(tcs, tcr)``: the earliest Tc by which both phases have ended."""
+        return max(float(self.tcs), float(self.tcr))
+
+    def predefined_time_source(self) -> str:
+        return f"policy {self.name} (tcs={float(self.tcs):g}, tcr={float(self.tcr):g})"
+
     def settling_time_bound(self) -> float:
         """``T*(Tcs) + T*(Tcr)``: the bound on the whole loop (reaching, then sliding)."""
         return m4_bound(self.tcs, self.tcr, self.sigma1, self.sigma2, self.sigma3)

@@ -168,6 +168,10 @@ class PredefinedTimeNFTSMC(_TerminalSurfaceController):
         """``(C_v / Tc) (k31 sig(s)^(2 p32 - 1) + k32 sig(s)^(2 q32 - 1))``."""
         return (self.cv / self.tc) * (self.k31 * sig(s, 2.0 * self.p32 - 1.0) + self.k32 * sig(s, 2.0 * self.q32 - 1.0))
 
+    def predefined_time(self) -> float:
+        """``tc``: the reaching law's predefined time."""
+        return float(self.tc)
+
     def reaching_time_bound(self) -> float:
         """Upper bound on the reaching time of every DOF (s): ``Tc`` with the conservative ``C_v``."""
         return float(np.max(self.tc * conservative_cv(self.k31, self.k32, self.p32, self.q32) / self.cv))

@@ -30,6 +30,7 @@ This module needs NumPy only for an exported actor: it imports neither torch, St
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import warnings
@@ -38,16 +39,40 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import episode_start_mask, observation_batch
+from agents.base import Controller, episode_start_mask, observation_batch
+from agents.classical import make_controller
 from agents.residual_features import ResidualConfig, ResidualStepper, ZeroPolicy
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 #: The shipped residual policy (exported actor + metadata).
 PRETRAINED = PRETRAINED_DIR / "m4_residual.json"
-#: The shipped learned policies by name (exported actors, NumPy only): the residual on M4 and the policies
-#: trained from scratch on ``ROVTrack-v0`` (``field``). ``<name>:seed=<k>`` names training seed ``k``'s actor
-#: (``agents/pretrained/seeds/``), for statistics across training seeds.
-SHIPPED = {"M4+residual": PRETRAINED, "PPO": PRETRAINED_DIR / "ppo.json", "SAC": PRETRAINED_DIR / "sac.json"}
+#: The format tag of an exported actor's metadata (``<stem>.json``, written by :mod:`train.export`).
+ACTOR_FORMAT = "rovtrack-residual-actor"
+
+
+@functools.cache
+def shipped_policies() -> dict[str, Path]:
+    """The shipped learned policies by name: every exported actor in ``agents/pretrained/`` under the ``name`` of
+    its metadata (the residual on M4 and the policies trained from scratch on ``field``). ``<name>:seed=<k>``
+    names training seed ``k``'s actor (``agents/pretrained/seeds/``), for statistics across training seeds.
+
+    Raises:
+        RuntimeError: two shipped files claim one name.
+    """
+    found: dict[str, Path] = {}
+    for path in sorted(PRETRAINED_DIR.glob("*.json")):
+        meta = json.loads(path.read_text())
+        if str(meta.get("format", "")).split("/")[0] != ACTOR_FORMAT:
+            continue
+        name = str(meta.get("name") or path.stem)
+        if name in found:
+            raise RuntimeError(f"shipped policies {found[name].name} and {path.name} are both named {name!r}")
+        found[name] = path
+    return found
+
+
+#: :func:`shipped_policies` (read once).
+SHIPPED = shipped_policies()
 
 
 def shipped_path(name: str, seed: int | None = None) -> Path:
@@ -60,6 +85,7 @@ def shipped_path(name: str, seed: int | None = None) -> Path:
     if not path.exists():
         raise FileNotFoundError(f"{name}{'' if seed is None else f' seed {seed}'}: {path} is not shipped")
     return path
+
 
 _ACTIVATIONS = {
     "relu": lambda x: np.maximum(x, 0.0),
@@ -131,6 +157,14 @@ class ResidualPolicy:
         """The base controller."""
         return self.stepper.base
 
+    def predefined_time(self) -> float | None:
+        """The base controller's predefined time (``None`` for a policy trained from scratch)."""
+        return self.base.predefined_time() if isinstance(self.base, Controller) else None
+
+    def predefined_time_source(self) -> str:
+        """The base controller's :meth:`~agents.base.Controller.predefined_time_source`."""
+        return self.base.predefined_time_source() if isinstance(self.base, Controller) else "scenario"
+
     def __repr__(self) -> str:
         return (f"ResidualPolicy({self.name}, base={self.base!r}, authority={self.config.authority}, "
                 f"hold={self.config.hold})")
@@ -140,11 +174,9 @@ class ResidualPolicy:
     def zero(cls, env: Any, config: ResidualConfig | dict | None = None, base: str = "M4",
              **base_kwargs: Any) -> ResidualPolicy:
         """``base`` with an all-zero residual (reproduces the base controller exactly)."""
-        from agents import make_policy
-
         cfg = config if isinstance(config, ResidualConfig) else ResidualConfig.from_dict(config)
         actor = NumpyActor.zeros(cfg.feature_dim, out_dim=cfg.action_dim)
-        return cls(make_policy(base, env, **base_kwargs), actor, cfg,
+        return cls(make_controller(base, env, **base_kwargs), actor, cfg,
                    dt=_env_dt(env), name=f"{base}+zero-residual")
 
     @classmethod
@@ -159,8 +191,6 @@ class ResidualPolicy:
             which: For a training directory: ``"final"`` (``model.zip``) or ``"best"`` (``best/best_model.zip``).
             base_kwargs: Extra base-controller arguments (override the saved ones).
         """
-        from agents import make_policy
-
         p = Path(PRETRAINED if path is None else path)
         if p.suffix == ".npz":
             p = p.with_suffix(".json")
@@ -170,7 +200,7 @@ class ResidualPolicy:
                 p = cands[0]
         if p.suffix == ".json" and p.name != "config.json":
             meta = json.loads(p.read_text())
-            if meta.get("format", "").split("/")[0] != "rovtrack-residual-actor":
+            if meta.get("format", "").split("/")[0] != ACTOR_FORMAT:
                 raise ValueError(f"{p} is not an exported residual actor (format {meta.get('format')!r})")
             w = np.load(p.parent / meta.get("weights", p.with_suffix(".npz").name))
             n_layers = len([k for k in w.files if k.startswith("W")])
@@ -200,7 +230,7 @@ class ResidualPolicy:
             base: Any = ZeroPolicy()
             name = meta.get("name") or meta.get("algo", "learned").upper()
         else:
-            base = make_policy(base_name, env, **kwargs)
+            base = make_controller(base_name, env, **kwargs)
             name = meta.get("name") or f"{base_name}+residual"
         policy = cls(base, actor, meta["residual"], dt=_env_dt(env), name=name)
         policy.metadata = meta

@@ -96,8 +96,8 @@ def threads_for(n_envs: int, *choosers: object) -> int:
 
 
 def evaluate_rate(policy: str, seeds: int, duration: float) -> tuple[float, int, float]:
-    """``evaluate.runner.run`` end to end (env, policy, recording, metrics): (env-steps/s, steps, dt)."""
-    from evaluate.runner import RunSpec, run
+    """``evaluate.engine.runner.run`` end to end (env, policy, recording, metrics): (env-steps/s, steps, dt)."""
+    from evaluate.engine.runner import RunSpec, run
 
     spec = RunSpec(CTRL_SCENARIO, policy, seeds=tuple(range(seeds)), overrides={"duration": duration})
     run(RunSpec(CTRL_SCENARIO, policy, seeds=(0,), overrides={"duration": 0.01}))  # warm-up (compilation)
@@ -166,7 +166,7 @@ def main(argv: list[str] | None = None) -> None:
     # ---------------------------------------------------------------- evaluate end to end
     for seeds in (1, 16):
         rate, steps, dt = evaluate_rate("M4", seeds, args.eval_duration)
-        add("evaluate", f"`evaluate.runner.run` M4, {seeds} seed(s) × {args.eval_duration:g} s", rate,
+        add("evaluate", f"`evaluate.engine.runner.run` M4, {seeds} seed(s) × {args.eval_duration:g} s", rate,
             threads_for(seeds), dt, f"{rate / bare:.2f} × single env")
 
     load1 = os.getloadavg()

@@ -7,6 +7,7 @@ Subcommands (``run`` is the default when none is given)::
         --seeds 100000-100009 --set tc=7 --out results/field --latex
     python -m evaluate paper --out results/paper [--overwrite]
     python -m evaluate list
+    python -m evaluate robustness|learned|compare|ablation ...   # the studies (evaluate.studies)
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from typing import Any
 
 from evaluate.cli_common import (
     BAD_INPUT,
+    add_backend_arguments,
     integer_type,
     prepare_out_dir,
     real_type,
@@ -30,9 +32,16 @@ from evaluate.cli_common import (
     seed_item,
     seed_list,
 )
-from evaluate.policies import named_policies, parse_value, resolve_policy
+from evaluate.engine.policies import named_policies, parse_value, resolve_policy
 
-SUBCOMMANDS = ("run", "paper", "list", "learned")
+#: The studies with their own command line: ``python -m evaluate <name> -h``.
+STUDIES = {
+    "learned": ("evaluate.studies.learned", "the learned-baselines table on field's test seeds"),
+    "robustness": ("evaluate.studies.robustness", "Monte Carlo on field and M4 under current and parameter error"),
+    "compare": ("evaluate.studies.compare", "a learned policy against its base on identical held-out episodes"),
+    "ablation": ("evaluate.studies.ablation", "why the residual on M4 is hard: M4's terms removed one by one"),
+}
+SUBCOMMANDS = ("run", "paper", "list", *STUDIES)
 
 
 def parse_sets(items: Sequence[str] | None) -> dict[str, Any]:
@@ -66,8 +75,6 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-share", action="store_true",
                    help="one policy instance per run (default: runs whose environments present the same controller "
                         "parameters share one instance, stepped in lockstep; results are identical)")
-    from evaluate.ray_backend import add_backend_arguments
-
     add_backend_arguments(p)  # --backend {local,ray} --ray-address --batch-size --max-retries
 
 
@@ -91,8 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
                          help="skip the beyond-the-paper variant (M4 with restoring forces in its nominal model)")
     _common(paper_p)
     sub.add_parser("list", help="list scenarios, named policies and vehicles")
-    sub.add_parser("learned", help="the learned-baselines table on field's test seeds (python -m evaluate learned -h)",
-                   add_help=False)
+    for name, (_, text) in STUDIES.items():
+        sub.add_parser(name, help=f"{text} (python -m evaluate {name} -h)", add_help=False)
     return parser
 
 
@@ -118,10 +125,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or (argv[0] not in SUBCOMMANDS and argv[0] not in ("-h", "--help")):
         argv = ["run", *argv]
-    if argv[0] == "learned":  # the learned-baselines table on the test seeds (its own options)
-        from evaluate.learned import main as learned_main
+    if argv[0] in STUDIES:  # a study with its own options
+        import importlib
 
-        return learned_main(argv[1:])
+        return importlib.import_module(STUDIES[argv[0]][0]).main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     command = ["python -m evaluate", *(shlex.quote(a) for a in argv)]
@@ -144,15 +151,17 @@ def _list() -> int:
 
 
 def _evaluate(args: argparse.Namespace, command: list[str]) -> int:
-    from evaluate import outputs
-    from evaluate.runner import RunSpec
-    from evaluate.tasks import run_many
+    from evaluate.engine.runner import RunSpec
+    from evaluate.engine.tasks import run_many
+    from evaluate.output.writer import write_outputs
 
     prepare_out_dir(args.out, args.overwrite)  # fail before simulating
     sets = parse_sets(args.sets)
     seeds = seed_list(args.seeds)
+    write = write_outputs
     if args.command == "paper":
-        from evaluate.paper import EX1_SCENARIO, EX2_SCENARIO, paper_specs
+        from evaluate.studies.paper import EX1_SCENARIO, EX2_SCENARIO, paper_specs
+        from evaluate.studies.paper_report import write_paper_outputs as write
 
         _validate([EX2_SCENARIO, EX1_SCENARIO], ["M4"], sets)
         specs = paper_specs(seeds=seeds or (0,), decimate=args.decimate, beyond=not args.no_beyond,
@@ -175,7 +184,7 @@ def _evaluate(args: argparse.Namespace, command: list[str]) -> int:
             raise ValueError(f"the same policy is given twice for a scenario: {dup}")
     t0 = time.perf_counter()
     if args.backend == "ray":
-        from evaluate.ray_backend import run_many_ray
+        from evaluate.engine.ray_backend import run_many_ray
 
         results = run_many_ray(specs, address=args.ray_address, batch_size=args.batch_size,
                                max_retries=args.max_retries, progress=not args.no_progress, share=not args.no_share)
@@ -184,10 +193,9 @@ def _evaluate(args: argparse.Namespace, command: list[str]) -> int:
                            share=not args.no_share)
     t_sim = time.perf_counter() - t0
     with results_directory(args.out, args.overwrite) as tmp:  # moved into place only when complete
-        outputs.write_outputs(results, tmp, command=command, latex=args.latex, figures=not args.no_figures,
-                              paper=args.command == "paper", wall_time=t_sim,
-                              extra_config={"subcommand": args.command, "seeds": seeds, "scenario_overrides": sets,
-                                            "workers": _workers(args.workers), "backend": args.backend})
+        write(results, tmp, command=command, latex=args.latex, figures=not args.no_figures, wall_time=t_sim,
+              extra_config={"subcommand": args.command, "seeds": seeds, "scenario_overrides": sets,
+                            "workers": _workers(args.workers), "backend": args.backend})
     total = time.perf_counter() - t0
     steps = sum(r.steps for r in results)
     print(f"{len(results)} runs, {steps:,} control steps in {t_sim:.1f} s (+{total - t_sim:.1f} s for outputs); "

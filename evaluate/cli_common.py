@@ -1,6 +1,6 @@
 """What every command line of the project shares: checked argument types and the atomic results directory.
 
-Used by ``python -m evaluate``, ``python -m evaluate.robustness``, ``python -m train`` and ``python -m
+Used by ``python -m evaluate``, ``python -m evaluate robustness``, ``python -m train`` and ``python -m
 train.sweep``:
 
 * **Argument types** (:func:`seed_list`, :func:`integer_type`, :func:`real_type`, :func:`scenario_type`) for
@@ -172,3 +172,24 @@ def run_checked(parser: argparse.ArgumentParser, call: Callable[[], int | None],
         return call() or 0
     except errors as exc:
         return error_status(parser, exc)
+
+
+# ------------------------------------------------------------------ execution backend
+def add_backend_arguments(p: argparse.ArgumentParser) -> None:
+    """``--backend``, ``--ray-address``, ``--batch-size``, ``--max-retries`` (read by :func:`backend_kwargs`)."""
+    from evaluate.engine.ray_backend import BACKENDS, DEFAULT_MAX_RETRIES
+
+    p.add_argument("--backend", choices=BACKENDS, default="local",
+                   help="local: worker processes on this machine; ray: Ray tasks on the cluster ray.init reaches")
+    p.add_argument("--ray-address", default=None,
+                   help="Ray cluster address (default: $RAY_ADDRESS, else a local cluster started for the run)")
+    p.add_argument("--batch-size", type=integer_type(1), default=None,
+                   help="episodes per batch/task (default: about 4 batches per CPU per group, within memory)")
+    p.add_argument("--max-retries", type=integer_type(0), default=DEFAULT_MAX_RETRIES,
+                   help=f"retries of a failed Ray task (default {DEFAULT_MAX_RETRIES})")
+
+
+def backend_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """The :func:`evaluate.engine.ray_backend.run_specs` keyword arguments of :func:`add_backend_arguments`' options."""
+    return {"backend": args.backend, "address": args.ray_address, "batch_size": args.batch_size,
+            "max_retries": args.max_retries}

@@ -147,7 +147,7 @@ def _scratch(tmp_path: Path, files: dict[str, str]) -> Path:
     ({"rov_gym/env.py": "import stable_baselines3\n"}, "only rov_gym/sb3.py may import stable_baselines3"),
     ({"agents/residual.py": "def load():\n    import train.algos\n"}, "agents must not import train"),
     ({"evaluate/cli.py": "from train import sweep\n"}, "evaluate must not import train"),
-    ({"train/sweep.py": "from evaluate.policies import _split_top_level\n"}, "private name"),
+    ({"train/sweep.py": "from evaluate.engine.policies import _split_top_level\n"}, "private name"),
 ])
 def test_layer_check_catches_violations(tmp_path: Path, files: dict[str, str], expected: str) -> None:
     root = _scratch(tmp_path, files)
@@ -157,10 +157,10 @@ def test_layer_check_catches_violations(tmp_path: Path, files: dict[str, str], e
 
 def test_cycle_check_catches_a_function_local_cycle(tmp_path: Path) -> None:
     root = _scratch(tmp_path, {
-        "evaluate/robustness.py": "from evaluate.robustness_report import write_study\n",
-        "evaluate/robustness_report.py": "def split():\n    from evaluate.robustness import EXP_EX2\n",
+        "evaluate/robustness.py": "from evaluate.studies.robustness_report import write_study\n",
+        "evaluate/robustness_report.py": "def split():\n    from evaluate.studies.robustness import EXP_EX2\n",
     })
-    assert cycles(import_graph(root)) == [["evaluate.robustness", "evaluate.robustness_report"]]
+    assert cycles(import_graph(root)) == [["evaluate.studies.robustness", "evaluate.studies.robustness_report"]]
 
 
 def test_sb3_adapter_may_import_sb3(tmp_path: Path) -> None:

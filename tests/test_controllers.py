@@ -28,7 +28,7 @@ from agents import (
 )
 from agents.base import env_parameters
 from agents.m4 import joint_fuzzy_basis, joint_log_firing, normalized_basis, per_dof_fuzzy_basis
-from evaluate.metrics import convergence_times
+from evaluate.metrics.tracking import convergence_times
 from rov_gym import ROVTrackEnv, ROVTrackVectorEnv, load_vehicle
 from rov_gym.kinematics import eta_dot, jacobian, jacobian_dot_nu, ssa
 from rov_gym.kinetics import restoring_forces, state_derivative
@@ -93,7 +93,7 @@ def closed_loop(policies: list, vehicle, eta0: np.ndarray, nu0: np.ndarray, dura
                 surfaces: bool = False) -> dict[str, np.ndarray]:
     """Run ``len(policies)`` equal groups of ``ROVTrackVectorEnv`` environments, group ``g`` under ``policies[g]``.
 
-    Returns ``e1`` ``(n, T, 6)`` (time axis -2, as :mod:`evaluate.metrics` wants), ``t`` ``(T,)`` and,
+    Returns ``e1`` ``(n, T, 6)`` (time axis -2, as :mod:`evaluate.metrics.tracking` wants), ``t`` ``(T,)`` and,
     with ``surfaces``, each group's ``s`` from its own surface.
     """
     n_group = eta0.shape[0]

@@ -8,12 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from evaluate import cli, runner
+from evaluate import cli
 from evaluate.cli_common import parse_seeds
-from evaluate.metrics import metric_windows
-from evaluate.policies import ResolvedPolicy, parse_overrides, resolve_policy
-from evaluate.runner import RunSpec, check_identical_episodes, run
-from evaluate.tasks import run_many
+from evaluate.engine import runner
+from evaluate.engine.policies import ResolvedPolicy, parse_overrides, resolve_policy
+from evaluate.engine.runner import RunSpec, check_identical_episodes, run
+from evaluate.engine.tasks import run_many
+from evaluate.metrics.tracking import metric_windows
 
 THIS = Path(__file__).resolve()
 SHORT = {"duration": 0.3}
@@ -311,7 +312,7 @@ def test_residual_policy_by_name_matches_m4_start_and_runs():
     """'M4+residual' resolves to the shipped residual policy; it acts and differs from plain M4."""
     import numpy as np
 
-    from evaluate.policies import resolve_policy
+    from evaluate.engine.policies import resolve_policy
     from rov_gym import ROVTrackVectorEnv
 
     env = ROVTrackVectorEnv(2, scenario="field", duration=0.2)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from evaluate.rl_stats import aggregate_with_ci, iqm, probability_of_improvement, stratified_bootstrap_ci
+from evaluate.metrics.rl_stats import aggregate_with_ci, iqm, probability_of_improvement, stratified_bootstrap_ci
 from rov_gym.scenarios import SCENARIOS, get_scenario
 
 

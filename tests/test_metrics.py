@@ -1,4 +1,4 @@
-"""Tests for evaluate.metrics against hand-computed values on synthetic signals."""
+"""Tests for evaluate.metrics.tracking against hand-computed values on synthetic signals."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from evaluate import metrics as m
+from evaluate.metrics import tracking as m
 
 DT = 0.01
 

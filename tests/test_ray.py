@@ -17,9 +17,15 @@ import pytest
 
 ray = pytest.importorskip("ray", reason="ray is not installed (pip install 'rovtrack[ray]')")
 
-from evaluate.ray_backend import run_many_ray  # noqa: E402
-from evaluate.runner import RunError, RunSpec  # noqa: E402
-from evaluate.tasks import CrashOnce, merge_results, plan_tasks, run_many  # noqa: E402
+import fault_injection  # noqa: E402
+from fault_injection import CrashOnce  # noqa: E402
+from ray import cloudpickle  # noqa: E402
+
+from evaluate.engine.ray_backend import run_many_ray  # noqa: E402
+from evaluate.engine.runner import RunError, RunSpec  # noqa: E402
+from evaluate.engine.tasks import merge_results, plan_tasks, run_many  # noqa: E402
+
+cloudpickle.register_pickle_by_value(fault_injection)  # Ray's workers do not import tests/
 
 SEEDS = list(range(100_000, 100_006))
 SHORT = {"duration": 0.5}
@@ -114,7 +120,7 @@ def test_killed_task_is_retried_and_every_episode_is_kept_once(cluster, local_re
 
 
 def test_robustness_command_on_ray(cluster, tmp_path):
-    from evaluate import robustness
+    from evaluate.studies import robustness
 
     out = tmp_path / "rob"
     args = ["--out", str(out), "--backend", "ray", "--no-progress", "--field-seeds", "200000-200003",

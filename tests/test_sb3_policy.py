@@ -20,7 +20,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: 
 
 from agents.sb3_policy import SB3Policy, find_sb3_files, scenario_differences  # noqa: E402
 from evaluate.cli import main as evaluate_main  # noqa: E402
-from evaluate.policies import resolve_policy  # noqa: E402
+from evaluate.engine.policies import resolve_policy  # noqa: E402
 from rov_gym import ROVTrackEnv, get_scenario  # noqa: E402
 
 ENV_ID = "ROVTrack-v0"

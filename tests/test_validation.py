@@ -23,8 +23,8 @@ from hypothesis import strategies as st
 from agents import POLICIES, make_policy
 from agents.base import MAX_ABS_OBSERVATION
 from evaluate import cli as evaluate_cli
-from evaluate import robustness
 from evaluate.cli_common import OutputExistsError, results_directory
+from evaluate.studies import robustness
 from rov_gym import OBS_DIM, RewardConfig, ROVTrackEnv, ROVTrackVectorEnv, get_scenario
 from rov_gym.scenarios import Randomization
 from rov_gym.validation import MAX_EPISODE_STEPS
@@ -338,7 +338,7 @@ def test_reset_options_and_seeds_are_validated(kwargs: dict, error: type, match:
 
 
 def test_evaluate_refuses_an_episode_whose_records_exceed_the_allocation_limit() -> None:
-    from evaluate.runner import MEMORY_BUDGET, episode_record_bytes
+    from evaluate.engine.runner import MEMORY_BUDGET, episode_record_bytes
 
     assert episode_record_bytes(MAX_EPISODE_STEPS) <= MEMORY_BUDGET  # every episode the env allows fits a batch
     with pytest.raises(ValueError, match=r"an episode of 30000000 control steps gives 5\.82e\+09 bytes of full-rate "
@@ -454,7 +454,7 @@ def test_robustness_bad_arguments_end_with_one_line_and_status_2(tmp_path: Path,
 
 def test_a_failed_write_leaves_nothing_behind_and_overwrite_still_works(
         tmp_path: Path, cli_error: Any, monkeypatch: pytest.MonkeyPatch) -> None:
-    from evaluate import tables
+    from evaluate.output import tables
 
     out = tmp_path / "out"
     argv = [*EVALUATE_FAST, "--out", str(out)]

@@ -17,7 +17,7 @@ import pytest
 pytest.importorskip("rl_zoo3")
 sb3 = pytest.importorskip("stable_baselines3")
 
-from evaluate.policies import resolve_policy  # noqa: E402
+from evaluate.engine.policies import resolve_policy  # noqa: E402
 from rov_gym import ENV_ID, ROVTrackEnv  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -29,7 +29,7 @@ def plot_learning_curve(eval_csv: str | Path, out_png: str | Path, title: str = 
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
     ax = axes[0]
     ax.plot(steps, rmse, "o-", ms=3, label="M4 + residual")
-    if np.all(np.isfinite(rmse_std)):  # spread between episodes (the comparison itself is paired: train.compare)
+    if np.all(np.isfinite(rmse_std)):  # spread between episodes (evaluate.studies.compare pairs them)
         ax.fill_between(steps, rmse - rmse_std / np.sqrt(n), rmse + rmse_std / np.sqrt(n), alpha=0.2,
                         label="±1 s.e. over episodes (unpaired)")
     if steps[0] == 0:

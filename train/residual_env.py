@@ -54,7 +54,7 @@ from gymnasium import spaces
 from gymnasium.vector.vector_env import AutoresetMode
 
 from agents.residual_features import ResidualConfig, ResidualStepper, residual_features
-from evaluate.metrics import RunningTrackingMetrics, tracking_error
+from evaluate.metrics.tracking import RunningTrackingMetrics, tracking_error
 from rov_gym import validation
 from rov_gym.env import ScenarioAttributes
 from rov_gym.scenarios import Scenario

@@ -5,7 +5,7 @@
 
 Writes ``agents/pretrained/<name>.npz`` (the actor's weights) and ``<name>.json`` (format, residual config,
 training command, seed, steps, wall time, versions and, with ``--compare``, the figures of
-``python -m train.compare --json``, without the per-episode lists).
+``python -m evaluate compare --json``, without the per-episode lists).
 """
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("run_dir", nargs="+", help="one run, or one run per training seed (then: the family's best)")
     p.add_argument("--which", choices=("best", "final"), default="best")
     p.add_argument("--name", default="m4_residual")
-    p.add_argument("--compare", default=None, help="JSON written by python -m train.compare --json")
+    p.add_argument("--compare", default=None, help="JSON written by python -m evaluate compare --json")
     p.add_argument("--dest", default=None, help="destination directory (default agents/pretrained)")
     p.add_argument("--label", default=None, help="the policy's name in tables (e.g. PPO)")
     args = p.parse_args(argv)

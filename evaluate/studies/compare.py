@@ -1,10 +1,10 @@
 """Measure M4 against M4 + residual on identical held-out episodes (batched through the native vector env).
 
-    python -m train.compare                                   # the shipped policy, the first 100 field test seeds
-    python -m train.compare --policy runs/sac/policy_best.json --json out.json
+    python -m evaluate compare                            # the shipped policy, the first 100 field test seeds
+    python -m evaluate compare --policy runs/sac/policy_best.json --json out.json
 
 Both controllers run the same episodes through :mod:`evaluate`'s runner (same seeds: same plant, current,
-noise and initial pose; checked by the episodes' fingerprints), and the metrics are :mod:`evaluate.metrics`':
+noise and initial pose; checked by the episodes' fingerprints), and the metrics are :mod:`evaluate.metrics.tracking`':
 
 * total position RMSE ``sqrt(mean_t |p - p_d|^2)`` (= ``sqrt(E_x^2 + E_y^2 + E_z^2)`` of the per-DOF RMSEs) over
   the whole run, and over the scenario's steady-state window ``t >= t_ss`` (same windows for both methods);
@@ -29,7 +29,7 @@ from rov_gym.scenarios import get_scenario
 
 
 def episode_metrics(result: Any) -> dict[str, np.ndarray]:
-    """The figures this comparison reports, per episode, from an :class:`evaluate.runner.RunResult`."""
+    """The figures this comparison reports, per episode, from an :class:`evaluate.engine.runner.RunResult`."""
     met = result.metrics
     return {
         "pos_rmse": result.windowed("rmse_position", "whole"),
@@ -43,7 +43,7 @@ def episode_metrics(result: Any) -> dict[str, np.ndarray]:
 
 
 def paired(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
-    from evaluate.metrics import paired_difference_ci
+    from evaluate.metrics.tracking import paired_difference_ci
 
     d = paired_difference_ci(a, b)
     ma = float(np.mean(a))
@@ -56,8 +56,8 @@ def paired(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
 def compare(policy_path: str | None = None, scenario: str = "field", episodes: int = 100, batch: int = 100,
             exclude_first: int = 0) -> dict[str, Any]:
     from agents.residual import PRETRAINED
-    from evaluate.runner import RunSpec, check_identical_episodes
-    from evaluate.tasks import run_many
+    from evaluate.engine.runner import RunSpec, check_identical_episodes
+    from evaluate.engine.tasks import run_many
 
     sc = get_scenario(scenario)
     seeds = list(sc.test_seeds[:episodes])  # reported figures: test seeds, never used for training or selection
@@ -110,7 +110,7 @@ def format_report(rep: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m train.compare", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m evaluate compare", description=__doc__.split("\n\n")[0])
     p.add_argument("--policy", default=None, help="exported .json, training dir or SB3 .zip (default: shipped)")
     p.add_argument("--scenario", default="field")
     p.add_argument("--episodes", type=int, default=100)

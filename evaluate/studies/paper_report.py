@@ -1,7 +1,7 @@
-"""``report.md``: the measured tables beside the paper's, and which of the paper's claims hold.
+"""The paper reproduction's ``report.md``: the measured tables beside the paper's, and which of its claims hold.
 
 Every sentence is generated from measured numbers; the only literals are the paper's published
-Table 4 (:data:`evaluate.paper.PAPER_TABLE4`). A claim "holds" on a window when the measured numbers
+Table 4 (:data:`evaluate.studies.paper.PAPER_TABLE4`). A claim "holds" on a window when the measured numbers
 satisfy it there; windows are never chosen per method.
 """
 
@@ -14,10 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from evaluate import paper as P
-from evaluate import tables
-from evaluate.metrics import summarize
-from evaluate.runner import RunResult
+from evaluate.engine.runner import RunResult
+from evaluate.metrics.tracking import summarize
+from evaluate.output import tables
+from evaluate.output.report import figure_link as _fig
+from evaluate.output.writer import FigureJob, group_figures, write_outputs
+from evaluate.studies import paper as P
 from rov_gym.spaces import DOF_NAMES as DOF
 
 ROLES = ("whole", "tc", "ss")
@@ -51,12 +53,6 @@ def _join(items: Sequence[str]) -> str:
 
 def _md(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return tables.markdown_table(header, rows)
-
-
-def _fig(path: Path | None, out_dir: Path, caption: str) -> str:
-    if path is None:
-        return ""
-    return f"![{caption}]({path.relative_to(out_dir).as_posix()})"
 
 
 # --------------------------------------------------------------------------------------------------
@@ -464,34 +460,27 @@ def paper_report(results: Sequence[RunResult], figures: Mapping[tuple[str, str],
     return "\n\n".join(parts) + "\n", analysis
 
 
-def saved_models_section(results: Sequence[RunResult]) -> str:
-    """Which model file and which normalisation statistics each saved SB3 model ran with (or that none was
-    found), and the warnings its loader raised (``agents.sb3_policy``); ``""`` without saved models."""
-    lines = []
-    for r in results:
-        if r.policy.get("kind") != "sb3":
-            continue
-        p = r.policy.get("params", {})
-        lines.append(f"- **{r.label}** ({r.spec.variant_name}): {p.get('algorithm', '?')} model "
-                     f"`{p.get('model_file')}` ({p.get('layout')} layout"
-                     + (f", which={p['which']}" if p.get("which") else "") + f"); statistics: {p.get('statistics')}.")
-        lines += [f"  - **Warning:** {w}" for w in p.get("warnings", [])]
-    if not lines:
-        return ""
-    return "## Saved models\n\n" + "\n".join(lines)
+# --------------------------------------------------------------------------------------------------
+# the paper's results directory
+# --------------------------------------------------------------------------------------------------
+def paper_figures(exp: str, var: str, rs: Sequence[RunResult], d: Path, stem: str) -> list[FigureJob]:
+    """Example 1: M4's convergence for each Tc; Example 2: the generic figures, with the published Table 4
+    beside the measured RMSE in the paper's setting."""
+    if exp == P.EX1:
+        title = f"Example 1, {var}: M4 tracking error per DOF for each Tc"
+        return [((exp, var), "convergence", "convergence_sweep", (rs, d / f"{stem}_convergence.png", title), {})]
+    paper = ({k: v for k, v in P.PAPER_TABLE4.items() if k in {r.label for r in rs}}
+             if exp == P.EX2 and var == P.EX2_PAPER_VARIANT else None)
+    return group_figures(exp, var, rs, d, stem, paper=paper)
 
 
-def run_report(results: Sequence[RunResult], figures: Mapping[tuple[str, str], dict[str, Path]], out_dir: Path,
-               header: str) -> str:
-    """Report of an ordinary run: the saved models' files, the tables of every group and its figures."""
-    parts = [header]
-    models = saved_models_section(results)
-    if models:
-        parts.append(models)
-    for (exp, var), rs in tables.groups(results).items():
-        parts.append(f"## {exp} / {var}\n\n" + tables.markdown_group(rs, 3))
-        figs = figures.get((exp, var), {})
-        shown = [_fig(p, out_dir, f"{var} {k}") for k, p in figs.items()]
-        if shown:
-            parts.append("\n\n".join(shown))
-    return "\n\n".join(parts) + "\n"
+def _paper_report_writer(results: Sequence[RunResult], figures: Mapping[tuple[str, str], dict[str, Path]],
+                         out_dir: Path, header: str) -> tuple[str, dict[str, Any]]:
+    text, analysis = paper_report(results, figures, out_dir, header)
+    return text, {"paper_analysis": analysis}
+
+
+def write_paper_outputs(results: Sequence[RunResult], out: Path, **kwargs: Any) -> dict[str, Path]:
+    """:func:`evaluate.output.writer.write_outputs` with the paper's title, report and figures."""
+    return write_outputs(results, out, title="ROVTrack: reproduction of Vo et al. (2025), Examples 1 and 2",
+                         report=_paper_report_writer, figure_plan=paper_figures, **kwargs)

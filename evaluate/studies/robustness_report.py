@@ -1,8 +1,8 @@
-"""Tables, figures and ``report.md`` of the robustness study (:mod:`evaluate.robustness`).
+"""Tables, figures and ``report.md`` of the robustness study (:mod:`evaluate.studies.robustness`).
 
 Statistics per controller (part A) or per (current speed, parameter error) cell (part B), over the episodes
 that did not diverge: mean, sample std, worst (max) and the 90 % CVaR (mean of the worst ``ceil(10 %)`` episodes,
-:func:`evaluate.metrics.summarize`) of the RMSE; the fractions converged / entered within Tc are over all
+:func:`evaluate.metrics.tracking.summarize`) of the RMSE; the fractions converged / entered within Tc are over all
 episodes (a diverged one counts as not converged).
 """
 
@@ -16,11 +16,11 @@ from typing import Any
 
 import numpy as np
 
-from evaluate import metrics as m
-from evaluate.policies import jsonable
-from evaluate.provenance import provenance
-from evaluate.runner import RunResult, check_identical_episodes
-from evaluate.tables import csv_text, markdown_table
+from evaluate.engine.policies import jsonable
+from evaluate.engine.provenance import provenance
+from evaluate.engine.runner import RunResult, check_identical_episodes
+from evaluate.metrics import tracking as m
+from evaluate.output.tables import csv_text, markdown_table
 from rov_gym.spaces import DOF_NAMES as DOF
 
 #: Experiment names of the study's two parts (RunSpec.experiment).
@@ -34,7 +34,8 @@ TC_TOL = 1e-9
 # statistics
 # --------------------------------------------------------------------------------------------------
 def stats(values: np.ndarray) -> dict[str, Any]:
-    """:func:`evaluate.metrics.summarize` of the finite entries of a 1-D array (NaN entries are diverged), as floats."""
+    """:func:`evaluate.metrics.tracking.summarize` of the finite entries of a 1-D array (NaN entries are diverged),
+    as floats."""
     s = m.summarize(np.asarray(values, dtype=float).reshape(-1), omit_nonfinite=True)
     return {k: (int(v) if k == "n" else float(v)) for k, v in s.items()}
 

@@ -1,6 +1,6 @@
 """The robustness study: Monte-Carlo comparison on ``field`` and M4 under current and parameter error.
 
-    python -m evaluate.robustness --out results/robustness [--overwrite] [--backend local|ray] [--workers 2]
+    python -m evaluate robustness --out results/robustness [--overwrite] [--backend local|ray] [--workers 2]
 
 Two parts (every number measured in the run; the defaults are the published study):
 
@@ -48,6 +48,8 @@ from typing import Any
 
 from evaluate.cli_common import (
     BAD_INPUT,
+    add_backend_arguments,
+    backend_kwargs,
     error_status,
     integer_type,
     prepare_out_dir,
@@ -56,9 +58,9 @@ from evaluate.cli_common import (
     seed_item,
     seed_list,
 )
-from evaluate.ray_backend import add_backend_arguments, backend_kwargs, run_specs
-from evaluate.robustness_report import EXP_EX2, EXP_FIELD
-from evaluate.runner import RunResult, RunSpec
+from evaluate.engine.ray_backend import run_specs
+from evaluate.engine.runner import RunResult, RunSpec
+from evaluate.studies.robustness_report import EXP_EX2, EXP_FIELD
 from rov_gym import validation
 
 FIELD_SCENARIO = "field"
@@ -97,7 +99,7 @@ class StudyConfig:
     tags: dict[str, Any] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
-        from evaluate.policies import jsonable
+        from evaluate.engine.policies import jsonable
 
         return jsonable({k: getattr(self, k) for k in self.__dataclass_fields__})
 
@@ -180,7 +182,7 @@ def _floats(items: Sequence[str], name: str) -> list[float]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m evaluate.robustness", description=__doc__.split("\n\n")[0],
+    p = argparse.ArgumentParser(prog="python -m evaluate robustness", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", required=True, type=Path, help="results directory (refused if it exists)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing results directory")
@@ -237,12 +239,12 @@ def _load() -> list[float] | None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from evaluate.robustness_report import write_study
+    from evaluate.studies.robustness_report import write_study
 
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(argv)
-    command = ["python -m evaluate.robustness", *(shlex.quote(a) for a in argv)]
+    command = ["python -m evaluate robustness", *(shlex.quote(a) for a in argv)]
     try:
         prepare_out_dir(args.out, args.overwrite)  # fail before simulating
         cfg = config_from_args(args)

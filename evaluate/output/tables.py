@@ -1,4 +1,4 @@
-"""Summary tables of :class:`evaluate.runner.RunResult` lists: Markdown, CSV, JSON and LaTeX.
+"""Summary tables of :class:`evaluate.engine.runner.RunResult` lists: Markdown, CSV, JSON and LaTeX.
 
 Every statistic is over the seeds of a run: mean, sample standard deviation and worst case (the
 maximum; larger is worse for every metric here). Diverged episodes are excluded from the
@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from evaluate.metrics import summarize
-from evaluate.policies import jsonable
-from evaluate.runner import RunResult
+from evaluate.engine.policies import jsonable
+from evaluate.engine.runner import RunResult
+from evaluate.metrics.tracking import summarize
 from rov_gym.spaces import DOF_NAMES as DOF
 from rov_gym.spaces import WRENCH_NAMES as WRENCH
 

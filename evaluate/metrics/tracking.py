@@ -1,7 +1,7 @@
 """Tracking and control metrics on recorded time series (SPEC §6).
 
 The one metrics module of the project: ``evaluate``'s runner and reports, the robustness study,
-``train.compare`` and the residual environment's episode statistics all use it. Pure NumPy (plus
+``evaluate.studies.compare`` and the residual environment's episode statistics all use it. Pure NumPy (plus
 ``scipy.stats.t`` for confidence intervals); no simulation code.
 
 Conventions

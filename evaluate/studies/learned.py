@@ -9,7 +9,7 @@ ones. Writes into ``DIR`` (refused if it exists, unless ``--overwrite``):
   run, ``t >= Tc`` and ``t >= t_ss`` and effort, each with its paired per-episode difference against M4
   (relative, 95 % Student-t CI over episodes); for the learned policies, across training seeds, the IQM of the
   per-episode relative improvement over M4 with its stratified-bootstrap 95 % CI and the probability of
-  improvement over M4 (:mod:`evaluate.rl_stats`);
+  improvement over M4 (:mod:`evaluate.metrics.rl_stats`);
 * ``episodes.json``: every per-episode figure; ``config.json``: policies, seeds, versions, git revision,
   command line, machine, wall time.
 """
@@ -28,12 +28,12 @@ from typing import Any
 import numpy as np
 
 from evaluate.cli_common import prepare_out_dir, results_directory
-from evaluate.metrics import paired_difference_ci
-from evaluate.provenance import provenance
-from evaluate.rl_stats import aggregate_with_ci, probability_of_improvement
-from evaluate.runner import RunSpec
-from evaluate.tables import csv_text, markdown_table
-from evaluate.tasks import run_many
+from evaluate.engine.provenance import provenance
+from evaluate.engine.runner import RunSpec
+from evaluate.engine.tasks import run_many
+from evaluate.metrics.rl_stats import aggregate_with_ci, probability_of_improvement
+from evaluate.metrics.tracking import paired_difference_ci
+from evaluate.output.tables import csv_text, markdown_table
 
 #: The classical rows: the paper's four, sigma-modification, and M4 without adaptation on x, y, z (both one-line
 #: changes of M4's options, the simplest classical fixes of its wind-up).
@@ -43,7 +43,7 @@ CLASSICAL = ("M1", "M2", "M3", "M4", "M4:leakage=1", GAMMA_FIX)
 #: controller is the second: the residual's own contribution is its difference to it).
 REFERENCES = ("M4:leakage=1", GAMMA_FIX)
 LEARNED = ("M4+residual", "PPO", "SAC")
-#: (column key, metric key of evaluate.runner, window role or None, label)
+#: (column key, metric key of evaluate.engine.runner, window role or None, label)
 COLUMNS = (
     ("pos_whole", "rmse_position", "whole", "position RMSE, whole run (m)"),
     ("pos_tc", "rmse_position", "tc", "position RMSE, t ≥ Tc (m)"),
@@ -64,7 +64,7 @@ def shipped_seeds(name: str) -> list[int]:
 
 
 def per_episode(result: Any) -> dict[str, np.ndarray]:
-    """The table's per-episode columns of one :class:`~evaluate.runner.RunResult` (NaN where diverged)."""
+    """The table's per-episode columns of one :class:`~evaluate.engine.runner.RunResult` (NaN where diverged)."""
     out = {"diverged": np.asarray(result.metrics["diverged"], dtype=bool)}
     for key, metric, role, _ in COLUMNS:
         out[key] = (np.asarray(result.metrics[metric], dtype=float) if role is None
@@ -113,8 +113,8 @@ def _fmt(v: float, rel: dict[str, float] | None = None) -> str:
 
 def write_tables(rows: dict[str, dict[str, Any]], seeds_stats: dict[str, dict[str, Any]], out: Path,
                  meta: dict[str, Any]) -> None:
-    """``learned.md`` and ``learned.csv`` from the per-policy summaries (:func:`evaluate.tables.markdown_table`,
-    :func:`evaluate.tables.csv_text`)."""
+    """``learned.md`` and ``learned.csv`` from the per-policy summaries (:func:`evaluate.output.tables.markdown_table`,
+    :func:`evaluate.output.tables.csv_text`)."""
     head = ["policy", "diverged"] + [c[3] for c in COLUMNS]
     rel_fields = [f"{c[0]}_rel{s}" for c in COLUMNS for s in ("", "_low", "_high")]
     table, csv_rows = [], []

@@ -1,7 +1,7 @@
 """The paper reproduction (SPEC.md §5): Example 1 (M4, Tc = 4...9 s) and Example 2 (M1-M4, 70 s) with variants.
 
 The only literal results here are the paper's published Table 4 (SPEC.md §6); everything the report
-says about them comes from :mod:`evaluate.report` comparing measured numbers.
+says about them comes from :mod:`evaluate.output.report` comparing measured numbers.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from evaluate.runner import RunSpec
+from evaluate.engine.runner import RunSpec
 
 #: Vo et al. (2025), Table 4 (RMSE; m for x, y, z and rad for phi, theta, psi), as transcribed in SPEC.md §6.
 PAPER_TABLE4: dict[str, tuple[float, ...]] = {

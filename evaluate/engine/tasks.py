@@ -1,33 +1,31 @@
 """The episodes of an evaluation as tasks, and the one local executor.
 
-The unit of work is a *task*: a few (:class:`~evaluate.runner.RunSpec`, seed batch) parts of runs that
-:func:`evaluate.runner.plan_groups` steps in lockstep with one policy instance (same policy spec, step count
+The unit of work is a *task*: a few (:class:`~evaluate.engine.runner.RunSpec`, seed batch) parts of runs that
+:func:`evaluate.engine.runner.plan_groups` steps in lockstep with one policy instance (same policy spec, step count
 and controller view of the environment). :func:`plan_tasks` cuts the runs into tasks, :func:`execute_task`
-runs one (:func:`evaluate.runner.run_group` on its parts, in any process), :func:`merge_results` merges the
+runs one (:func:`evaluate.engine.runner.run_group` on its parts, in any process), :func:`merge_results` merges the
 tasks' results per run in the order of the run's seeds, de-duplicated by ``(run key, seed)`` and checked to
 hold every requested seed exactly once. Every random draw of an episode comes from its seed and the
 simulation and controllers are row-independent, so the metrics do not depend on how the seeds are batched.
 
 :func:`run_many` executes a task plan in this process or in a pool of spawned processes, with one progress
-bar over control steps; :mod:`evaluate.ray_backend` executes the same plan as Ray tasks.
+bar over control steps; :mod:`evaluate.engine.ray_backend` executes the same plan as Ray tasks.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import time
 import traceback
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from evaluate.runner import (
+from evaluate.engine.runner import (
     MEMORY_BUDGET,
     RunError,
     RunResult,
@@ -58,7 +56,7 @@ class Task:
 # planning
 # --------------------------------------------------------------------------------------------------
 def episode_bytes(spec: RunSpec) -> int:
-    """Memory of one episode's full-rate records (as :func:`evaluate.runner._batches` counts it)."""
+    """Memory of one episode's full-rate records (as :func:`evaluate.engine.runner._batches` counts it)."""
     return episode_record_bytes(spec.built_scenario.n_steps)
 
 
@@ -77,7 +75,7 @@ def plan_tasks(specs: Sequence[RunSpec], batch_size: int | None = None, share: b
                memory_budget: float = MEMORY_BUDGET) -> list[Task]:
     """Split the specs' episodes into tasks.
 
-    Specs are first grouped as :func:`evaluate.runner.plan_groups` does. In a group, each spec's seeds are cut
+    Specs are first grouped as :func:`evaluate.engine.runner.plan_groups` does. In a group, each spec's seeds are cut
     into batches of at most ``batch_size`` episodes and consecutive batches are packed into tasks of at most
     ``batch_size`` episodes (so small runs of one group still share a policy instance). ``batch_size`` is capped
     by ``memory_budget`` (full-rate records of one task). By default a group is one task on one CPU; on
@@ -138,9 +136,9 @@ def _limit_threads(n: int | None) -> None:
 def execute_task(parts: Sequence[tuple[RunSpec, Sequence[int]]], share: bool = True, task_index: int = 0,
                  hook: Callable[[int, str], None] | None = None, threads: int | None = None,
                  progress: Callable[[int], None] | None = None) -> list[RunResult]:
-    """Run one task: the parts (spec, seeds) in lockstep with :func:`evaluate.runner.run_group`.
+    """Run one task: the parts (spec, seeds) in lockstep with :func:`evaluate.engine.runner.run_group`.
 
-    ``hook(task_index, event)`` (a test aid, e.g. :class:`CrashOnce`) is called with ``"start"`` before the
+    ``hook(task_index, event)`` (e.g. the tests' fault injection) is called with ``"start"`` before the
     simulation and ``"progress"`` at each of the runner's progress reports (at the latest when the simulation
     has ended, before the metrics are computed). ``threads`` limits numba's threads in this process.
     """
@@ -157,35 +155,6 @@ def execute_task(parts: Sequence[tuple[RunSpec, Sequence[int]]], share: bool = T
 
     return run_group(subspecs, progress=report if (hook is not None or progress is not None) else None,
                      share=share)
-
-
-@dataclass
-class CrashOnce:
-    """Fault injection for tests: kill the process running task ``task_index`` the first time it reaches ``when``.
-
-    The first time, a marker file ``<marker_dir>/crashed-<task_index>`` is written and the process exits with
-    ``os._exit(1)`` (as a worker killed by the OS); later attempts find the marker and run normally. With
-    ``mode="raise"`` it raises ``RuntimeError`` instead. Every call is appended to ``<marker_dir>/calls.log``.
-    """
-
-    marker_dir: str
-    task_index: int = 0
-    when: str = "progress"
-    mode: str = "exit"
-
-    def __call__(self, task_index: int, event: str) -> None:
-        d = Path(self.marker_dir)
-        with (d / "calls.log").open("a") as f:
-            f.write(f"{task_index} {event} {os.getpid()}\n")
-        if task_index != self.task_index or event != self.when:
-            return
-        marker = d / f"crashed-{task_index}"
-        if marker.exists():
-            return
-        marker.write_text(f"{os.getpid()}\n")
-        if self.mode == "raise":
-            raise RuntimeError(f"injected failure in task {task_index}")
-        os._exit(1)
 
 
 def _take_rows(res: RunResult, rows: np.ndarray) -> None:

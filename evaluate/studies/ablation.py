@@ -1,6 +1,6 @@
 """Why a residual on M4 does not learn: partial cancellation of M4's adaptive term, on validation seeds.
 
-    python -m train.ablation [--episodes 50] [--alphas 0 0.25 0.5 0.75 0.9 1]
+    python -m evaluate ablation [--episodes 50] [--alphas 0 0.25 0.5 0.75 0.9 1]
 
 A fixed (not learned) residual on the position DOFs, ``r = alpha * no_fuzzy_delta / authority``
 (:data:`agents.residual_features.BASE_STATE_NAMES`: how M4's command would change without its fuzzy term),
@@ -23,7 +23,7 @@ import numpy as np
 from agents import make_policy
 from agents.residual import ResidualPolicy
 from agents.residual_features import FEATURE_DIM, ResidualConfig
-from evaluate.metrics import RunningTrackingMetrics
+from evaluate.metrics.tracking import RunningTrackingMetrics
 from rov_gym.scenarios import get_scenario
 from rov_gym.vector_env import ROVTrackVectorEnv
 
@@ -44,7 +44,7 @@ class PartialCancellation:
 
 def rollout(make: Callable[[Any], Any], seeds: list[int]) -> dict[str, np.ndarray]:
     """Per-episode position / attitude RMSE over the whole run, t >= Tc, t >= t_ss, and effort ``sum |tau|^2 dt``
-    (:class:`evaluate.metrics.RunningTrackingMetrics` over the samples after each control step)."""
+    (:class:`evaluate.metrics.tracking.RunningTrackingMetrics` over the samples after each control step)."""
     env = ROVTrackVectorEnv(len(seeds), scenario="field", autoreset_mode="disabled")
     policy = make(env)
     obs, _ = env.reset(seed=seeds)
@@ -67,7 +67,7 @@ def rollout(make: Callable[[Any], Any], seeds: list[int]) -> dict[str, np.ndarra
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m train.ablation", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m evaluate ablation", description=__doc__.split("\n\n")[0])
     p.add_argument("--episodes", type=int, default=50, help="first N validation seeds of field")
     p.add_argument("--alphas", type=float, nargs="+", default=[0.25, 0.5, 0.75, 0.9, 1.0])
     args = p.parse_args(argv)

@@ -1,4 +1,4 @@
-"""PNG figures of :class:`evaluate.runner.RunResult` lists (matplotlib, Agg backend).
+"""PNG figures of :class:`evaluate.engine.runner.RunResult` lists (matplotlib, Agg backend).
 
 Time series come from the stored (decimated) series of the first episode of each run; angles are
 plotted in degrees, wrenches in N / N·m.
@@ -16,7 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from evaluate.runner import RunResult  # noqa: E402
+from evaluate.engine.runner import RunResult  # noqa: E402
 from rov_gym.spaces import DOF_NAMES as DOF  # noqa: E402
 from rov_gym.spaces import WRENCH_NAMES as WRENCH  # noqa: E402
 

@@ -5,17 +5,16 @@ from __future__ import annotations
 import json
 import re
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from evaluate import paper as P
-from evaluate import tables
-from evaluate.policies import jsonable
-from evaluate.provenance import provenance
-from evaluate.runner import RunResult, check_identical_episodes
+from evaluate.engine.policies import jsonable
+from evaluate.engine.provenance import provenance
+from evaluate.engine.runner import RunResult, check_identical_episodes
+from evaluate.output import tables
 
 
 def _slug(text: str) -> str:
@@ -59,36 +58,43 @@ def write_series(results: Sequence[RunResult], out: Path) -> list[Path]:
     return paths
 
 
-def make_figures(results: Sequence[RunResult], out: Path, workers: int | None = None
-                 ) -> dict[tuple[str, str], dict[str, Path]]:
-    """The figures of every (experiment, variant) group; returns their paths.
+#: A figure job: ``(group, figure name, function of evaluate.output.figures, args, kwargs)``.
+FigureJob = tuple[tuple[str, str], str, str, tuple, dict]
+#: The figure jobs of one ``(experiment, variant)`` group: ``plan(experiment, variant, runs, figure_dir, stem)``.
+FigurePlan = Callable[[str, str, Sequence[RunResult], Path, str], list[FigureJob]]
+#: A study's report: ``report(results, figures, out_dir, header) -> (Markdown, extra results.json entries)``.
+ReportWriter = Callable[[Sequence[RunResult], Mapping[tuple[str, str], dict[str, Path]], Path, str],
+                        tuple[str, dict[str, Any]]]
+
+
+def group_figures(exp: str, var: str, rs: Sequence[RunResult], d: Path, stem: str,
+                  paper: Mapping[str, Sequence[float]] | None = None) -> list[FigureJob]:
+    """The figures of one group: 3-D trajectory, tracking (zoomed in after the slowest run's Tc), errors,
+    control and RMSE bars (beside ``paper``'s published RMSE when given)."""
+    sc = rs[0].scenario
+    title = f"{exp} / {var} (scenario {sc['name']}, actuator {sc['actuator']})"
+    tc = max(float(r.tc) for r in rs)  # the runs' own Tc: zoom in after the slowest
+    zoom = tc if tc < float(sc["duration"]) else 0.0
+    zooms = [z for z in dict.fromkeys([zoom, float(sc["t_ss"])]) if 0.0 < z < float(sc["duration"])] or [0.0]
+    return [((exp, var), "trajectory", "trajectory_3d", (rs, d / f"{stem}_trajectory3d.png", title), {}),
+            ((exp, var), "tracking", "tracking", (rs, d / f"{stem}_tracking.png", title), {"zoom_start": zoom}),
+            ((exp, var), "errors", "errors", (rs, d / f"{stem}_errors.png", zooms, title), {}),
+            ((exp, var), "control", "control", (rs, d / f"{stem}_control.png", title), {}),
+            ((exp, var), "rmse", "rmse_bars", (rs, d / f"{stem}_rmse.png", title), {"paper": paper})]
+
+
+def make_figures(results: Sequence[RunResult], out: Path, workers: int | None = None,
+                 plan: FigurePlan = group_figures) -> dict[tuple[str, str], dict[str, Path]]:
+    """The figures of every (experiment, variant) group, chosen by ``plan``; returns their paths.
 
     The figures are independent: drawn in ``workers`` processes (default: up to 2, one per CPU).
     """
     figs: dict[tuple[str, str], dict[str, Path]] = {}
-    jobs: list[tuple[tuple[str, str], str, str, tuple, dict]] = []  # (group, name, figure function, args, kwargs)
+    jobs: list[FigureJob] = []
     d = out / "figures"
     for (exp, var), rs in tables.groups(results).items():
-        stem = f"{_slug(exp)}_{_slug(var)}"
-        sc = rs[0].scenario
         figs[(exp, var)] = {}
-        if exp == P.EX1:
-            title = f"Example 1, {var}: M4 tracking error per DOF for each Tc"
-            jobs.append(((exp, var), "convergence", "convergence_sweep", (rs, d / f"{stem}_convergence.png", title),
-                         {}))
-        else:
-            title = f"{exp} / {var} (scenario {sc['name']}, actuator {sc['actuator']})"
-            tc = max(float(r.tc) for r in rs)  # the runs' own Tc: zoom in after the slowest
-            zoom = tc if tc < float(sc["duration"]) else 0.0
-            zooms = [z for z in dict.fromkeys([zoom, float(sc["t_ss"])]) if 0.0 < z < float(sc["duration"])] or [0.0]
-            paper = ({k: v for k, v in P.PAPER_TABLE4.items() if k in {r.label for r in rs}}
-                     if exp == P.EX2 and var == P.EX2_PAPER_VARIANT else None)
-            jobs += [((exp, var), "trajectory", "trajectory_3d", (rs, d / f"{stem}_trajectory3d.png", title), {}),
-                     ((exp, var), "tracking", "tracking", (rs, d / f"{stem}_tracking.png", title),
-                      {"zoom_start": zoom}),
-                     ((exp, var), "errors", "errors", (rs, d / f"{stem}_errors.png", zooms, title), {}),
-                     ((exp, var), "control", "control", (rs, d / f"{stem}_control.png", title), {}),
-                     ((exp, var), "rmse", "rmse_bars", (rs, d / f"{stem}_rmse.png", title), {"paper": paper})]
+        jobs += plan(exp, var, rs, d, f"{_slug(exp)}_{_slug(var)}")
     for (group, name, *_), path in zip(jobs, _draw_figures([j[2:] for j in jobs], workers), strict=True):
         figs[group][name] = path
     return figs
@@ -99,7 +105,7 @@ _FIGURE_JOBS: list[tuple[str, tuple, dict]] = []
 
 
 def _draw_one(i: int) -> Path:
-    from evaluate import figures as F
+    from evaluate.output import figures as F
 
     function, args, kwargs = _FIGURE_JOBS[i]
     return getattr(F, function)(*args, **kwargs)
@@ -141,13 +147,23 @@ def header(config: Mapping[str, Any], title: str, wall_time: float | None) -> st
     return "\n".join(lines)
 
 
-def write_outputs(results: Sequence[RunResult], out: Path, *, command: Sequence[str], latex: bool = False,
-                  figures: bool = True, paper: bool = False, wall_time: float | None = None,
-                  extra_config: Mapping[str, Any] | None = None) -> dict[str, Path]:
-    """Write everything into ``out``: an empty directory, the temporary one of
-    :func:`evaluate.cli_common.results_directory`, which moves it into place when complete."""
-    from evaluate import report
+def run_report_writer(results: Sequence[RunResult], figures: Mapping[tuple[str, str], dict[str, Path]], out_dir: Path,
+               header: str) -> tuple[str, dict[str, Any]]:
+    """The :data:`ReportWriter` of an ordinary run (:func:`evaluate.output.report.run_report`)."""
+    from evaluate.output import report
 
+    return report.run_report(results, figures, out_dir, header), {}
+
+
+def write_outputs(results: Sequence[RunResult], out: Path, *, command: Sequence[str], latex: bool = False,
+                  figures: bool = True, wall_time: float | None = None,
+                  extra_config: Mapping[str, Any] | None = None, title: str = "ROVTrack evaluation",
+                  report: ReportWriter = run_report_writer, figure_plan: FigurePlan = group_figures) -> dict[str, Path]:
+    """Write everything into ``out``: an empty directory, the temporary one of
+    :func:`evaluate.cli_common.results_directory`, which moves it into place when complete.
+
+    A study passes its own ``title``, ``report`` and ``figure_plan`` (e.g.
+    :func:`evaluate.studies.paper_report.write_paper_outputs`)."""
     t0 = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -160,16 +176,8 @@ def write_outputs(results: Sequence[RunResult], out: Path, *, command: Sequence[
         (out / "tables.tex").write_text(tables.latex(results))
         paths["tables.tex"] = out / "tables.tex"
     write_series(results, out)
-    figs = make_figures(results, out) if figures else {}
-    title = ("ROVTrack: reproduction of Vo et al. (2025), Examples 1 and 2" if paper
-             else "ROVTrack evaluation")
-    head = header(config, title, wall_time)
-    extra_json: dict[str, Any] = {}
-    if paper:
-        text, analysis = report.paper_report(results, figs, out, head)
-        extra_json["paper_analysis"] = analysis
-    else:
-        text = report.run_report(results, figs, out, head)
+    figs = make_figures(results, out, plan=figure_plan) if figures else {}
+    text, extra_json = report(results, figs, out, header(config, title, wall_time))
     (out / "report.md").write_text(text)
     paths["report.md"] = out / "report.md"
     results_json = tables.to_json(results, {"identical_episodes": check_identical_episodes(results), **extra_json})
