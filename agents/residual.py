@@ -51,7 +51,7 @@ ACTOR_FORMAT = "rovtrack-residual-actor"
 
 
 @functools.cache
-def shipped_policies() -> dict[str, Path]:
+def shipped_policies(directory: Path = PRETRAINED_DIR) -> dict[str, Path]:
     """The shipped learned policies by name: every exported actor in ``agents/pretrained/`` under the ``name`` of
     its metadata (the residual on M4 and the policies trained from scratch on ``field``). ``<name>:seed=<k>``
     names training seed ``k``'s actor (``agents/pretrained/seeds/``), for statistics across training seeds.
@@ -60,7 +60,7 @@ def shipped_policies() -> dict[str, Path]:
         RuntimeError: two shipped files claim one name.
     """
     found: dict[str, Path] = {}
-    for path in sorted(PRETRAINED_DIR.glob("*.json")):
+    for path in sorted(Path(directory).glob("*.json")):
         meta = json.loads(path.read_text())
         if str(meta.get("format", "")).split("/")[0] != ACTOR_FORMAT:
             continue

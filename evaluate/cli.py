@@ -110,10 +110,15 @@ def _validate(scenarios: Sequence[str], policies: Sequence[str], sets: dict[str,
     for sc in scenarios:
         get_scenario(sc, **sets)
     env = ROVTrackEnv(scenarios[0], **sets)
+    labels: dict[str, str] = {}
     for p in policies:
         rp = resolve_policy(p, env)
         for w in rp.params.get("warnings", []) if rp.kind == "sb3" else ():  # also in report.md
             print(f"warning: {rp.label}: {w}", file=sys.stderr)
+        if rp.label in labels:
+            raise ValueError(f"--policies {labels[rp.label]!r} and {p!r} both run as {rp.label!r}: give each "
+                             "policy once (a run's label names what ran)")
+        labels[rp.label] = p
     env.close()
 
 
@@ -143,7 +148,14 @@ def _list() -> int:
     print("scenarios:")
     for name in available_scenarios():
         print(f"  {name:18s} {get_scenario(name).description}")
-    print("named policies: " + ", ".join(named_policies()) + "  (overrides: M4:gamma=2,tc=7)")
+    from agents.classical import CONTROLLERS
+    from agents.registry import VARIANTS
+    from agents.residual import SHIPPED
+
+    print("named policies: " + ", ".join(named_policies()))
+    print("  controllers: " + ", ".join(CONTROLLERS) + "  (overrides: M4:gamma=2,tc=7; variants: "
+          + ", ".join(VARIANTS) + ")")
+    print("  shipped learned: " + ", ".join(SHIPPED) + "  (options: PPO:seed=1, PPO:path=<run dir or .json>)")
     print("vehicles: " + ", ".join(available_vehicles()))
     print("other policies: a saved SB3 model (.zip, a directory holding one, or an rl_zoo3 run directory; "
           "options DIR:which=best|final, ZIP:stats=FILE|none), module:Class, file.py:Class")

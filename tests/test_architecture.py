@@ -6,6 +6,9 @@ arrow at run time. The rules:
 * ``rov_gym`` imports nothing of ``agents``, ``train``, ``evaluate``, and no Stable-Baselines3 or torch
   outside its SB3 adapter (``rov_gym/sb3.py``);
 * ``agents`` imports neither ``train`` nor ``evaluate``; ``evaluate`` does not import ``train``;
+* inside ``evaluate`` the job layers point one way (:data:`EVALUATE_LAYERS`): ``metrics`` <- ``engine`` <-
+  ``cli_common`` <- ``output`` <- ``studies`` <- the command line (``evaluate``, ``evaluate.cli``); a module
+  imports its own layer or lower ones only, and only ``train`` imports the aliases :data:`TRAIN_ALIASES`;
 * no module imports a private (``_``-prefixed) name of another package;
 * no import cycle between files.
 """
@@ -23,6 +26,11 @@ PACKAGES = ("rov_gym", "agents", "train", "evaluate")
 FORBIDDEN = {"rov_gym": {"agents", "train", "evaluate"}, "agents": {"train", "evaluate"}, "evaluate": {"train"}}
 LEARNING_LIBS = ("stable_baselines3", "torch")
 SB3_ADAPTERS = {"rov_gym.sb3"}
+#: The layers inside ``evaluate``, lowest first (a module prefix each); every other module of ``evaluate`` (the
+#: package, its command line) is above them all. The engine parses no command line: ``cli_common`` is above it.
+EVALUATE_LAYERS = ("evaluate.metrics", "evaluate.engine", "evaluate.cli_common", "evaluate.output", "evaluate.studies")
+#: Old paths of engine modules that ``train/cli.py`` and ``train/sweep.py`` still import; nothing else may.
+TRAIN_ALIASES = {"evaluate.provenance", "evaluate.policies", "evaluate.runner", "evaluate.ray_backend"}
 
 
 def module_name(path: Path, root: Path = ROOT) -> str:
@@ -68,13 +76,41 @@ def import_graph(root: Path = ROOT) -> dict[str, set[str]]:
     return graph
 
 
+def evaluate_layer(mod: str) -> int:
+    """The index of ``mod``'s layer in :data:`EVALUATE_LAYERS` (``len(EVALUATE_LAYERS)`` above them all)."""
+    for i, prefix in enumerate(EVALUATE_LAYERS):
+        if mod == prefix or mod.startswith(prefix + "."):
+            return i
+    return len(EVALUATE_LAYERS)
+
+
+def _layer_name(i: int) -> str:
+    return EVALUATE_LAYERS[i].rpartition(".")[2] if i < len(EVALUATE_LAYERS) else "command line"
+
+
+def evaluate_violations(mod: str, targets: list[str], where: str) -> list[str]:
+    """An arrow up the layers inside ``evaluate``, or to an alias from outside ``train``."""
+    bad = []
+    for target in targets:
+        if target in TRAIN_ALIASES and mod.split(".")[0] != "train":
+            bad.append(f"{where}: the alias {target} is for train only; import the engine's module")
+        if mod.split(".")[0] == "evaluate" and target.split(".")[0] == "evaluate" \
+                and evaluate_layer(target) > evaluate_layer(mod):
+            bad.append(f"{where}: inside evaluate, {_layer_name(evaluate_layer(mod))} must not import "
+                       f"{_layer_name(evaluate_layer(target))} (layers {' <- '.join(map(_layer_name, range(6)))})")
+    return bad
+
+
 def layer_violations(root: Path = ROOT) -> list[str]:
     bad = []
-    for mod, path in project_modules(root).items():
+    mods = project_modules(root)
+    for mod, path in mods.items():
         pkg = mod.split(".")[0]
         for target, names, line in imports_of(path, mod):
             top = target.split(".")[0]
             where = f"{path.relative_to(root)}:{line} imports {target}"
+            resolved = [f"{target}.{n}" for n in names if f"{target}.{n}" in mods] or [target]
+            bad += evaluate_violations(mod, resolved, where)
             if top in FORBIDDEN.get(pkg, ()):
                 bad.append(f"{where} ({pkg} must not import {top})")
             if pkg == "rov_gym" and top in LEARNING_LIBS and mod not in SB3_ADAPTERS:
@@ -138,7 +174,11 @@ def _scratch(tmp_path: Path, files: dict[str, str]) -> Path:
         (tmp_path / pkg).mkdir()
         (tmp_path / pkg / "__init__.py").write_text("")
     for rel, text in files.items():
-        (tmp_path / rel).write_text(text)
+        path = tmp_path / rel
+        for parent in reversed(path.relative_to(tmp_path).parents[:-1]):
+            (tmp_path / parent).mkdir(exist_ok=True)
+            (tmp_path / parent / "__init__.py").touch()
+        path.write_text(text)
     return tmp_path
 
 
@@ -148,6 +188,14 @@ def _scratch(tmp_path: Path, files: dict[str, str]) -> Path:
     ({"agents/residual.py": "def load():\n    import train.algos\n"}, "agents must not import train"),
     ({"evaluate/cli.py": "from train import sweep\n"}, "evaluate must not import train"),
     ({"train/sweep.py": "from evaluate.engine.policies import _split_top_level\n"}, "private name"),
+    ({"evaluate/engine/ray_backend.py": "from evaluate.cli_common import integer_type\n"},
+     "engine must not import cli_common"),
+    ({"evaluate/output/writer.py": "def f():\n    from evaluate.studies import paper\n"},
+     "output must not import studies"),
+    ({"evaluate/metrics/tracking.py": "from evaluate.engine.runner import RunSpec\n"},
+     "metrics must not import engine"),
+    ({"evaluate/studies/paper.py": "from evaluate import cli\n"}, "studies must not import command line"),
+    ({"evaluate/studies/learned.py": "from evaluate.runner import RunSpec\n"}, "alias evaluate.runner is for train"),
 ])
 def test_layer_check_catches_violations(tmp_path: Path, files: dict[str, str], expected: str) -> None:
     root = _scratch(tmp_path, files)
@@ -157,10 +205,18 @@ def test_layer_check_catches_violations(tmp_path: Path, files: dict[str, str], e
 
 def test_cycle_check_catches_a_function_local_cycle(tmp_path: Path) -> None:
     root = _scratch(tmp_path, {
-        "evaluate/robustness.py": "from evaluate.studies.robustness_report import write_study\n",
-        "evaluate/robustness_report.py": "def split():\n    from evaluate.studies.robustness import EXP_EX2\n",
+        "evaluate/studies/robustness.py": "from evaluate.studies.robustness_report import write_study\n",
+        "evaluate/studies/robustness_report.py": "def split():\n    from evaluate.studies.robustness import EXP_EX2\n",
     })
     assert cycles(import_graph(root)) == [["evaluate.studies.robustness", "evaluate.studies.robustness_report"]]
+
+
+def test_train_may_use_the_aliases_and_same_layer_imports_pass(tmp_path: Path) -> None:
+    root = _scratch(tmp_path, {"train/sweep.py": "from evaluate.runner import RunSpec\n",
+                               "evaluate/studies/learned.py": "from evaluate.output import tables\n"
+                                                              "from evaluate.studies import paper\n",
+                               "evaluate/output/tables.py": "", "evaluate/studies/paper.py": ""})
+    assert layer_violations(root) == []
 
 
 def test_sb3_adapter_may_import_sb3(tmp_path: Path) -> None:
