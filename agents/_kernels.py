@@ -30,6 +30,7 @@ from rov_gym.kinematics import (
     ssa_scalar,
 )
 from rov_gym.kinetics import coriolis_force_row, restoring_force_row
+from rov_gym.spaces import OBS_SLICES
 
 # Strict IEEE, as rov_gym's kernels: results independent of batching and threading.
 _JIT = dict(nogil=True, cache=True, fastmath=False, error_model="numpy")
@@ -54,6 +55,28 @@ RULES_JOINT, RULES_PER_DOF = 0, 1
 M_MASS, M_DLIN, M_DQUAD = 0, 6, 12
 M_WEIGHT, M_BUOYANCY, M_RG, M_RB, M_RESTORING = 18, 19, 20, 23, 26
 MODEL_SIZE = 27
+
+# Layout of an observation row (rov_gym.spaces.OBS_SLICES).
+O_ETA, O_NU, O_ETA_D, O_ETA_D_DOT, O_ETA_D_DDOT = (OBS_SLICES[k].start for k in
+                                                    ("eta", "nu", "eta_d", "eta_d_dot", "eta_d_ddot"))
+
+
+def _rows(law: int, names: tuple[str, ...]) -> tuple[int, ...]:
+    """The indices of the gain rows ``names`` in ``GAIN_ROWS[law]``."""
+    return tuple(GAIN_ROWS[law].index(n) for n in names)
+
+
+# Gain rows of each law (GAIN_ROWS), and M4's scalars (M4_SCALARS).
+SMC_K10, SMC_K11, SMC_K12, SMC_WIDTH = _rows(LAW_SMC, ("k10", "k11", "k12", "boundary_width"))
+TS_W, TS_B, TS_P, TS_Q = _rows(LAW_NFTSMC, ("w", "b", "p", "q"))
+assert (TS_W, TS_B, TS_P, TS_Q) == _rows(LAW_PT_NFTSMC, ("w", "b", "p", "q"))  # M2 and M3 share the surface
+NFT_K21, NFT_K22, NFT_WIDTH = _rows(LAW_NFTSMC, ("k21", "k22", "boundary_width"))
+PT_CV_OVER_TC, PT_K31, PT_K32, PT_P_EXPONENT, PT_Q_EXPONENT = _rows(
+    LAW_PT_NFTSMC, ("cv_over_tc", "k31", "k32", "p32_exponent", "q32_exponent"))
+M4_PHI_CHI, M4_DT_GAMMA, M4_LEAKAGE, M4_WIDTH = _rows(LAW_M4, ("phibar_plus_chi", "dt_gamma", "leakage",
+                                                               "boundary_width"))
+(S_SURFACE_GAIN, S_REACHING_GAIN, S_SIGMA1, S_SIGMA21, S_SIGMA22, S_SIGMA3, S_ALPHA, S_WIDTH,
+ S_USE_LEAKAGE) = range(len(M4_SCALARS))
 
 
 @nb.njit(inline="always", **_JIT)
@@ -114,6 +137,148 @@ def _any_singular(lo, hi, obs):
     return False
 
 
+@nb.njit(inline="always", **_JIT)
+def _tracking_errors_row(o, trig, eta_rate, jdot_nu, e1, e1_dot):
+    """``e1``, ``e1_dot`` and ``J_dot nu`` of one observation (:meth:`agents.base.Controller.tracking_errors`)."""
+    eta, nu = o[O_ETA:O_ETA + 6], o[O_NU:O_NU + 6]
+    attitude_trig(eta, trig)
+    kinematic_terms_row(trig, nu, eta_rate, jdot_nu)
+    for j in range(6):
+        e = eta[j] - o[O_ETA_D + j]
+        if j >= 3:
+            e = ssa_scalar(e)
+        e1[j] = e
+        e1_dot[j] = eta_rate[j] - o[O_ETA_D_DOT + j]
+
+
+@nb.njit(inline="always", **_JIT)
+def _smc_command(o, e1, e1_dot, gains, switching, cmd):
+    """M1's commanded pose acceleration (:meth:`agents.smc.SlidingModeController.control_terms`)."""
+    for j in range(6):
+        sj = gains[SMC_K10, j] * e1[j] + e1_dot[j]
+        reach = gains[SMC_K11, j] * sj + gains[SMC_K12, j] * _switch(sj, switching, gains[SMC_WIDTH, j])
+        cmd[j] = o[O_ETA_D_DDOT + j] - gains[SMC_K10, j] * e1_dot[j] - reach
+
+
+@nb.njit(inline="always", **_JIT)
+def _terminal_command(law, o, e1, e1_dot, gains, switching, cmd):
+    """M2's or M3's commanded pose acceleration (:mod:`agents.nftsmc`)."""
+    for j in range(6):
+        w, b, p, q = gains[TS_W, j], gains[TS_B, j], gains[TS_P, j], gains[TS_Q, j]
+        # one power per input: |e1|^p = |e1| |e1|^(p-1), |e1_dot|^q = |e1_dot| / |e1_dot|^(1-q)
+        pe = abs(e1[j]) ** (p - 1.0)
+        pd = abs(e1_dot[j]) ** (1.0 - q)
+        sj = e1[j] + e1[j] * pe / w + _ratio(e1_dot[j], pd) * _sign(e1_dot[j]) / b
+        if law == LAW_NFTSMC:
+            reach = gains[NFT_K21, j] * sj + gains[NFT_K22, j] * _switch(sj, switching, gains[NFT_WIDTH, j])
+        else:
+            reach = gains[PT_CV_OVER_TC, j] * (gains[PT_K31, j] * _sig(sj, gains[PT_P_EXPONENT, j])
+                                               + gains[PT_K32, j] * _sig(sj, gains[PT_Q_EXPONENT, j]))
+        inner = reach + e1_dot[j] + (p / w) * pe * e1_dot[j]
+        cmd[j] = o[O_ETA_D_DDOT + j] - (b / q) * pd * inner
+
+
+@nb.njit(inline="always", **_JIT)
+def _m4_surface(e1, e1_dot, scalars, e_pow, s):
+    """M4's sliding surface ``s`` (:meth:`agents.m4.PredefinedTimeFuzzySMC.surface`); ``e_pow = |e1|^(1-alpha)``."""
+    gs, sigma1, sigma21, sigma3 = scalars[S_SURFACE_GAIN], scalars[S_SIGMA1], scalars[S_SIGMA21], scalars[S_SIGMA3]
+    alpha = scalars[S_ALPHA]
+    # one power per input: with t = |x|^(1-alpha), sig(x)^(2-alpha) = x t and sig(x)^alpha = x / t
+    for j in range(6):
+        te = abs(e1[j]) ** (1.0 - alpha)
+        e_pow[j] = te
+        s[j] = e1_dot[j] + gs * (sigma1 * e1[j] + sigma21 * (e1[j] * te) + sigma3 * (_ratio(e1[j], te) * _sign(e1[j])))
+
+
+@nb.njit(inline="always", **_JIT)
+def _fuzzy_basis_row(e1, e1_dot, centres, width, rules, psi, logs, logs2):
+    """M4's fuzzy basis ``psi[k * 6 + dof]`` (:meth:`agents.m4.PredefinedTimeFuzzySMC.fuzzy_basis`)."""
+    n_sets = centres.shape[0]
+    if rules == RULES_JOINT:
+        total = 0.0
+        for j in range(6):
+            total += e1[j]
+        for j in range(6):
+            total += e1_dot[j]
+        for k in range(n_sets):
+            c = centres[k]
+            logs[k] = (2.0 * c * total - 12.0 * c * c) / (width * width)
+        _softmax_sets(logs, n_sets, psi, 0, 6)
+        for k in range(n_sets):
+            for j in range(1, 6):
+                psi[k * 6 + j] = psi[k * 6]
+        return
+    for j in range(6):
+        for k in range(n_sets):
+            z = (e1[j] - centres[k]) / width
+            logs[k] = -(z * z)
+            z = (e1_dot[j] - centres[k]) / width
+            logs2[k] = -(z * z)
+        _softmax_sets(logs, n_sets, psi, j, 6 * n_sets)  # psi_e of set a at rule a * n_sets
+        _softmax_sets(logs2, n_sets, logs, 0, 1)  # psi_d, in place
+        for a in range(n_sets):
+            pe = psi[a * n_sets * 6 + j]
+            for b in range(n_sets):
+                psi[(a * n_sets + b) * 6 + j] = pe * logs[b]
+
+
+@nb.njit(inline="always", **_JIT)
+def _m4_command(o, w, e1_dot, s, e_pow, psi, gains, scalars, switching, cmd):
+    """M4's commanded pose acceleration with the weights ``w`` ``(rules, 6)`` (before their update)."""
+    gs, gr, sigma1, sigma21, sigma22, sigma3 = (scalars[S_SURFACE_GAIN], scalars[S_REACHING_GAIN],
+                                                scalars[S_SIGMA1], scalars[S_SIGMA21], scalars[S_SIGMA22],
+                                                scalars[S_SIGMA3])
+    alpha = scalars[S_ALPHA]
+    a2 = 2.0 - alpha
+    for j in range(6):
+        estimate = 0.0
+        for k in range(w.shape[0]):
+            estimate += w[k, j] * psi[k * 6 + j]
+        p_term = gs * (sigma1 * e1_dot[j] + sigma21 * a2 * e_pow[j] * e1_dot[j])
+        sj = s[j]
+        ts = abs(sj) ** (1.0 - alpha)
+        tau_r = (gr * (sigma1 * sj + sigma22 * (sj * ts) + sigma3 * (_ratio(sj, ts) * _sign(sj)))
+                 + gains[M4_PHI_CHI, j] * _switch(sj, switching, gains[M4_WIDTH, j]))
+        cmd[j] = o[O_ETA_D_DDOT + j] - estimate - p_term - tau_r
+
+
+@nb.njit(inline="always", **_JIT)
+def _adapt_weights(w, s, psi, gains, scalars):
+    """M4's adaptive law, forward Euler: ``What += dt gamma (s Psi - leakage What)``."""
+    for k in range(w.shape[0]):
+        for j in range(6):
+            update = s[j] * psi[k * 6 + j]
+            if scalars[S_USE_LEAKAGE] > 0.0:
+                update = update - gains[M4_LEAKAGE, j] * w[k, j]
+            w[k, j] += gains[M4_DT_GAMMA, j] * update
+
+
+@nb.njit(inline="always", **_JIT)
+def _computed_torque_row(i, trig, nu, cmd, jdot_nu, model, mass_matrix, nu_dot, bias, g, tau, action, scale):
+    """``tau[i]`` for the commanded pose acceleration on the nominal model (and the clipped ``action[i]``)
+    (:meth:`agents.nominal.NominalModel.wrench_for_pose_acceleration`)."""
+    for j in range(6):
+        cmd[j] = cmd[j] - jdot_nu[j]
+    solve_jacobian_row(trig, cmd, nu_dot)
+    coriolis_force_row(mass_matrix, nu, bias)
+    if model[M_RESTORING] > 0.0:
+        restoring_force_row(trig, model[M_WEIGHT], model[M_BUOYANCY], model[M_RG:M_RG + 3],
+                            model[M_RB:M_RB + 3], g)
+    for j in range(6):
+        b = bias[j] + (model[M_DLIN + j] + model[M_DQUAD + j] * abs(nu[j])) * nu[j]
+        if model[M_RESTORING] > 0.0:
+            b = b + g[j]
+        t = b + model[M_MASS + j] * nu_dot[j]
+        tau[i, j] = t
+        if scale.shape[0]:
+            a = t / scale[j]
+            if a > 1.0:
+                a = 1.0
+            elif a < -1.0:
+                a = -1.0
+            action[i, j] = a
+
+
 @nb.njit(**_JIT)
 def _control_range(lo, hi, law, obs, reset, weights, model, mass_matrix, gains, scalars, centres, rules, switching,
                    tau, action, scale):
@@ -123,120 +288,26 @@ def _control_range(lo, hi, law, obs, reset, weights, model, mass_matrix, gains, 
                                            np.empty(6), np.empty(6))
     e_pow = np.empty(6)
     n_sets = centres.shape[0]
-    n_rules = weights.shape[1]
-    psi = np.empty(n_rules * 6)  # psi[k * 6 + dof]
+    psi = np.empty(weights.shape[1] * 6)  # psi[k * 6 + dof]
     logs = np.empty(n_sets)
     logs2 = np.empty(n_sets)
     for i in range(lo, hi):
         o = obs[i]
-        eta, nu = o[0:6], o[6:12]
-        # tracking errors (agents.base.Controller.tracking_errors)
-        attitude_trig(eta, trig)
-        kinematic_terms_row(trig, nu, eta_rate, jdot_nu)
-        for j in range(6):
-            e = eta[j] - o[12 + j]
-            if j >= 3:
-                e = ssa_scalar(e)
-            e1[j] = e
-            e1_dot[j] = eta_rate[j] - o[18 + j]
-        # the law's commanded pose acceleration
+        _tracking_errors_row(o, trig, eta_rate, jdot_nu, e1, e1_dot)
         if law == LAW_SMC:
-            for j in range(6):
-                sj = gains[0, j] * e1[j] + e1_dot[j]
-                reach = gains[1, j] * sj + gains[2, j] * _switch(sj, switching, gains[3, j])
-                cmd[j] = o[24 + j] - gains[0, j] * e1_dot[j] - reach
+            _smc_command(o, e1, e1_dot, gains, switching, cmd)
         elif law == LAW_NFTSMC or law == LAW_PT_NFTSMC:
-            for j in range(6):
-                w, b, p, q = gains[0, j], gains[1, j], gains[2, j], gains[3, j]
-                # one power per input: |e1|^p = |e1| |e1|^(p-1), |e1_dot|^q = |e1_dot| / |e1_dot|^(1-q)
-                pe = abs(e1[j]) ** (p - 1.0)
-                pd = abs(e1_dot[j]) ** (1.0 - q)
-                sj = e1[j] + e1[j] * pe / w + _ratio(e1_dot[j], pd) * _sign(e1_dot[j]) / b
-                if law == LAW_NFTSMC:
-                    reach = gains[4, j] * sj + gains[5, j] * _switch(sj, switching, gains[6, j])
-                else:
-                    reach = gains[4, j] * (gains[5, j] * _sig(sj, gains[7, j]) + gains[6, j] * _sig(sj, gains[8, j]))
-                inner = reach + e1_dot[j] + (p / w) * pe * e1_dot[j]
-                cmd[j] = o[24 + j] - (b / q) * pd * inner
+            _terminal_command(law, o, e1, e1_dot, gains, switching, cmd)
         else:
-            gs, gr, sigma1, sigma21, sigma22, sigma3, alpha, width = (scalars[0], scalars[1], scalars[2], scalars[3],
-                                                                      scalars[4], scalars[5], scalars[6], scalars[7])
+            w = weights[i]
             if reset.shape[0] and reset[i]:
-                for k in range(n_rules):
-                    for j in range(6):
-                        weights[i, k, j] = 0.0
-            # one power per input: with t = |x|^(1-alpha), sig(x)^(2-alpha) = x t and sig(x)^alpha = x / t
-            for j in range(6):
-                te = abs(e1[j]) ** (1.0 - alpha)
-                e_pow[j] = te
-                s[j] = e1_dot[j] + gs * (sigma1 * e1[j] + sigma21 * (e1[j] * te)
-                                         + sigma3 * (_ratio(e1[j], te) * _sign(e1[j])))
-            # fuzzy basis Psi (agents.m4.PredefinedTimeFuzzySMC.fuzzy_basis)
-            if rules == RULES_JOINT:
-                total = 0.0
-                for j in range(6):
-                    total += e1[j]
-                for j in range(6):
-                    total += e1_dot[j]
-                for k in range(n_sets):
-                    c = centres[k]
-                    logs[k] = (2.0 * c * total - 12.0 * c * c) / (width * width)
-                _softmax_sets(logs, n_sets, psi, 0, 6)
-                for k in range(n_sets):
-                    for j in range(1, 6):
-                        psi[k * 6 + j] = psi[k * 6]
-            else:
-                for j in range(6):
-                    for k in range(n_sets):
-                        z = (e1[j] - centres[k]) / width
-                        logs[k] = -(z * z)
-                        z = (e1_dot[j] - centres[k]) / width
-                        logs2[k] = -(z * z)
-                    _softmax_sets(logs, n_sets, psi, j, 6 * n_sets)  # psi_e of set a at rule a * n_sets
-                    _softmax_sets(logs2, n_sets, logs, 0, 1)  # psi_d, in place
-                    for a in range(n_sets):
-                        pe = psi[a * n_sets * 6 + j]
-                        for b in range(n_sets):
-                            psi[(a * n_sets + b) * 6 + j] = pe * logs[b]
-            a2 = 2.0 - alpha
-            for j in range(6):
-                estimate = 0.0
-                for k in range(n_rules):
-                    estimate += weights[i, k, j] * psi[k * 6 + j]
-                p_term = gs * (sigma1 * e1_dot[j] + sigma21 * a2 * e_pow[j] * e1_dot[j])
-                sj = s[j]
-                ts = abs(sj) ** (1.0 - alpha)
-                tau_r = (gr * (sigma1 * sj + sigma22 * (sj * ts) + sigma3 * (_ratio(sj, ts) * _sign(sj)))
-                         + gains[0, j] * _switch(sj, switching, gains[3, j]))
-                cmd[j] = o[24 + j] - estimate - p_term - tau_r
-            # adaptive law, forward Euler: What += dt gamma (s Psi - leakage What), after the wrench used What
-            for k in range(n_rules):
-                for j in range(6):
-                    update = s[j] * psi[k * 6 + j]
-                    if scalars[8] > 0.0:
-                        update = update - gains[2, j] * weights[i, k, j]
-                    weights[i, k, j] += gains[1, j] * update
-        # computed torque on the nominal model (agents.nominal.NominalModel.wrench_for_pose_acceleration)
-        for j in range(6):
-            cmd[j] = cmd[j] - jdot_nu[j]
-        solve_jacobian_row(trig, cmd, nu_dot)
-        coriolis_force_row(mass_matrix, nu, bias)
-        if model[M_RESTORING] > 0.0:
-            restoring_force_row(trig, model[M_WEIGHT], model[M_BUOYANCY], model[M_RG:M_RG + 3],
-                                model[M_RB:M_RB + 3], g)
-        for j in range(6):
-            b = bias[j] + (model[M_DLIN + j] + model[M_DQUAD + j] * abs(nu[j])) * nu[j]
-            if model[M_RESTORING] > 0.0:
-                b = b + g[j]
-            t = b + model[M_MASS + j] * nu_dot[j]
-            tau[i, j] = t
-            if scale.shape[0]:
-                a = t / scale[j]
-                if a > 1.0:
-                    a = 1.0
-                elif a < -1.0:
-                    a = -1.0
-                action[i, j] = a
+                w[:, :] = 0.0
+            _m4_surface(e1, e1_dot, scalars, e_pow, s)
+            _fuzzy_basis_row(e1, e1_dot, centres, scalars[S_WIDTH], rules, psi, logs, logs2)
+            _m4_command(o, w, e1_dot, s, e_pow, psi, gains, scalars, switching, cmd)
+            _adapt_weights(w, s, psi, gains, scalars)  # after the wrench used What
+        _computed_torque_row(i, trig, o[O_NU:O_NU + 6], cmd, jdot_nu, model, mass_matrix, nu_dot, bias, g, tau,
+                             action, scale)
 
 
 @nb.njit(**_JIT)

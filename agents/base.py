@@ -337,12 +337,15 @@ class Controller(ABC):
         return parts
 
     # ------------------------------------------------------------------ control
-    @abstractmethod
     def compute_wrench(self, observation: np.ndarray) -> np.ndarray:
         """Requested body wrench ``tau`` ``(n, 6)`` (N, N·m) for observations ``(31,)`` or ``(n, 31)``.
 
-        One call is one control period (M4 advances its adaptation by ``dt``).
+        One call is one control period. A memoryless law (M1-M3) is the compiled kernel's, or
+        :meth:`control_terms`' ``tau`` with ``backend="numpy"``; M4 also advances its adaptation by ``dt``.
         """
+        if self.backend == "numba":
+            return self._compiled(self.as_batch(observation))[0]
+        return self.control_terms(observation)["tau"]
 
     def control_terms(self, observation: np.ndarray) -> dict[str, np.ndarray]:
         """The intermediate quantities of the control law (``s``, ``tau``, ...), without changing any state."""
@@ -359,9 +362,9 @@ class Controller(ABC):
         """Hook: make room for ``n_envs`` environments (M4 allocates its weights); nothing in the base."""
         return None
 
+    @abstractmethod
     def _law_arguments(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, int, int]:
         """The law for :mod:`agents._kernels`: ``(law, gains (G, 6), scalars, centres, rules, switching)``."""
-        raise NotImplementedError
 
     def _weights_for_kernel(self) -> np.ndarray:
         """The adaptive weights the kernel reads and updates in place (none in the base controllers)."""

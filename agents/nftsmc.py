@@ -75,11 +75,6 @@ class _TerminalSurfaceController(Controller):
         tau = self.nominal.wrench_for_pose_acceleration(t["eta"], t["nu"], eta_ddot, t["jdot_nu"])
         return {**t, "s": s, "reaching": reach, "eta_ddot_command": eta_ddot, "tau": tau}
 
-    def compute_wrench(self, observation: np.ndarray) -> np.ndarray:
-        if self.backend == "numba":
-            return self._compiled(self.as_batch(observation))[0]
-        return self.control_terms(observation)["tau"]
-
     def _surface_gains(self) -> list[np.ndarray]:
         return [self._w, self._b, self._p, self._q]
 

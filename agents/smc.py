@@ -59,11 +59,6 @@ class SlidingModeController(Controller):
         tau = self.nominal.wrench_for_pose_acceleration(t["eta"], t["nu"], eta_ddot, t["jdot_nu"])
         return {**t, "s": s, "reaching": reach, "eta_ddot_command": eta_ddot, "tau": tau}
 
-    def compute_wrench(self, observation: np.ndarray) -> np.ndarray:
-        if self.backend == "numba":
-            return self._compiled(self.as_batch(observation))[0]
-        return self.control_terms(observation)["tau"]
-
     def _law_arguments(self) -> tuple:
         return pack_law(_kernels.LAW_SMC, [self.k10, self.k11, self.k12, self.boundary_width],
                         switching=self.switching)

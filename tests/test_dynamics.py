@@ -4,18 +4,15 @@ import numpy as np
 import pytest
 
 from rov_gym import load_vehicle
-from rov_gym.dynamics import (
+from rov_gym.kinematics import KinematicSingularityError, jacobian, jacobian_dot_nu, solve_jacobian, ssa
+from rov_gym.kinetics import (
     added_mass_coriolis,
-    jacobian,
-    jacobian_dot_nu,
     kinetic_energy,
     restoring_forces,
     rigid_body_coriolis,
-    solve_jacobian,
     state_derivative,
     state_derivative_reference,
 )
-from rov_gym.kinematics import KinematicSingularityError, ssa
 
 VEHICLES = ["bluerov2", "bluerov2_cg0", "bluerov2_heavy"]
 
@@ -172,7 +169,6 @@ def test_compiled_coriolis_force_equals_matrix_form(name, rng):
 
 
 def test_compiled_eta_dot_equals_jacobian_matrix(rng):
-    from rov_gym.dynamics import jacobian
     from rov_gym.kinematics import eta_dot
 
     eta, nu = random_states(rng, 40)

@@ -190,7 +190,7 @@ def test_user_trajectory_object():
 @pytest.mark.parametrize("rate", [0.5, 60.0])  # 60 rad/s x 1 ms puts the stage increment past TRIG_SHIFT_MAX
 def test_step_is_rk4_of_the_textbook_model(rate):
     """One env step == RK4 of the matrix-form equations, zero-order hold (ideal actuator, with current)."""
-    from rov_gym.dynamics import state_derivative_reference
+    from rov_gym.kinetics import state_derivative_reference
 
     kw = {"wrench_limit": (200, 200, 200, 50, 50, 50), "current_ned": (0.2, -0.1, 0.05), "max_speed": 100.0}
     env = ROVTrackEnv("paper-example-1", substeps=3, **kw)
