@@ -32,12 +32,6 @@ HEAVY_ALLOCATION = np.array([
 ])
 
 
-def benzon_thrust_curve(voltage: np.ndarray) -> np.ndarray:
-    """Thrust (N) of von Benzon's thruster map ``F(V)``, ``V`` in [-1, 1]; peaks near ±30 N."""
-    v = np.asarray(voltage, dtype=float)
-    return -140.3 * v**9 + 389.9 * v**7 - 404.1 * v**5 + 176.0 * v**3 + 8.9 * v
-
-
 def transfer_function_to_state_space(num: list[float], den: list[float]) -> tuple[np.ndarray, ...]:
     """Controllable canonical form ``(A, B, C, D)`` of a strictly proper or proper SISO transfer function."""
     den = np.asarray(den, dtype=float)

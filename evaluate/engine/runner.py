@@ -478,7 +478,3 @@ def check_identical_episodes(results: Sequence[RunResult]) -> dict[str, Any]:
                        and np.allclose(r.series["noise"], ref, rtol=0.0, atol=1e-6) for r in rs)
         out[key.split("|")[0]] = bool(same)
     return {"groups": out, "all": all(out.values()) if out else True}
-
-
-def finite_or_none(x: float) -> float | None:
-    return float(x) if x is not None and math.isfinite(float(x)) else None

@@ -220,6 +220,105 @@ def _compare(cases: Sequence[tuple[Mapping[str, Any], int, float]]) -> str:
     return "; ".join(f"{d} ({', '.join(items)})" for d, items in by.items())
 
 
+def _in_time(v: Mapping[str, Any] | None, row: Mapping[str, Any], j: int) -> tuple[bool | None, float]:
+    """Whether DOF ``j`` converges within Tc in variant ``v`` at ``row``'s Tc (``None``: not measured), and when."""
+    other = _row_at(v, row["tc"])
+    if other is None:
+        return None, math.nan
+    return bool(not other["late_tc"][j]), float(other["settling"][j])
+
+
+def _timing_lines(v: Mapping[str, Any]) -> tuple[list[str], list[tuple[Mapping[str, Any], int]]]:
+    """The convergence times against Tc and the analytical bound; returns the lines and the late (Tc, DOF) cases."""
+    lines: list[str] = []
+    frac = [np.nanmax(row["settling"]) / row["tc"] for row in v["rows"] if np.isfinite(row["settling"]).all()]
+    n_unsettled = sum(1 for row in v["rows"] if not np.isfinite(row["settling"]).all())
+    if frac:
+        span = f"{min(frac):.2f}" if len(frac) == 1 else f"{min(frac):.2f}–{max(frac):.2f}"
+        where = (f"{len(frac)} of the {len(v['rows'])} values of Tc" if n_unsettled
+                 else f"all {len(frac)} values of Tc")
+        lines.append(f"Convergence time of the slowest DOF / Tc: {span}, over {where} where every DOF "
+                     "settles within the record (the paper: the actual time \"closely follows\" Tc).")
+    late = [(row, j) for row in v["rows"] for j in range(6) if row["late_tc"][j]]
+    if not late:
+        lines.append(f"Every DOF converges within Tc for all {len(v['rows'])} values of Tc.")
+        return lines, late
+    lines.append(f"Convergence time above Tc in {len(late)} of {6 * len(v['rows'])} (Tc, DOF) cases: "
+                 f"{_by_dof(late)}.")
+    over = [(row, j) for row, j in late if row["late_bound"][j]]
+    within = [(row, j) for row, j in late if not row["late_bound"][j] and not row["bound_beyond_record"][j]]
+    if within:
+        lines.append(f"{len(within)} of them stay within the analytical bound T*(Tcs) + T*(Tcr) "
+                     f"(reaching plus sliding phase, larger than Tc): {_by_dof(within)}.")
+    if over:
+        lines.append(f"{len(over)} exceed the bound as well (marked †).")
+    beyond = [(row, j) for row, j in late if row["bound_beyond_record"][j]]
+    if beyond:
+        lines.append(f"{len(beyond)} are not settled by the end of the record ({v['scenario']['duration']:g} s) "
+                     f"while the bound lies beyond it, so whether they meet the bound is not measured: "
+                     f"{_by_dof(beyond)}.")
+    return lines, late
+
+
+def _classify_late(variant: str, late: Sequence[tuple[Mapping[str, Any], int]], a: Mapping[str, Any]
+                   ) -> dict[str, list]:
+    """The late cases by the one-respect comparison that explains them (``cg``, ``restoring``, ``sat_alone``,
+    ``sat_and_cg``) or ``unexplained``."""
+    ideal, cg0, restoring = a.get("bluerov2"), a.get("bluerov2_cg0"), a.get("bluerov2+restoring")
+    cases: dict[str, list] = {"cg": [], "restoring": [], "sat_alone": [], "sat_and_cg": [], "unexplained": []}
+    for row, j in late:
+        explained = False
+        if variant == "bluerov2":
+            ok, t_other = _in_time(cg0, row, j)
+            if ok:
+                cases["cg"].append((row, j, t_other))
+                explained = True
+            ok, t_other = _in_time(restoring, row, j)
+            if ok:
+                cases["restoring"].append((row, j, t_other))
+                explained = True
+        elif variant == "benzon" and row["sat_before_tc"] > 0:
+            ok_ideal, t_ideal = _in_time(ideal, row, j)
+            ok_cg0, _ = _in_time(cg0, row, j)
+            if ok_ideal:
+                cases["sat_alone"].append((row, j, t_ideal))
+                explained = True
+            elif ok_ideal is False and ok_cg0:
+                cases["sat_and_cg"].append((row, j, t_ideal))
+                explained = True
+        if not explained:
+            cases["unexplained"].append((row, j))
+    return cases
+
+
+def _cause_lines(cases: Mapping[str, list], v: Mapping[str, Any]) -> list[str]:
+    """The sentences of :func:`_classify_late`'s cases."""
+    lines: list[str] = []
+    if cases["cg"]:
+        lines.append("CG offset: the same controller on the vehicle without CG offset (`bluerov2_cg0`) converges "
+                     f"in time: {_compare(cases['cg'])}. The restoring moment of the offset r_g is not in the "
+                     "nominal model, so the fuzzy system has to learn it while the error converges.")
+    if cases["restoring"]:
+        lines.append("Restoring forces: M4 with g(eta) in its nominal model (`bluerov2+restoring`, beyond the "
+                     f"paper) converges in time: {_compare(cases['restoring'])}.")
+    sat_alone, sat_and_cg = cases["sat_alone"], cases["sat_and_cg"]
+    if sat_alone or sat_and_cg:
+        fr = sorted({row["tc"]: row["sat_before_tc"] for row, _, _ in sat_alone + sat_and_cg}.items())
+        sat_text = ", ".join(f"{_pct(x)} at Tc = {tc:g} s" for tc, x in fr)
+        lines.append(f"Thrust limits: the thrusters saturate in {sat_text} of the control periods before Tc "
+                     "(the guarantee assumes unbounded control).")
+        if sat_alone:
+            lines.append(f"With the ideal actuator (`bluerov2`) these converge in time: {_compare(sat_alone)}.")
+        if sat_and_cg:
+            lines.append("These are late with the ideal actuator too (`bluerov2`), where the CG offset explains "
+                         f"them (see above): {_by_dof([(r, j) for r, j, _ in sat_and_cg])}.")
+    if cases["unexplained"]:
+        lines.append(f"Not explained by the CG offset, the restoring forces or saturation in these runs: "
+                     f"{_by_dof(cases['unexplained'])}. Theorem 3 requires the fuzzy approximation error to stay "
+                     f"below chi = {_chi_text(v)}, which the adaptive law does not enforce during the transient.")
+    return lines
+
+
 def explain_example1(a: Mapping[str, Any]) -> dict[str, list[str]]:
     """Sentences per variant: which DOF exceed Tc (and the bound) for which Tc, and the measured evidence of why.
 
@@ -230,87 +329,10 @@ def explain_example1(a: Mapping[str, Any]) -> dict[str, list[str]]:
     variant). Cases none of them explains are reported as such.
     """
     out: dict[str, list[str]] = {}
-    ideal, cg0, restoring = a.get("bluerov2"), a.get("bluerov2_cg0"), a.get("bluerov2+restoring")
-
-    def in_time(v: Mapping[str, Any] | None, row: Mapping[str, Any], j: int) -> tuple[bool | None, float]:
-        other = _row_at(v, row["tc"])
-        if other is None:
-            return None, math.nan
-        return bool(not other["late_tc"][j]), float(other["settling"][j])
-
     for variant, v in a.items():
-        lines: list[str] = []
-        frac = [np.nanmax(row["settling"]) / row["tc"] for row in v["rows"] if np.isfinite(row["settling"]).all()]
-        n_unsettled = sum(1 for row in v["rows"] if not np.isfinite(row["settling"]).all())
-        if frac:
-            span = f"{min(frac):.2f}" if len(frac) == 1 else f"{min(frac):.2f}–{max(frac):.2f}"
-            where = (f"{len(frac)} of the {len(v['rows'])} values of Tc" if n_unsettled
-                     else f"all {len(frac)} values of Tc")
-            lines.append(f"Convergence time of the slowest DOF / Tc: {span}, over {where} where every DOF "
-                         "settles within the record (the paper: the actual time \"closely follows\" Tc).")
-        late = [(row, j) for row in v["rows"] for j in range(6) if row["late_tc"][j]]
-        if not late:
-            lines.append(f"Every DOF converges within Tc for all {len(v['rows'])} values of Tc.")
-            out[variant] = lines
-            continue
-        lines.append(f"Convergence time above Tc in {len(late)} of {6 * len(v['rows'])} (Tc, DOF) cases: "
-                     f"{_by_dof(late)}.")
-        over = [(row, j) for row, j in late if row["late_bound"][j]]
-        within = [(row, j) for row, j in late if not row["late_bound"][j] and not row["bound_beyond_record"][j]]
-        if within:
-            lines.append(f"{len(within)} of them stay within the analytical bound T*(Tcs) + T*(Tcr) "
-                         f"(reaching plus sliding phase, larger than Tc): {_by_dof(within)}.")
-        if over:
-            lines.append(f"{len(over)} exceed the bound as well (marked †).")
-        beyond = [(row, j) for row, j in late if row["bound_beyond_record"][j]]
-        if beyond:
-            lines.append(f"{len(beyond)} are not settled by the end of the record ({v['scenario']['duration']:g} s) "
-                         f"while the bound lies beyond it, so whether they meet the bound is not measured: "
-                         f"{_by_dof(beyond)}.")
-        cg_cases, rest_cases, sat_alone, sat_and_cg, unexplained = [], [], [], [], []
-        for row, j in late:
-            explained = False
-            if variant == "bluerov2":
-                ok, t_other = in_time(cg0, row, j)
-                if ok:
-                    cg_cases.append((row, j, t_other))
-                    explained = True
-                ok, t_other = in_time(restoring, row, j)
-                if ok:
-                    rest_cases.append((row, j, t_other))
-                    explained = True
-            elif variant == "benzon" and row["sat_before_tc"] > 0:
-                ok_ideal, t_ideal = in_time(ideal, row, j)
-                ok_cg0, _ = in_time(cg0, row, j)
-                if ok_ideal:
-                    sat_alone.append((row, j, t_ideal))
-                    explained = True
-                elif ok_ideal is False and ok_cg0:
-                    sat_and_cg.append((row, j, t_ideal))
-                    explained = True
-            if not explained:
-                unexplained.append((row, j))
-        if cg_cases:
-            lines.append("CG offset: the same controller on the vehicle without CG offset (`bluerov2_cg0`) converges "
-                         f"in time: {_compare(cg_cases)}. The restoring moment of the offset r_g is not in the "
-                         "nominal model, so the fuzzy system has to learn it while the error converges.")
-        if rest_cases:
-            lines.append("Restoring forces: M4 with g(eta) in its nominal model (`bluerov2+restoring`, beyond the "
-                         f"paper) converges in time: {_compare(rest_cases)}.")
-        if sat_alone or sat_and_cg:
-            fr = sorted({row["tc"]: row["sat_before_tc"] for row, _, _ in sat_alone + sat_and_cg}.items())
-            sat_text = ", ".join(f"{_pct(x)} at Tc = {tc:g} s" for tc, x in fr)
-            lines.append(f"Thrust limits: the thrusters saturate in {sat_text} of the control periods before Tc "
-                         "(the guarantee assumes unbounded control).")
-            if sat_alone:
-                lines.append(f"With the ideal actuator (`bluerov2`) these converge in time: {_compare(sat_alone)}.")
-            if sat_and_cg:
-                lines.append("These are late with the ideal actuator too (`bluerov2`), where the CG offset explains "
-                             f"them (see above): {_by_dof([(r, j) for r, j, _ in sat_and_cg])}.")
-        if unexplained:
-            lines.append(f"Not explained by the CG offset, the restoring forces or saturation in these runs: "
-                         f"{_by_dof(unexplained)}. Theorem 3 requires the fuzzy approximation error to stay below "
-                         f"chi = {_chi_text(v)}, which the adaptive law does not enforce during the transient.")
+        lines, late = _timing_lines(v)
+        if late:
+            lines += _cause_lines(_classify_late(variant, late, a), v)
         out[variant] = lines
     return out
 

@@ -59,7 +59,7 @@ from evaluate.cli_common import (
     seed_list,
 )
 from evaluate.engine.ray_backend import run_specs
-from evaluate.engine.runner import RunResult, RunSpec
+from evaluate.engine.runner import RunSpec
 from evaluate.studies.robustness_report import EXP_EX2, EXP_FIELD
 from rov_gym import validation
 
@@ -156,12 +156,6 @@ def study_specs(cfg: StudyConfig) -> list[RunSpec]:
     if "ex2" in cfg.parts:
         out += ex2_specs(cfg)
     return out
-
-
-def run_study(cfg: StudyConfig, backend: str = "local", *, progress: bool = True, stats: dict[str, Any] | None = None,
-              **kwargs: Any) -> list[RunResult]:
-    """Run every episode of the study (one call, so that the backend overlaps both parts)."""
-    return run_specs(study_specs(cfg), backend, progress=progress, desc="robustness", stats=stats, **kwargs)
 
 
 # --------------------------------------------------------------------------------------------------
