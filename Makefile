@@ -32,7 +32,7 @@ demo: $(STAMP)
 	$(PY) -m evaluate paper --out $(RESULTS)
 
 robustness: $(STAMP)
-	$(PY) -m evaluate.studies.robustness --out results/robustness-$(shell date +%Y%m%d-%H%M%S)
+	$(PY) -m evaluate robustness --out results/robustness-$(shell date +%Y%m%d-%H%M%S)
 
 learned: $(STAMP)
 	$(PY) -m evaluate learned --out results/learned-$(shell date +%Y%m%d-%H%M%S)
