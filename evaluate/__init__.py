@@ -1,11 +1,16 @@
-"""Evaluation of ROVTrack policies: identical episodes for every policy, SPEC.md §6 metrics, tables, figures.
+"""Evaluation of ROVTrack policies: identical episodes for every policy, metrics, tables, figures, studies.
 
-* :mod:`evaluate.metrics.tracking` -- the metrics on recorded time series (pure NumPy).
-* :mod:`evaluate.engine.policies` -- :func:`resolve_policy`: ``"M4:gamma=2"``, a saved SB3 model, ``"module:Class"``.
-* :mod:`evaluate.engine.runner` -- :class:`RunSpec`, :func:`run` (one run, batched); :mod:`evaluate.engine.tasks` --
-  :func:`run_many` (the local executor: task plan, worker processes, progress bar).
-* :mod:`evaluate.studies.paper`, :mod:`evaluate.output.report` -- the paper reproduction and its ``report.md``.
-* :mod:`evaluate.cli` -- ``python -m evaluate [run|paper|list]``.
+By job, in layers that point one way (``tests/test_architecture.py``):
+
+* :mod:`evaluate.metrics` -- the metrics on recorded time series (:mod:`~evaluate.metrics.tracking`) and across
+  training seeds (:mod:`~evaluate.metrics.rl_stats`).
+* :mod:`evaluate.engine` -- :func:`resolve_policy` (``"M4:gamma=2"``, a shipped learned policy, a saved SB3 model,
+  ``"module:Class"``), :class:`RunSpec` and :func:`run` (one run, batched), :func:`run_many` (the local
+  executor), the Ray backend, the provenance of a run.
+* :mod:`evaluate.output` -- tables, figures, an ordinary run's report, the results directory.
+* :mod:`evaluate.studies` -- the paper reproduction, the robustness study, the learned-baselines table, a learned
+  policy against its base, the residual's ablation.
+* :mod:`evaluate.cli` -- ``python -m evaluate [run|paper|list|learned|robustness|compare|ablation]``.
 """
 
 from __future__ import annotations
