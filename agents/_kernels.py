@@ -30,7 +30,7 @@ from rov_gym.kinematics import (
     ssa_scalar,
 )
 from rov_gym.kinetics import coriolis_force_row, restoring_force_row
-from rov_gym.spaces import OBS_SLICES
+from rov_gym.spaces import DOF_NAMES, OBS_SLICES
 
 # Strict IEEE, as rov_gym's kernels: results independent of batching and threading.
 _JIT = dict(nogil=True, cache=True, fastmath=False, error_model="numpy")
@@ -59,6 +59,8 @@ MODEL_SIZE = 27
 # Layout of an observation row (rov_gym.spaces.OBS_SLICES).
 O_ETA, O_NU, O_ETA_D, O_ETA_D_DOT, O_ETA_D_DDOT = (OBS_SLICES[k].start for k in
                                                     ("eta", "nu", "eta_d", "eta_d_dot", "eta_d_ddot"))
+#: The pitch angle's entry (the Euler-angle singularity at cos(theta) = 0).
+O_THETA = O_ETA + DOF_NAMES.index("theta")
 
 
 def _rows(law: int, names: tuple[str, ...]) -> tuple[int, ...]:
@@ -132,7 +134,7 @@ def _softmax_sets(logs, k, out, o, stride):
 @nb.njit(**_JIT)
 def _any_singular(lo, hi, obs):
     for i in range(lo, hi):
-        if abs(np.cos(obs[i, 4])) < SINGULAR_COS_THETA:
+        if abs(np.cos(obs[i, O_THETA])) < SINGULAR_COS_THETA:
             return True
     return False
 

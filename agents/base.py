@@ -392,7 +392,8 @@ class Controller(ABC):
                           self._weights_for_kernel(), self.nominal.packed, self.nominal.mass_matrix, gains, scalars,
                           centres, rules, switching, tau, action, scale)
         if not ok:
-            kinematic_terms(obs[:, 0:6], obs[:, 6:12])  # raises the reference's KinematicSingularityError
+            # raises the reference's KinematicSingularityError
+            kinematic_terms(obs[:, OBS_SLICES["eta"]], obs[:, OBS_SLICES["nu"]])
         return tau, (action if with_action else None)
 
     def _missing_action_scale(self) -> None:

@@ -42,6 +42,7 @@ import numpy as np
 from agents.base import Controller, episode_start_mask, observation_batch
 from agents.classical import make_controller
 from agents.residual_features import ResidualConfig, ResidualStepper, ZeroPolicy
+from rov_gym.spaces import OBS_SLICES
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 #: The shipped residual policy (exported actor + metadata).
@@ -269,7 +270,7 @@ class ResidualPolicy:
         single = np.ndim(observation) == 1
         start = episode_start_mask(episode_start, obs.shape[0])
         if start is None:  # an episode starts at t = 0 (the stepper also starts every episode on its first call)
-            start = obs[:, 30] < 0.5 * self.dt if self.dt > 0 else np.zeros(obs.shape[0], dtype=bool)
+            start = obs[:, OBS_SLICES["t"].start] < 0.5 * self.dt if self.dt > 0 else np.zeros(obs.shape[0], dtype=bool)
         due = self.stepper.observe(obs, start)
         if due.any():
             idx = np.flatnonzero(due)

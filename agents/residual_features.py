@@ -52,7 +52,7 @@ import numpy as np
 
 from agents.base import episode_start_mask
 from rov_gym.kinematics import rotation_matrix, ssa
-from rov_gym.spaces import OBS_DIM
+from rov_gym.spaces import OBS_DIM, split_observation
 
 FEATURE_DIM = 39
 #: Feature names, in order (see the module docstring).
@@ -209,8 +209,9 @@ def residual_features(observation: np.ndarray, base_action: np.ndarray, prev_res
     n = obs.shape[0]
     base = np.broadcast_to(np.asarray(base_action, dtype=float).reshape(-1, 6), (n, 6))
     prev = np.broadcast_to(np.asarray(prev_residual, dtype=float).reshape(-1, 6), (n, 6))
-    eta, nu = obs[:, 0:6], obs[:, 6:12]
-    eta_d, eta_d_dot, eta_d_ddot = obs[:, 12:18], obs[:, 18:24], obs[:, 24:30]
+    parts = split_observation(obs)
+    eta, nu = parts["eta"], parts["nu"]
+    eta_d, eta_d_dot, eta_d_ddot = parts["eta_d"], parts["eta_d_dot"], parts["eta_d_ddot"]
     phi, theta, psi = eta[:, 3], eta[:, 4], eta[:, 5]
     R = rotation_matrix(phi, theta, psi)
     e_att = ssa(eta[:, 3:] - eta_d[:, 3:])
