@@ -410,7 +410,7 @@ def test_invalid_parameters_raise_errors_that_name_them(name: str, kwargs: dict,
 def test_registry_and_make_policy() -> None:
     assert set(POLICIES) == {"M1", "M2", "M3", "M4"}
     assert isinstance(make_policy("m4"), PredefinedTimeFuzzySMC)
-    with pytest.raises(ValueError, match=r"unknown policy 'M5'.*\['M1', 'M2', 'M3', 'M4'\]"):
+    with pytest.raises(ValueError, match=r"unknown policy 'M5'.*\['M1', 'M2', 'M3', 'M4', 'M4\+residual'"):
         make_policy("M5")
     m4 = make_policy("M4", gamma=2.0, tcs=3.0)
     assert m4.tcs == 3.0 and m4.tcr == 5.0 and np.all(m4.gamma == 2.0)
