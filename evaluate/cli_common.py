@@ -1,6 +1,6 @@
 """What every command line of the project shares: checked argument types and the atomic results directory.
 
-Used by ``python -m evaluate``, ``python -m evaluate.robustness``, ``python -m train`` and ``python -m
+Used by ``python -m evaluate``, ``python -m evaluate robustness``, ``python -m train`` and ``python -m
 train.sweep``:
 
 * **Argument types** (:func:`seed_list`, :func:`integer_type`, :func:`real_type`, :func:`scenario_type`) for
@@ -26,6 +26,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from evaluate.engine.policies import parse_value, resolve_policy
 from rov_gym import validation
 
 #: Exceptions that mean "bad input" (named by the project's checks): one line, exit status 2.
@@ -172,3 +173,55 @@ def run_checked(parser: argparse.ArgumentParser, call: Callable[[], int | None],
         return call() or 0
     except errors as exc:
         return error_status(parser, exc)
+
+
+# ------------------------------------------------------------------ execution backend
+def add_backend_arguments(p: argparse.ArgumentParser) -> None:
+    """``--backend``, ``--ray-address``, ``--batch-size``, ``--max-retries`` (read by :func:`backend_kwargs`)."""
+    from evaluate.engine.ray_backend import BACKENDS, DEFAULT_MAX_RETRIES
+
+    p.add_argument("--backend", choices=BACKENDS, default="local",
+                   help="local: worker processes on this machine; ray: Ray tasks on the cluster ray.init reaches")
+    p.add_argument("--ray-address", default=None,
+                   help="Ray cluster address (default: $RAY_ADDRESS, else a local cluster started for the run)")
+    p.add_argument("--batch-size", type=integer_type(1), default=None,
+                   help="episodes per batch/task (default: about 4 batches per CPU per group, within memory)")
+    p.add_argument("--max-retries", type=integer_type(0), default=DEFAULT_MAX_RETRIES,
+                   help=f"retries of a failed Ray task (default {DEFAULT_MAX_RETRIES})")
+
+
+def backend_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """The :func:`evaluate.engine.ray_backend.run_specs` keyword arguments of :func:`add_backend_arguments`' options."""
+    return {"backend": args.backend, "address": args.ray_address, "batch_size": args.batch_size,
+            "max_retries": args.max_retries}
+
+
+# ------------------------------------------------------------------ what the run commands share
+def parse_sets(items: Sequence[str] | None) -> dict[str, Any]:
+    """``["tc=7", "current_ned=(0.1,0.05,0)"] -> {"tc": 7, "current_ned": (0.1, 0.05, 0)}``."""
+    out: dict[str, Any] = {}
+    for item in items or ():
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise ValueError(f"bad --set {item!r}: expected field=value (a Scenario field)")
+        out[key.strip()] = parse_value(value)
+    return out
+
+
+def validate_runs(scenarios: Sequence[str], policies: Sequence[str], sets: dict[str, Any]) -> None:
+    """Fail before any simulation: unknown scenario or field, unknown policy (messages list the valid ones)."""
+    from rov_gym import ROVTrackEnv, get_scenario
+
+    for sc in scenarios:
+        get_scenario(sc, **sets)
+    env = ROVTrackEnv(scenarios[0], **sets)
+    labels: dict[str, str] = {}
+    for p in policies:
+        rp = resolve_policy(p, env)
+        for w in rp.params.get("warnings", []) if rp.kind == "sb3" else ():  # also in report.md
+            print(f"warning: {rp.label}: {w}", file=sys.stderr)
+        if rp.label in labels:
+            raise ValueError(f"--policies {labels[rp.label]!r} and {p!r} both run as {rp.label!r}: give each "
+                             "policy once (a run's label names what ran)")
+        labels[rp.label] = p
+    env.close()

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from evaluate import cli
-from evaluate.benchmark import benchmark_specs, episode_improvement, resolve_tasks
-from evaluate.rl_stats import iqm, stratified_bootstrap_ci
+from evaluate.metrics.rl_stats import iqm, stratified_bootstrap_ci
+from evaluate.studies.benchmark import benchmark_specs, episode_improvement, resolve_tasks
 from rov_gym import get_scenario
 from rov_gym.suite import BENCHMARK_TASKS, HELD_OUT_TASK
 

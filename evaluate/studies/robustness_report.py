@@ -1,8 +1,8 @@
-"""Tables, figures and ``report.md`` of the robustness study (:mod:`evaluate.robustness`).
+"""Tables, figures and ``report.md`` of the robustness study (:mod:`evaluate.studies.robustness`).
 
 Statistics per controller (part A) or per (current speed, parameter error) cell (part B), over the episodes
 that did not diverge: mean, sample std, worst (max) and the 90 % CVaR (mean of the worst ``ceil(10 %)`` episodes,
-:func:`evaluate.metrics.summarize`) of the RMSE; the fractions converged / entered within Tc are over all
+:func:`evaluate.metrics.tracking.summarize`) of the RMSE; the fractions converged / entered within Tc are over all
 episodes (a diverged one counts as not converged).
 """
 
@@ -16,11 +16,11 @@ from typing import Any
 
 import numpy as np
 
-from evaluate import metrics as m
-from evaluate.policies import jsonable
-from evaluate.provenance import provenance
-from evaluate.runner import RunResult, check_identical_episodes
-from evaluate.tables import csv_text, markdown_table
+from evaluate.engine.policies import jsonable
+from evaluate.engine.provenance import provenance
+from evaluate.engine.runner import RunResult, check_identical_episodes
+from evaluate.metrics import tracking as m
+from evaluate.output.tables import csv_text, markdown_table
 from rov_gym.spaces import DOF_NAMES as DOF
 
 #: Experiment names of the study's two parts (RunSpec.experiment).
@@ -34,7 +34,8 @@ TC_TOL = 1e-9
 # statistics
 # --------------------------------------------------------------------------------------------------
 def stats(values: np.ndarray) -> dict[str, Any]:
-    """:func:`evaluate.metrics.summarize` of the finite entries of a 1-D array (NaN entries are diverged), as floats."""
+    """:func:`evaluate.metrics.tracking.summarize` of the finite entries of a 1-D array (NaN entries are diverged),
+    as floats."""
     s = m.summarize(np.asarray(values, dtype=float).reshape(-1), omit_nonfinite=True)
     return {k: (int(v) if k == "n" else float(v)) for k, v in s.items()}
 
@@ -397,48 +398,27 @@ def grid_figure(grid: Sequence[Mapping[str, Any]], path: Path) -> Path:
 # --------------------------------------------------------------------------------------------------
 # the results directory
 # --------------------------------------------------------------------------------------------------
-def write_study(results: Sequence[RunResult], cfg: Any, out: Path, *, command: Sequence[str], wall_time: float,
-                backend_stats: Mapping[str, Any] | None = None, figures: bool = True) -> dict[str, Path]:
-    """Write the study's results directory into ``out``: an empty directory, the temporary one of
-    :func:`evaluate.cli_common.results_directory`, which moves it into place when complete."""
-    import time
+def _write_tables(out: Path, name: str, summaries: Any, rs: Sequence[RunResult], markdown: str,
+                  keys: list[str]) -> None:
+    """``tables/<name>.{md,csv,json}`` and ``episodes_<name>.csv`` of one part."""
+    (out / "tables" / f"{name}.md").write_text(markdown)
+    (out / "tables" / f"{name}.csv").write_text(csv_text(summary_rows(summaries, keys)))
+    (out / "tables" / f"{name}.json").write_text(json.dumps(jsonable(summaries), indent=1))
+    (out / f"episodes_{name.split('_')[0]}.csv").write_text(csv_text(episode_rows(rs)))
 
-    t0 = time.perf_counter()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "tables").mkdir()
-    field_rs, ex2_rs = split_parts(results)
-    field_s = field_summaries(field_rs)
-    grid_s = grid_summaries(ex2_rs)
-    paths: dict[str, Path] = {}
-    figs: dict[str, Path] = {}
-    if field_rs:
-        (out / "tables" / "field.md").write_text(field_markdown(field_s))
-        (out / "tables" / "field.csv").write_text(csv_text(summary_rows(field_s, ["controller"])))
-        (out / "tables" / "field.json").write_text(json.dumps(jsonable(field_s), indent=1))
-        (out / "episodes_field.csv").write_text(csv_text(episode_rows(field_rs)))
-        if figures:
-            figs["field"] = field_figure(field_rs, out / "figures" / "field_rmse_distribution.png")
-    if ex2_rs:
-        (out / "tables" / "ex2_grid.md").write_text(grid_markdown(grid_s))
-        (out / "tables" / "ex2_grid.csv").write_text(csv_text(summary_rows(grid_s, ["speed", "param_error"])))
-        (out / "tables" / "ex2_grid.json").write_text(json.dumps(jsonable(grid_s), indent=1))
-        (out / "episodes_ex2.csv").write_text(csv_text(episode_rows(ex2_rs)))
-        if figures:
-            figs["ex2"] = grid_figure(grid_s, out / "figures" / "ex2_heatmaps.png")
-    identical = check_identical_episodes(field_rs) if field_rs else {"all": True, "groups": {}}
 
-    busy = dict((backend_stats or {}).get("task_seconds") or {})
-    cpu_field = float(busy.get(EXP_FIELD, 0.0))
-    cpu_ex2 = float(busy.get(EXP_EX2, 0.0))
-    prov = provenance(command, packages=["ray"])
-    git = prov["git"]
-    config = {
-        **prov,
+def _study_config(results: Sequence[RunResult], field_rs: Sequence[RunResult], ex2_rs: Sequence[RunResult],
+                  cfg: Any, command: Sequence[str], wall_time: float, backend_stats: Mapping[str, Any],
+                  identical: Mapping[str, Any]) -> dict[str, Any]:
+    """``config.json``: provenance, the study's configuration, the backend's statistics, the runs."""
+    busy = dict(backend_stats.get("task_seconds") or {})
+    return {
+        **provenance(command, packages=["ray"]),
         "study": cfg.as_dict(),
-        "backend": dict(backend_stats or {}),
+        "backend": dict(backend_stats),
         "wall_time_s": round(wall_time, 2),
-        "task_time_s": {"field": round(cpu_field, 2), "ex2": round(cpu_ex2, 2)},
+        "task_time_s": {"field": round(float(busy.get(EXP_FIELD, 0.0)), 2),
+                        "ex2": round(float(busy.get(EXP_EX2, 0.0)), 2)},
         "episodes": {"field": sum(r.n_episodes for r in field_rs), "ex2": sum(r.n_episodes for r in ex2_rs)},
         "control_steps": int(sum(r.steps for r in results)),
         "identical_episodes_field": identical,
@@ -449,40 +429,85 @@ def write_study(results: Sequence[RunResult], cfg: Any, out: Path, *, command: S
                   "tags": dict(r.spec.tags), "windows": r.windows, "window_roles": r.window_roles}
                  for r in results],
     }
+
+
+def _report_header(config: Mapping[str, Any], wall_time: float, backend_stats: Mapping[str, Any]) -> list[str]:
+    git = config["git"]
     rev = f"{git['commit'][:12]}{' (uncommitted changes)' if git.get('dirty') else ''}" if git else "unknown"
     v = config["versions"]
-    lines = ["# ROVTrack robustness study", "",
-             f"Generated by `{config['command']}` on {config['created_utc']} — rovtrack {v.get('rovtrack')}, "
-             f"git {rev}, Python {v.get('python')}, {config['machine']['cpus']} CPUs, backend "
-             f"`{(backend_stats or {}).get('backend', '?')}`.",
-             f"Wall time of the simulation: **{wall_time:.1f} s** for {config['episodes']['field']} + "
-             f"{config['episodes']['ex2']} episodes ({config['control_steps']:,} control steps; "
-             f"summed task time: field {cpu_field:.0f} s, paper-example-2 {cpu_ex2:.0f} s). Load average "
-             f"(1, 5, 15 min) at the start {(backend_stats or {}).get('load_average_start')}, at the end "
-             f"{(backend_stats or {}).get('load_average_end')} (the machine may be shared).", ""]
+    busy = dict(backend_stats.get("task_seconds") or {})
+    cpu = {"field": float(busy.get(EXP_FIELD, 0.0)), "ex2": float(busy.get(EXP_EX2, 0.0))}
+    return ["# ROVTrack robustness study", "",
+            f"Generated by `{config['command']}` on {config['created_utc']} — rovtrack {v.get('rovtrack')}, "
+            f"git {rev}, Python {v.get('python')}, {config['machine']['cpus']} CPUs, backend "
+            f"`{backend_stats.get('backend', '?')}`.",
+            f"Wall time of the simulation: **{wall_time:.1f} s** for {config['episodes']['field']} + "
+            f"{config['episodes']['ex2']} episodes ({config['control_steps']:,} control steps; "
+            f"summed task time: field {cpu['field']:.0f} s, paper-example-2 {cpu['ex2']:.0f} s). Load average "
+            f"(1, 5, 15 min) at the start {backend_stats.get('load_average_start')}, at the end "
+            f"{backend_stats.get('load_average_end')} (the machine may be shared).", ""]
+
+
+def _field_section(field_rs: Sequence[RunResult], field_s: Any, identical: Mapping[str, Any],
+                   figure: Path | None, out: Path) -> list[str]:
+    seeds = field_rs[0].seeds
+    lines = ["## A. field: M1–M4 and M4 + residual over randomised episodes", "",
+             f"Seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} episodes, disjoint from field's train and eval "
+             "seeds); every controller saw the same episodes: "
+             + ("**yes**" if identical["all"] else f"**no** {identical['groups']}") + ".", "",
+             field_markdown(field_s)]
+    if figure is not None:
+        lines += ["", f"![field RMSE distribution]({figure.relative_to(out)})", ""]
+    return lines
+
+
+def _ex2_section(ex2_rs: Sequence[RunResult], grid_s: Any, figure: Path | None, out: Path) -> list[str]:
+    g0 = ex2_rs[0].spec
+    lines = ["## B. M4 on paper-example-2: constant current × plant parameter error", "",
+             "Plant damping (linear, quadratic), added mass and mass each scaled by 1 + u·eps, u ~ U(-1, 1) "
+             "per coefficient and episode; the controller keeps its nominal model. Current constant, "
+             f"directions {sorted({d for d in (r.spec.tags['direction_deg'] for r in ex2_rs) if d is not None})}"
+             f" deg (v > 0); duration {ex2_rs[0].scenario['duration']:g} s, "
+             f"dt {ex2_rs[0].scenario['dt']:g} s; controller {g0.policy_label()}.", "",
+             grid_markdown(grid_s)]
+    if figure is not None:
+        lines += ["", f"![M4 heatmaps]({figure.relative_to(out)})", ""]
+    return lines
+
+
+def write_study(results: Sequence[RunResult], cfg: Any, out: Path, *, command: Sequence[str], wall_time: float,
+                backend_stats: Mapping[str, Any] | None = None, figures: bool = True) -> dict[str, Path]:
+    """Write the study's results directory into ``out``: an empty directory, the temporary one of
+    :func:`evaluate.cli_common.results_directory`, which moves it into place when complete."""
+    import time
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "tables").mkdir()
+    backend_stats = dict(backend_stats or {})
+    field_rs, ex2_rs = split_parts(results)
+    field_s = field_summaries(field_rs)
+    grid_s = grid_summaries(ex2_rs)
+    figs: dict[str, Path] = {}
     if field_rs:
-        seeds = field_rs[0].seeds
-        lines += ["## A. field: M1–M4 and M4 + residual over randomised episodes", "",
-                  f"Seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} episodes, disjoint from field's train and eval "
-                  "seeds); every controller saw the same episodes: "
-                  + ("**yes**" if identical["all"] else f"**no** {identical['groups']}") + ".", "",
-                  field_markdown(field_s)]
-        if "field" in figs:
-            lines += ["", f"![field RMSE distribution]({figs['field'].relative_to(out)})", ""]
+        _write_tables(out, "field", field_s, field_rs, field_markdown(field_s), ["controller"])
+        if figures:
+            figs["field"] = field_figure(field_rs, out / "figures" / "field_rmse_distribution.png")
     if ex2_rs:
-        g0 = ex2_rs[0].spec
-        lines += ["## B. M4 on paper-example-2: constant current × plant parameter error", "",
-                  "Plant damping (linear, quadratic), added mass and mass each scaled by 1 + u·eps, u ~ U(-1, 1) "
-                  "per coefficient and episode; the controller keeps its nominal model. Current constant, "
-                  f"directions {sorted({d for d in (r.spec.tags['direction_deg'] for r in ex2_rs) if d is not None})}"
-                  f" deg (v > 0); duration {ex2_rs[0].scenario['duration']:g} s, "
-                  f"dt {ex2_rs[0].scenario['dt']:g} s; controller {g0.policy_label()}.", "",
-                  grid_markdown(grid_s)]
-        if "ex2" in figs:
-            lines += ["", f"![M4 heatmaps]({figs['ex2'].relative_to(out)})", ""]
+        _write_tables(out, "ex2_grid", grid_s, ex2_rs, grid_markdown(grid_s), ["speed", "param_error"])
+        if figures:
+            figs["ex2"] = grid_figure(grid_s, out / "figures" / "ex2_heatmaps.png")
+    identical = check_identical_episodes(field_rs) if field_rs else {"all": True, "groups": {}}
+    config = _study_config(results, field_rs, ex2_rs, cfg, command, wall_time, backend_stats, identical)
+    lines = _report_header(config, wall_time, backend_stats)
+    if field_rs:
+        lines += _field_section(field_rs, field_s, identical, figs.get("field"), out)
+    if ex2_rs:
+        lines += _ex2_section(ex2_rs, grid_s, figs.get("ex2"), out)
     (out / "report.md").write_text("\n".join(lines) + "\n")
     config["wall_time_outputs_s"] = round(time.perf_counter() - t0, 2)
     (out / "config.json").write_text(json.dumps(jsonable(config), indent=1))
-    paths.update({"report.md": out / "report.md", "config.json": out / "config.json"})
+    paths = {"report.md": out / "report.md", "config.json": out / "config.json"}
     paths.update({f"figure_{k}": p for k, p in figs.items()})
     return paths

@@ -1,7 +1,7 @@
 """Score policies across the reference suite: ``python -m evaluate benchmark --policies ... --out DIR``.
 
 Every task runs on its published test seeds (``--seeds`` replaces them for every task), each policy on the same
-episodes, through the one runner (:func:`evaluate.ray_backend.run_specs`: worker processes or ``--backend ray``).
+episodes, through the one runner (:func:`evaluate.engine.ray_backend.run_specs`: worker processes or ``--backend ray``).
 A task is a scenario name (default: the suite's per-family tasks, :data:`rov_gym.suite.BENCHMARK_TASKS`, the
 held-out family included) or a user's reference ``module:Name`` / ``file.py:Name`` (run under ``field`` on the
 first :data:`rov_gym.suite.N_TEST` of ``field``'s test seeds). Writes into ``DIR`` (refused if it exists, unless
@@ -10,7 +10,7 @@ first :data:`rov_gym.suite.N_TEST` of ``field``'s test seeds). Writes into ``DIR
 * ``leaderboard.md`` / ``.csv`` / ``.json``: the leaderboard (aggregate across tasks, the training families and the
   held-out one apart) and one table per task: diverged episodes, position RMSE over the whole run, ``t >= Tc``
   and ``t >= t_ss``, attitude RMSE over the same windows, effort, each with its paired per-episode difference
-  against M4 (relative, 95 % Student-t CI, :func:`evaluate.metrics.paired_difference_ci`);
+  against M4 (relative, 95 % Student-t CI, :func:`evaluate.metrics.tracking.paired_difference_ci`);
 * ``benchmark.png``: the per-task score of every policy with its CI, and the aggregate;
 * ``config.json``: tasks, seeds, policies, scenario overrides, versions, git revision, command, machine, wall time.
 
@@ -18,7 +18,7 @@ Score of a task: position RMSE over ``t >= t_ss`` relative to M4, ``1 - mean(RMS
 episodes where neither diverged (positive: better than M4), with the paired CI. Aggregate: per episode the
 improvement ``1 - RMSE / RMSE_M4`` clipped to ``[-1, 1]`` (a diverged episode scores -1, one where only M4
 diverged +1, both 0), its interquartile mean over all (task, episode) pairs with a stratified-bootstrap 95 % CI
-(tasks are the strata: :func:`evaluate.rl_stats.aggregate_with_ci`).
+(tasks are the strata: :func:`evaluate.metrics.rl_stats.stratified_bootstrap_ci`).
 """
 
 from __future__ import annotations
@@ -36,13 +36,23 @@ from typing import Any
 
 import numpy as np
 
-from evaluate.cli_common import prepare_out_dir, results_directory, run_checked, seed_item, seed_list
-from evaluate.learned import COLUMNS, compare, per_episode
-from evaluate.policies import jsonable
-from evaluate.provenance import provenance
-from evaluate.rl_stats import iqm, stratified_bootstrap_ci
-from evaluate.runner import RunResult, RunSpec
-from evaluate.tables import csv_text, markdown_table
+from evaluate.cli_common import (
+    add_backend_arguments,
+    backend_kwargs,
+    parse_sets,
+    prepare_out_dir,
+    results_directory,
+    run_checked,
+    seed_item,
+    seed_list,
+    validate_runs,
+)
+from evaluate.engine.policies import jsonable
+from evaluate.engine.provenance import provenance
+from evaluate.engine.runner import RunResult, RunSpec
+from evaluate.metrics.rl_stats import iqm, stratified_bootstrap_ci
+from evaluate.output.tables import csv_text, markdown_table
+from evaluate.studies.learned import COLUMNS, compare, per_episode
 
 DEFAULT_POLICIES = ("M1", "M2", "M3", "M4", "M4+residual", "PPO", "SAC")
 BASE = "M4"
@@ -210,7 +220,7 @@ def markdown(summary: Mapping[str, Any], meta: Mapping[str, Any]) -> str:
              "task (its test seeds).", "",
              "Score: per episode the improvement over M4 of the position RMSE over t ≥ t_ss, "
              "`1 - RMSE / RMSE_M4` clipped to [-1, 1] (diverged: -1); its interquartile mean across tasks and "
-             "episodes with a stratified-bootstrap 95 % CI (`evaluate.rl_stats`). "
+             "episodes with a stratified-bootstrap 95 % CI (`evaluate.metrics.rl_stats`). "
              + (f"Held-out family: `{held[0]}` (no training default uses it)." if held else ""), "",
              markdown_table(["rank", "policy", "IQM, all tasks", "IQM, training families",
                              "held-out family", "diverged"],
@@ -320,8 +330,6 @@ def _finite(x: Any) -> Any:
 # command line
 # --------------------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
-    from evaluate.ray_backend import add_backend_arguments
-
     p = argparse.ArgumentParser(prog="python -m evaluate benchmark", description=__doc__.split("\n\n")[0])
     p.add_argument("--policies", nargs="+", default=list(DEFAULT_POLICIES),
                    help="policy specs as in 'python -m evaluate run' (M4 is always run: the scores pair with it)")
@@ -349,15 +357,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _benchmark(args: argparse.Namespace, command: list[str]) -> int:
-    from evaluate.cli import _validate, parse_sets
-    from evaluate.ray_backend import backend_kwargs, run_specs
+    from evaluate.engine.ray_backend import run_specs
 
     prepare_out_dir(args.out, args.overwrite)
     sets = parse_sets(args.sets)
     tasks = resolve_tasks(args.tasks, seed_list(args.seeds), sets)
     policies = list(dict.fromkeys(args.policies))
     for t in tasks:  # every task's environment and every policy are built once before any simulation
-        _validate([t.scenario], policies, dict(t.overrides))
+        validate_runs([t.scenario], policies, dict(t.overrides))
     specs = benchmark_specs(tasks, policies)
     workers = max(1, args.workers if args.workers is not None else min(2, os.cpu_count() or 1))
     t0 = time.perf_counter()
