@@ -8,6 +8,8 @@ vector products so that no 6x6 matrix is built per step:
 
 Vehicle parameters are packed per environment into one row of ``PARAM_SIZE``
 floats (see :func:`rov_gym.kinetics.pack_params`), so randomised plants batch.
+The fluid the vehicle moves in is one row of ``CURRENT_SIZE`` floats per environment:
+its velocity and its acceleration in NED at the vehicle (``CUR_*``), held over a control period.
 """
 
 from __future__ import annotations
@@ -15,17 +17,38 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-# Layout of a packed parameter row.
+from rov_gym.spaces import OBS_ETA, OBS_ETA_D, OBS_REF_SIZE, OBS_T
+
+# Layout of a packed parameter row: the start of each block (integers, for the compiled code) ...
 P_MASS, P_WEIGHT, P_BUOYANCY = 0, 1, 2
-P_RG = slice(3, 6)
-P_RB = slice(6, 9)
-P_IO = slice(9, 18)  # inertia about the origin, row-major 3x3
-P_MA = slice(18, 24)  # added-mass magnitudes
-P_DLIN = slice(24, 30)
-P_DQUAD = slice(30, 36)
-P_MINV = slice(36, 72)  # (M_RB + M_A)^-1, row-major 6x6
+P_RG0 = 3  # centre of gravity (3)
+P_RB0 = 6  # centre of buoyancy (3)
+P_IO0 = 9  # inertia about the origin, row-major 3x3
+P_MA0 = 18  # added-mass magnitudes (6)
+P_DLIN0 = 24  # linear damping (6)
+P_DQUAD0 = 30  # quadratic damping (6)
+P_MINV0 = 36  # (M_RB + M_A)^-1, row-major 6x6
 PARAM_SIZE = 72
+# ... and the same blocks as slices (for NumPy code).
+P_RG = slice(P_RG0, P_RG0 + 3)
+P_RB = slice(P_RB0, P_RB0 + 3)
+P_IO = slice(P_IO0, P_IO0 + 9)
+P_MA = slice(P_MA0, P_MA0 + 6)
+P_DLIN = slice(P_DLIN0, P_DLIN0 + 6)
+P_DQUAD = slice(P_DQUAD0, P_DQUAD0 + 6)
+P_MINV = slice(P_MINV0, P_MINV0 + 36)
 NAV_STATES = 12  # eta (6) + nu (6)
+NU0 = 6  # start of nu in a state row
+
+# Layout of a row of the fluid array ``current``: velocity (3) and acceleration (3) in NED at the vehicle.
+CUR_VELOCITY, CUR_ACCELERATION = 0, 3
+CURRENT_SIZE = 6
+
+# Layout of the thruster-fault array ``faults`` (N, FAULT_ROWS, n_act): a thruster's command is multiplied
+# by its gain (1: healthy, 1 - lambda: loss of effectiveness) or, where the stuck flag is > 0, replaced by the
+# stuck value.
+FAULT_GAIN, FAULT_STUCK_VALUE, FAULT_STUCK = 0, 1, 2
+FAULT_ROWS = 3
 
 # Strict IEEE arithmetic (no fastmath): FMA contraction or reassociation would let the serial and the
 # threaded kernel (compiled in different contexts) round differently, and results must be bit-for-bit
@@ -57,6 +80,13 @@ def pack_step_config(dt, n_sub, act_d, limits, weights, scale, noise_std):
         cfg[C_NOISE] = 1.0
         cfg[C_NOISE_STD:C_NOISE_STD + 12] = noise_std
     return cfg
+
+
+def healthy_faults(n: int, n_act: int) -> np.ndarray:
+    """A ``faults`` array (layout ``FAULT_*``) of ``n`` environments with every thruster healthy."""
+    faults = np.zeros((n, FAULT_ROWS, n_act))
+    faults[:, FAULT_GAIN] = 1.0
+    return faults
 
 
 _TWO_PI = 2.0 * np.pi
@@ -109,25 +139,27 @@ def _trig_shift(x0, trig0, x, trig):
             trig[2 * k + 1] = s0 * cd + c0 * sd
 
 
+# ---------------------------------------------------------------------------------------------
+# The equations of motion, one term per function (Fossen 2021; SPEC.md §2), inlined into _derivative.
+
+
 @nb.njit(inline="always", **_JIT)
-def _derivative(x, trig, u, prm, vc, alloc, act_a, act_b, act_c, act_d, order, dx, tau):
-    """Write ``d/dt [eta, nu, actuator states]`` into ``dx`` and the applied wrench into ``tau[:6]``.
-
-    ``tau[6] > 0`` marks ``tau[:6]`` as already holding the wrench of a dynamics-free actuator for
-    this input (set here, cleared by the caller when the input changes).
-
-    ``trig`` holds the cosines and sines of the Euler angles of ``x`` (see :func:`attitude_trig`).
-    """
-    n_thr = u.shape[0]
-    uu, vv, ww, p, q, r = x[6], x[7], x[8], x[9], x[10], x[11]
+def _rotation(trig):
+    """The entries of ``R = Rz Ry Rx`` (body -> NED), row-major, from :func:`attitude_trig`."""
     cf, sf = trig[0], trig[1]
     ct, st = trig[2], trig[3]
     cp, sp = trig[4], trig[5]
-    # R = Rz Ry Rx (body -> NED)
-    r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
-    r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
-    r20, r21, r22 = -st, ct * sf, ct * cf
-    # eta_dot = J(eta) nu
+    return (cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st,
+            sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf,
+            -st, ct * sf, ct * cf)
+
+
+@nb.njit(inline="always", **_JIT)
+def _pose_rate(x, trig, rot, dx):
+    """``dx[:6] = J(eta) nu`` (kinematics)."""
+    uu, vv, ww, p, q, r = x[NU0], x[NU0 + 1], x[NU0 + 2], x[NU0 + 3], x[NU0 + 4], x[NU0 + 5]
+    cf, sf, ct, st = trig[0], trig[1], trig[2], trig[3]
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
     dx[0] = r00 * uu + r01 * vv + r02 * ww
     dx[1] = r10 * uu + r11 * vv + r12 * ww
     dx[2] = r20 * uu + r21 * vv + r22 * ww
@@ -136,8 +168,14 @@ def _derivative(x, trig, u, prm, vc, alloc, act_a, act_b, act_c, act_d, order, d
     dx[4] = cf * q - sf * r
     dx[5] = (sf * q + cf * r) / ct
 
-    # actuators: per-thruster linear SISO dynamics (order 0 = pass-through), then allocation.
-    # Without actuator dynamics the wrench is constant over the step: computed once (tau[6] flags it).
+
+@nb.njit(inline="always", **_JIT)
+def _actuator_wrench(x, u, alloc, act_a, act_b, act_c, act_d, order, dx, tau):
+    """Per-thruster linear SISO dynamics (order 0 = pass-through) into ``dx``, allocated wrench into ``tau[:6]``.
+
+    Without actuator dynamics the wrench is constant over the step: computed once (``tau[6]`` flags it).
+    """
+    n_thr = u.shape[0]
     if order == 0 and tau[6] > 0.0:
         n_thr = 0
     else:
@@ -157,67 +195,134 @@ def _derivative(x, trig, u, prm, vc, alloc, act_a, act_b, act_c, act_d, order, d
         for i in range(6):
             tau[i] += alloc[i, j] * y
 
-    m = prm[0]
-    # current in body frame, relative velocity
-    vcn, vce, vcd = vc[0], vc[1], vc[2]
-    cbx = r00 * vcn + r10 * vce + r20 * vcd
-    cby = r01 * vcn + r11 * vce + r21 * vcd
-    cbz = r02 * vcn + r12 * vce + r22 * vcd
-    ur, vr, wr = uu - cbx, vv - cby, ww - cbz
-    gx, gy, gz = prm[3], prm[4], prm[5]
-    # C_RB(nu) nu, a = m (v + w x r_g), b = m r_g x v + I_o w
+
+@nb.njit(inline="always", **_JIT)
+def _to_body(rot, vn, ve, vd):
+    """``R^T v`` of an NED vector ``v``."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
+    return (r00 * vn + r10 * ve + r20 * vd,
+            r01 * vn + r11 * ve + r21 * vd,
+            r02 * vn + r12 * ve + r22 * vd)
+
+
+@nb.njit(inline="always", **_JIT)
+def _rigid_body_coriolis(x, prm):
+    """``C_RB(nu) nu`` with ``a = m (v + w x r_g)``, ``b = m r_g x v + I_o w``."""
+    uu, vv, ww, p, q, r = x[NU0], x[NU0 + 1], x[NU0 + 2], x[NU0 + 3], x[NU0 + 4], x[NU0 + 5]
+    m = prm[P_MASS]
+    gx, gy, gz = prm[P_RG0], prm[P_RG0 + 1], prm[P_RG0 + 2]
+    io = P_IO0
     ax = m * (uu + (q * gz - r * gy))
     ay = m * (vv + (r * gx - p * gz))
     az = m * (ww + (p * gy - q * gx))
-    bx = m * (gy * ww - gz * vv) + prm[9] * p + prm[10] * q + prm[11] * r
-    by = m * (gz * uu - gx * ww) + prm[12] * p + prm[13] * q + prm[14] * r
-    bz = m * (gx * vv - gy * uu) + prm[15] * p + prm[16] * q + prm[17] * r
-    crb0 = q * az - r * ay
-    crb1 = r * ax - p * az
-    crb2 = p * ay - q * ax
-    crb3 = (vv * az - ww * ay) + (q * bz - r * by)
-    crb4 = (ww * ax - uu * az) + (r * bx - p * bz)
-    crb5 = (uu * ay - vv * ax) + (p * by - q * bx)
-    # C_A(nu_r) nu_r with diagonal M_A
-    aax, aay, aaz = prm[18] * ur, prm[19] * vr, prm[20] * wr
-    bax, bay, baz = prm[21] * p, prm[22] * q, prm[23] * r
-    ca0 = q * aaz - r * aay
-    ca1 = r * aax - p * aaz
-    ca2 = p * aay - q * aax
-    ca3 = (vr * aaz - wr * aay) + (q * baz - r * bay)
-    ca4 = (wr * aax - ur * aaz) + (r * bax - p * baz)
-    ca5 = (ur * aay - vr * aax) + (p * bay - q * bax)
-    # D(nu_r) nu_r
-    d0 = (prm[24] + prm[30] * abs(ur)) * ur
-    d1 = (prm[25] + prm[31] * abs(vr)) * vr
-    d2 = (prm[26] + prm[32] * abs(wr)) * wr
-    d3 = (prm[27] + prm[33] * abs(p)) * p
-    d4 = (prm[28] + prm[34] * abs(q)) * q
-    d5 = (prm[29] + prm[35] * abs(r)) * r
-    # g(eta), Fossen gvect
-    W, B = prm[1], prm[2]
-    bxb, byb, bzb = prm[6], prm[7], prm[8]
+    bx = m * (gy * ww - gz * vv) + prm[io] * p + prm[io + 1] * q + prm[io + 2] * r
+    by = m * (gz * uu - gx * ww) + prm[io + 3] * p + prm[io + 4] * q + prm[io + 5] * r
+    bz = m * (gx * vv - gy * uu) + prm[io + 6] * p + prm[io + 7] * q + prm[io + 8] * r
+    return (q * az - r * ay,
+            r * ax - p * az,
+            p * ay - q * ax,
+            (vv * az - ww * ay) + (q * bz - r * by),
+            (ww * ax - uu * az) + (r * bx - p * bz),
+            (uu * ay - vv * ax) + (p * by - q * bx))
+
+
+@nb.njit(inline="always", **_JIT)
+def _added_mass_coriolis(ur, vr, wr, p, q, r, prm):
+    """``C_A(nu_r) nu_r`` with diagonal ``M_A``."""
+    ma = P_MA0
+    aax, aay, aaz = prm[ma] * ur, prm[ma + 1] * vr, prm[ma + 2] * wr
+    bax, bay, baz = prm[ma + 3] * p, prm[ma + 4] * q, prm[ma + 5] * r
+    return (q * aaz - r * aay,
+            r * aax - p * aaz,
+            p * aay - q * aax,
+            (vr * aaz - wr * aay) + (q * baz - r * bay),
+            (wr * aax - ur * aaz) + (r * bax - p * baz),
+            (ur * aay - vr * aax) + (p * bay - q * bax))
+
+
+@nb.njit(inline="always", **_JIT)
+def _damping(ur, vr, wr, p, q, r, prm):
+    """``D(nu_r) nu_r = (D_lin + D_quad |nu_r|) nu_r``."""
+    dl, dq = P_DLIN0, P_DQUAD0
+    return ((prm[dl] + prm[dq] * abs(ur)) * ur,
+            (prm[dl + 1] + prm[dq + 1] * abs(vr)) * vr,
+            (prm[dl + 2] + prm[dq + 2] * abs(wr)) * wr,
+            (prm[dl + 3] + prm[dq + 3] * abs(p)) * p,
+            (prm[dl + 4] + prm[dq + 4] * abs(q)) * q,
+            (prm[dl + 5] + prm[dq + 5] * abs(r)) * r)
+
+
+@nb.njit(inline="always", **_JIT)
+def _restoring(trig, prm):
+    """``g(eta)``, Fossen's ``gvect``."""
+    cf, sf, ct, st = trig[0], trig[1], trig[2], trig[3]
+    W, B = prm[P_WEIGHT], prm[P_BUOYANCY]
+    gx, gy, gz = prm[P_RG0], prm[P_RG0 + 1], prm[P_RG0 + 2]
+    bxb, byb, bzb = prm[P_RB0], prm[P_RB0 + 1], prm[P_RB0 + 2]
     wb = W - B
-    g0 = wb * st
-    g1 = -wb * ct * sf
-    g2 = -wb * ct * cf
-    g3 = -(gy * W - byb * B) * ct * cf + (gz * W - bzb * B) * ct * sf
-    g4 = (gz * W - bzb * B) * st + (gx * W - bxb * B) * ct * cf
-    g5 = -(gx * W - bxb * B) * ct * sf - (gy * W - byb * B) * st
-    # M_A [nu_c_dot; 0] with nu_c_dot = -w x v_c^b (current constant in NED)
-    mc0 = prm[18] * -(q * cbz - r * cby)
-    mc1 = prm[19] * -(r * cbx - p * cbz)
-    mc2 = prm[20] * -(p * cby - q * cbx)
-    f0 = tau[0] - crb0 - ca0 - d0 - g0 + mc0
-    f1 = tau[1] - crb1 - ca1 - d1 - g1 + mc1
-    f2 = tau[2] - crb2 - ca2 - d2 - g2 + mc2
+    return (wb * st,
+            -wb * ct * sf,
+            -wb * ct * cf,
+            -(gy * W - byb * B) * ct * cf + (gz * W - bzb * B) * ct * sf,
+            (gz * W - bzb * B) * st + (gx * W - bxb * B) * ct * cf,
+            -(gx * W - bxb * B) * ct * sf - (gy * W - byb * B) * st)
+
+
+@nb.njit(inline="always", **_JIT)
+def _current_rotation_force(cbx, cby, cbz, p, q, r, prm):
+    """``M_A [nu_c_dot; 0]`` with ``nu_c_dot = -w x v_c^b`` (the body-frame change of a current fixed in NED)."""
+    ma = P_MA0
+    return (prm[ma] * -(q * cbz - r * cby),
+            prm[ma + 1] * -(r * cbx - p * cbz),
+            prm[ma + 2] * -(p * cby - q * cbx))
+
+
+@nb.njit(inline="always", **_JIT)
+def _fluid_acceleration_force(rot, vc, prm):
+    """``(rho V + M_A) R^T a_f``: Froude-Krylov and added-mass force of a fluid accelerating at ``a_f`` (NED).
+
+    ``rho V = B m / W`` (displaced mass; ``W / m`` is the vehicle's gravity). Zero for ``a_f = 0``.
+    """
+    an, ae, ad = vc[CUR_ACCELERATION], vc[CUR_ACCELERATION + 1], vc[CUR_ACCELERATION + 2]
+    abx, aby, abz = _to_body(rot, an, ae, ad)
+    displaced = prm[P_BUOYANCY] * prm[P_MASS] / prm[P_WEIGHT]
+    ma = P_MA0
+    return ((displaced + prm[ma]) * abx, (displaced + prm[ma + 1]) * aby, (displaced + prm[ma + 2]) * abz)
+
+
+@nb.njit(inline="always", **_JIT)
+def _derivative(x, trig, u, prm, vc, alloc, act_a, act_b, act_c, act_d, order, dx, tau):
+    """Write ``d/dt [eta, nu, actuator states]`` into ``dx`` and the applied wrench into ``tau[:6]``.
+
+    ``tau[6] > 0`` marks ``tau[:6]`` as already holding the wrench of a dynamics-free actuator for
+    this input (set here, cleared by the caller when the input changes).
+
+    ``trig`` holds the cosines and sines of the Euler angles of ``x`` (see :func:`attitude_trig`);
+    ``vc`` the fluid row (layout ``CUR_*``).
+    """
+    rot = _rotation(trig)
+    _pose_rate(x, trig, rot, dx)
+    _actuator_wrench(x, u, alloc, act_a, act_b, act_c, act_d, order, dx, tau)
+    uu, vv, ww, p, q, r = x[NU0], x[NU0 + 1], x[NU0 + 2], x[NU0 + 3], x[NU0 + 4], x[NU0 + 5]
+    # current in body frame, relative velocity
+    cbx, cby, cbz = _to_body(rot, vc[CUR_VELOCITY], vc[CUR_VELOCITY + 1], vc[CUR_VELOCITY + 2])
+    ur, vr, wr = uu - cbx, vv - cby, ww - cbz
+    crb0, crb1, crb2, crb3, crb4, crb5 = _rigid_body_coriolis(x, prm)
+    ca0, ca1, ca2, ca3, ca4, ca5 = _added_mass_coriolis(ur, vr, wr, p, q, r, prm)
+    d0, d1, d2, d3, d4, d5 = _damping(ur, vr, wr, p, q, r, prm)
+    g0, g1, g2, g3, g4, g5 = _restoring(trig, prm)
+    mc0, mc1, mc2 = _current_rotation_force(cbx, cby, cbz, p, q, r, prm)
+    fa0, fa1, fa2 = _fluid_acceleration_force(rot, vc, prm)
+    f0 = tau[0] - crb0 - ca0 - d0 - g0 + mc0 + fa0
+    f1 = tau[1] - crb1 - ca1 - d1 - g1 + mc1 + fa1
+    f2 = tau[2] - crb2 - ca2 - d2 - g2 + mc2 + fa2
     f3 = tau[3] - crb3 - ca3 - d3 - g3
     f4 = tau[4] - crb4 - ca4 - d4 - g4
     f5 = tau[5] - crb5 - ca5 - d5 - g5
     for i in range(6):
-        o = 36 + 6 * i
-        dx[6 + i] = (prm[o] * f0 + prm[o + 1] * f1 + prm[o + 2] * f2
-                     + prm[o + 3] * f3 + prm[o + 4] * f4 + prm[o + 5] * f5)
+        o = P_MINV0 + 6 * i
+        dx[NU0 + i] = (prm[o] * f0 + prm[o + 1] * f1 + prm[o + 2] * f2
+                       + prm[o + 3] * f3 + prm[o + 4] * f4 + prm[o + 5] * f5)
 
 
 @nb.njit(inline="always", **_JIT)
@@ -248,7 +353,10 @@ def _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, or
 
 @nb.njit(**_JIT)
 def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, out):
-    """``out[i] = d/dt state[i]`` for every row (used by :func:`rov_gym.kinetics.state_derivative`)."""
+    """``out[i] = d/dt state[i]`` for every row (used by :func:`rov_gym.kinetics.state_derivative`).
+
+    ``current`` ``(N, CURRENT_SIZE)``: fluid velocity and acceleration in NED (layout ``CUR_*``).
+    """
     tau, trig = np.empty(7), np.empty(6)
     for i in range(state.shape[0]):
         tau[6] = 0.0
@@ -257,13 +365,132 @@ def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_
                     out[i], tau)
 
 
+# ---------------------------------------------------------------------------------------------
+# One control period of one environment, step by step (inlined into _control_range).
+
+
+@nb.njit(inline="always", **_JIT)
+def _load_reference(ref_table, row, ref):
+    """``ref = [eta_d, eta_d_dot, eta_d_ddot]`` at reference row ``row``: the one read of the reference."""
+    for j in range(OBS_REF_SIZE):
+        ref[j] = ref_table[row, j]
+
+
+@nb.njit(inline="always", **_JIT)
+def _thruster_commands(i, action, scale, pinv_t, u_min, u_max, faults, tau_req, u):
+    """Normalised action -> requested wrench -> saturated thruster commands (then the faults); ``(effort, sat)``.
+
+    ``effort = |clip(a)|^2``; ``sat``: a command hit its limit (the request's saturation, before any fault).
+    """
+    n_act = u.shape[1]
+    effort = 0.0
+    for j in range(6):
+        a = min(max(action[i, j], -1.0), 1.0)
+        effort += a * a
+        tau_req[i, j] = a * scale[j]
+    sat = False
+    for k in range(n_act):
+        c = 0.0
+        for j in range(6):
+            c += tau_req[i, j] * pinv_t[j, k]
+        if c > u_max[k]:
+            c = u_max[k]
+            sat = True
+        elif c < u_min[k]:
+            c = u_min[k]
+            sat = True
+        if faults[i, FAULT_STUCK, k] > 0.0:
+            c = faults[i, FAULT_STUCK_VALUE, k]
+        else:
+            c = c * faults[i, FAULT_GAIN, k]
+        u[i, k] = c
+    return effort, sat
+
+
+@nb.njit(inline="always", **_JIT)
+def _applied_wrench(i, state, u, alloc, act_c, act_d, order, tau_app):
+    """``tau_app[i] = alloc (D u + C x_act)``: the wrench the thrusters apply at the end of the step."""
+    for j in range(6):
+        tau_app[i, j] = 0.0
+    for k in range(u.shape[1]):
+        y = act_d * u[i, k]
+        base = NAV_STATES + k * order
+        for a in range(order):
+            y += act_c[a] * state[i, base + a]
+        for j in range(6):
+            tau_app[i, j] += alloc[j, k] * y
+
+
+@nb.njit(inline="always", **_JIT)
+def _divergence(i, state, ref, limits):
+    """``(bad, pitch)``: non-finite, too far from the reference, too fast, or near the pitch singularity."""
+    ns = state.shape[1]
+    finite = True
+    for j in range(ns):
+        if not np.isfinite(state[i, j]):
+            finite = False
+    bad = not finite
+    if finite:
+        for j in range(3):
+            if abs(state[i, j] - ref[j]) > limits[0]:
+                bad = True
+        for j in range(NU0, NAV_STATES):
+            if abs(state[i, j]) > limits[1]:
+                bad = True
+    pitch = finite and abs(state[i, 4]) > limits[2]
+    return bad or pitch, pitch
+
+
+@nb.njit(inline="always", **_JIT)
+def _tracking_reward(i, state, ref, limits, weights, effort, bad):
+    """Reward on the true tracking error, angles as smallest signed angles (see ``RewardConfig``)."""
+    ep, ea = 0.0, 0.0
+    for j in range(3):
+        # |d| <= max_position_error except on the step that diverges: the clip keeps its reward finite
+        d = min(max(state[i, j] - ref[j], -limits[0]), limits[0])
+        ep += d * d
+    for j in range(3, 6):
+        d = state[i, j] - ref[j]
+        d = ssa_scalar(d)
+        ea += d * d
+    rew = -(weights[0] * ep + weights[1] * ea + weights[2] * effort)
+    if bad:
+        rew -= weights[3]
+    return rew
+
+
+@nb.njit(inline="always", **_JIT)
+def _write_observation(i, state, ref, t, cfg, noise_block, step, obs):
+    """Measured navigation state (+ noise), reference and time (layout :mod:`rov_gym.spaces`)."""
+    noisy = cfg[C_NOISE] > 0.0
+    kn = step % noise_block.shape[1]
+    for j in range(NAV_STATES):
+        if noisy:
+            obs[i, OBS_ETA + j] = state[i, j] + cfg[C_NOISE_STD + j] * noise_block[i, kn, j]
+        else:
+            obs[i, OBS_ETA + j] = state[i, j]
+    for j in range(OBS_REF_SIZE):
+        obs[i, OBS_ETA_D + j] = ref[j]
+    obs[i, OBS_T] = t
+
+
+@nb.njit(inline="always", **_JIT)
+def _write_info(i, state, ref, tau_req, tau_app, info):
+    """The info row: true eta, nu, eta_d, requested and applied wrench (layout ``INFO_*``)."""
+    for j in range(NAV_STATES):
+        info[i, INFO_ETA + j] = state[i, j]
+    for j in range(6):
+        info[i, INFO_ETA_D + j] = ref[j]
+        info[i, INFO_TAU_REQUEST + j] = tau_req[i, j]
+        info[i, INFO_TAU_APPLIED + j] = tau_app[i, j]
+
+
 @nb.njit(**_JIT)
-def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, params, current, step_count, ref_table,
-                   noise_block, taus, flags, reward, obs, info):
+def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, faults, params, current, step_count,
+                   ref_table, noise_block, taus, flags, reward, obs, info):
     """Advance environments ``lo..hi-1`` with ``active[i]`` by one control period (see ``control_step_serial``)."""
     dt, n_sub, act_d = cfg[C_DT], int(cfg[C_NSUB]), cfg[C_ACT_D]
     limits, weights, scale = cfg[C_LIMITS:C_LIMITS + 3], cfg[C_WEIGHTS:C_WEIGHTS + 4], cfg[C_SCALE:C_SCALE + 6]
-    noisy = cfg[C_NOISE] > 0.0
     pinv_t, alloc = mats[0], mats[1]
     u_min, u_max = u_lim[0], u_lim[1]
     order = act.shape[0]
@@ -271,32 +498,15 @@ def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, para
     tau_req, tau_app = taus[0], taus[1]
     saturated, diverged, pitch_flag, truncated = flags[0], flags[1], flags[2], flags[3]
     ns = state.shape[1]
+    n_ref = ref_table.shape[0] - 1
     k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
     tmp, tau, before = np.empty(ns), np.empty(7), np.empty(ns)
     trig0, trig = np.empty(6), np.empty(6)
+    ref = np.empty(OBS_REF_SIZE)
     for i in range(lo, hi):
         if not active[i]:
             continue
-        n_act = u.shape[1]
-        n_ref = ref_table.shape[0] - 1
-        # normalised action -> requested wrench -> saturated actuator commands
-        effort = 0.0
-        for j in range(6):
-            a = min(max(action[i, j], -1.0), 1.0)
-            effort += a * a
-            tau_req[i, j] = a * scale[j]
-        sat = False
-        for k in range(n_act):
-            c = 0.0
-            for j in range(6):
-                c += tau_req[i, j] * pinv_t[j, k]
-            if c > u_max[k]:
-                c = u_max[k]
-                sat = True
-            elif c < u_min[k]:
-                c = u_min[k]
-                sat = True
-            u[i, k] = c
+        effort, sat = _thruster_commands(i, action, scale, pinv_t, u_min, u_max, faults, tau_req, u)
         saturated[i] = sat
         for j in range(ns):
             before[j] = state[i, j]
@@ -304,71 +514,20 @@ def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, para
         _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
                  k1, k2, k3, k4, tmp, tau, trig0, trig)
         step_count[i] += 1
-        # applied wrench y = D u + C x_act, allocated
-        for j in range(6):
-            tau_app[i, j] = 0.0
-        for k in range(n_act):
-            y = act_d * u[i, k]
-            base = NAV_STATES + k * order
-            for a in range(order):
-                y += act_c[a] * state[i, base + a]
-            for j in range(6):
-                tau_app[i, j] += alloc[j, k] * y
-        # divergence: non-finite, too far, too fast, near the pitch singularity
-        row = min(step_count[i], n_ref)
-        finite = True
-        for j in range(ns):
-            if not np.isfinite(state[i, j]):
-                finite = False
-        bad = not finite
-        if finite:
-            for j in range(3):
-                if abs(state[i, j] - ref_table[row, j]) > limits[0]:
-                    bad = True
-            for j in range(6, 12):
-                if abs(state[i, j]) > limits[1]:
-                    bad = True
-        pitch = finite and abs(state[i, 4]) > limits[2]
-        bad = bad or pitch
+        _applied_wrench(i, state, u, alloc, act_c, act_d, order, tau_app)
+        _load_reference(ref_table, min(step_count[i], n_ref), ref)
+        bad, pitch = _divergence(i, state, ref, limits)
         diverged[i] = bad
         pitch_flag[i] = pitch
         truncated[i] = step_count[i] >= n_ref and not bad
-        if bad:
+        if bad:  # keep the last finite state
             for j in range(ns):
                 state[i, j] = before[j]
             for j in range(6):
                 tau_app[i, j] = 0.0
-        # reward on the true tracking error, angles as smallest signed angles
-        ep, ea = 0.0, 0.0
-        for j in range(3):
-            # |d| <= max_position_error except on the step that diverges: the clip keeps its reward finite
-            d = min(max(state[i, j] - ref_table[row, j], -limits[0]), limits[0])
-            ep += d * d
-        for j in range(3, 6):
-            d = state[i, j] - ref_table[row, j]
-            d = ssa_scalar(d)
-            ea += d * d
-        rew = -(weights[0] * ep + weights[1] * ea + weights[2] * effort)
-        if bad:
-            rew -= weights[3]
-        reward[i] = rew
-        # observation: measured navigation state (+ noise), reference, time
-        kn = step_count[i] % noise_block.shape[1]
-        for j in range(12):
-            if noisy:
-                obs[i, j] = state[i, j] + cfg[C_NOISE_STD + j] * noise_block[i, kn, j]
-            else:
-                obs[i, j] = state[i, j]
-        for j in range(18):
-            obs[i, 12 + j] = ref_table[row, j]
-        obs[i, 30] = step_count[i] * dt
-        # the info row: true eta, nu, eta_d, requested and applied wrench (layout INFO_*)
-        for j in range(12):
-            info[i, j] = state[i, j]
-        for j in range(6):
-            info[i, INFO_ETA_D + j] = ref_table[row, j]
-            info[i, INFO_TAU_REQUEST + j] = tau_req[i, j]
-            info[i, INFO_TAU_APPLIED + j] = tau_app[i, j]
+        reward[i] = _tracking_reward(i, state, ref, limits, weights, effort, bad)
+        _write_observation(i, state, ref, step_count[i] * dt, cfg, noise_block, step_count[i], obs)
+        _write_info(i, state, ref, tau_req, tau_app, info)
 
 
 @nb.njit(**_JIT)
@@ -382,29 +541,31 @@ def _actions_finite(active, action):
 
 
 @nb.njit(**_JIT)
-def control_step_serial(active, action, cfg, mats, u_lim, act, state, u, params, current, step_count, ref_table,
-                        noise_block, taus, flags, reward, obs, info):
+def control_step_serial(active, action, cfg, mats, u_lim, act, state, u, faults, params, current, step_count,
+                        ref_table, noise_block, taus, flags, reward, obs, info):
     """One control period for every environment with ``active[i]``.
 
-    Action -> wrench -> thrusters -> RK4 -> divergence checks, reward and observation. Returns ``False``,
-    changing nothing, if an active environment's action is not finite.
+    Action -> wrench -> thrusters (-> faults) -> RK4 -> divergence checks, reward and observation. Returns
+    ``False``, changing nothing, if an active environment's action is not finite.
 
     Packed arguments: ``cfg`` (:func:`pack_step_config`), ``mats = [pinv_t, alloc]`` ``(2, 6, n_act)``,
     ``u_lim = [u_min, u_max]`` ``(2, n_act)``, ``act = [A | b | c]`` ``(order, order + 2)`` of the
-    actuator dynamics; ``taus = [requested, applied]`` ``(2, N, 6)``; ``flags = [saturated, diverged,
-    pitch_singular, truncated]`` ``(4, N)`` (truncated: at the scenario's duration and not diverged);
-    ``info`` ``(N, INFO_SIZE)``, the per-step data of ``info`` dicts.
+    actuator dynamics; ``faults`` ``(N, FAULT_ROWS, n_act)`` (:func:`healthy_faults` for none);
+    ``current`` ``(N, CURRENT_SIZE)`` the fluid velocity and acceleration in NED, held over the period;
+    ``taus = [requested, applied]`` ``(2, N, 6)``; ``flags = [saturated, diverged, pitch_singular,
+    truncated]`` ``(4, N)`` (truncated: at the scenario's duration and not diverged); ``info``
+    ``(N, INFO_SIZE)``, the per-step data of ``info`` dicts.
     """
     if not _actions_finite(active, action):
         return False
-    _control_range(0, state.shape[0], active, action, cfg, mats, u_lim, act, state, u, params, current, step_count,
-                   ref_table, noise_block, taus, flags, reward, obs, info)
+    _control_range(0, state.shape[0], active, action, cfg, mats, u_lim, act, state, u, faults, params, current,
+                   step_count, ref_table, noise_block, taus, flags, reward, obs, info)
     return True
 
 
 @nb.njit(parallel=True, **_JIT)
-def control_step_parallel(active, action, cfg, mats, u_lim, act, state, u, params, current, step_count, ref_table,
-                          noise_block, taus, flags, reward, obs, info):
+def control_step_parallel(active, action, cfg, mats, u_lim, act, state, u, faults, params, current, step_count,
+                          ref_table, noise_block, taus, flags, reward, obs, info):
     """As :func:`control_step_serial`, environments split in chunks across threads."""
     if not _actions_finite(active, action):
         return False
@@ -412,7 +573,7 @@ def control_step_parallel(active, action, cfg, mats, u_lim, act, state, u, param
     n_chunks = min(n, 64)
     for c in nb.prange(n_chunks):
         _control_range(c * n // n_chunks, (c + 1) * n // n_chunks, active, action, cfg, mats, u_lim, act, state, u,
-                       params, current, step_count, ref_table, noise_block, taus, flags, reward, obs, info)
+                       faults, params, current, step_count, ref_table, noise_block, taus, flags, reward, obs, info)
     return True
 
 

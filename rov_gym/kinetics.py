@@ -164,10 +164,11 @@ def state_derivative(
     state[:, 6:] = np.broadcast_to(nu, shape).reshape(n, 6)
     u = np.ascontiguousarray(np.broadcast_to(tau, shape).reshape(n, 6))
     cur = np.zeros(3) if current_ned is None else np.asarray(current_ned, dtype=float)
-    cur = np.ascontiguousarray(np.broadcast_to(cur, lead + (3,)).reshape(n, 3))
+    fluid = np.zeros((n, _kernels.CURRENT_SIZE))  # velocity; no fluid acceleration
+    fluid[:, _kernels.CUR_VELOCITY:_kernels.CUR_VELOCITY + 3] = np.broadcast_to(cur, lead + (3,)).reshape(n, 3)
     prm = np.ascontiguousarray(np.broadcast_to(pack_params(vehicle), (n, _kernels.PARAM_SIZE)))
     out = np.empty_like(state)
-    _kernels.derivative_batch(state, u, prm, cur, _EYE6, _EMPTY2, _EMPTY1, _EMPTY1, 1.0, 0, out)
+    _kernels.derivative_batch(state, u, prm, fluid, _EYE6, _EMPTY2, _EMPTY1, _EMPTY1, 1.0, 0, out)
     return out[:, :6].reshape(shape), out[:, 6:].reshape(shape)
 
 

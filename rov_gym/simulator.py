@@ -116,6 +116,10 @@ class BatchSimulator:
         self._flags = np.zeros((4, n), dtype=bool)  # saturated, diverged, pitch_singular, truncated
         self.saturated, self.diverged, self.pitch_singular = self._flags[0], self._flags[1], self._flags[2]
         self.current_base = np.broadcast_to(np.asarray(scenario.current_ned, dtype=float), (n, 3)).copy()
+        # The fluid at each vehicle, held over a control period: velocity and acceleration in NED (_kernels.CUR_*).
+        self.fluid = np.zeros((n, _kernels.CURRENT_SIZE))
+        self.fluid[:, _kernels.CUR_VELOCITY:_kernels.CUR_VELOCITY + 3] = self.current_base
+        self.faults = _kernels.healthy_faults(n, self.actuator.n_actuators)
         self.current_params = np.zeros((n, 4))  # mean speed, heading, phase of speed, phase of heading
         self.noise_block = np.zeros((n, NOISE_BLOCK, 12)) if self._noise else None
         self._step_kernel = SerialOrThreaded(_kernels.control_step_serial, _kernels.control_step_parallel)
@@ -278,14 +282,16 @@ class BatchSimulator:
                 if rngs is None:
                     raise ValueError("rngs are required to draw sensor noise in this scenario")
                 self.noise_block[i] = rngs[i].standard_normal((NOISE_BLOCK, 12))
-        cur = self.current(self.step_count * self.dt + 0.5 * self.dt) if self._varying_current else self.current_base
+        if self._varying_current:
+            self.fluid[:, _kernels.CUR_VELOCITY:_kernels.CUR_VELOCITY + 3] = self.current(
+                self.step_count * self.dt + 0.5 * self.dt)
         obs, info = self._fresh_outputs()
         if active is not self._all_active:  # the environments not stepped keep their outputs
             idle = ~active
             obs[idle], info[idle] = self.last_obs[idle], self.last_info[idle]
         if not self._step_kernel(self.n, active, action, self._cfg, self._mats, self._u_lim, self._act_k, self.state,
-                                 self.u, self.params, cur, self.step_count, self.reference_table, self._noise_block_k,
-                                 self._taus, self._flags, self.last_reward, obs, info):
+                                 self.u, self.faults, self.params, self.fluid, self.step_count, self.reference_table,
+                                 self._noise_block_k, self._taus, self._flags, self.last_reward, obs, info):
             _non_finite_action()
         self._spare_outputs = (self.last_obs, self.last_info)
         self.last_obs, self.last_info, self._outputs_handed_out = obs, info, False

@@ -31,6 +31,10 @@ OBS_SLICES: dict[str, slice] = {
     "t": slice(30, 31),
 }
 OBS_DIM = 31
+#: Start of each part of the observation (the integer form of :data:`OBS_SLICES`, for compiled code).
+OBS_ETA, OBS_NU, OBS_ETA_D, OBS_T = 0, 6, 12, 30
+#: Values of the reference ``[eta_d, eta_d_dot, eta_d_ddot]`` in the observation (from ``OBS_ETA_D``).
+OBS_REF_SIZE = 18
 DOF_NAMES = ("x", "y", "z", "phi", "theta", "psi")
 WRENCH_NAMES = ("X", "Y", "Z", "K", "M", "N")
 
