@@ -34,9 +34,10 @@ from gymnasium import spaces
 
 from rov_gym import validation
 from rov_gym.kinematics import ssa
+from rov_gym.ocean_sim import BOOL_INFO_KEYS
 from rov_gym.params import VehicleParams
 from rov_gym.scenarios import Scenario, get_scenario
-from rov_gym.simulator import INFO_SLICES, BatchSimulator
+from rov_gym.simulator import BatchSimulator
 from rov_gym.spaces import DOF_NAMES, OBS_DIM
 from rov_gym.trajectories import Trajectory
 
@@ -186,13 +187,18 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
     def _info(self, diverged: np.ndarray, pitch: np.ndarray) -> dict[str, Any]:
         sim = self.sim
         row = sim.hand_out_outputs()[1][0]  # fresh every step, never written again by the simulator
-        return {
+        out = {
             "t": int(sim.step_count[0]) * sim.dt,
-            **{key: row[part] for key, part in INFO_SLICES.items()},
+            **{key: row[part] for key, part in sim.info_slices.items()},
             "saturated": bool(sim.saturated[0]),
             "diverged": bool(diverged[0]),
             "pitch_singular": bool(pitch[0]),
         }
+        if sim.ocean is not None:
+            for key in BOOL_INFO_KEYS:
+                if key in out:
+                    out[key] = out[key] > 0.5
+        return out
 
     # ------------------------------------------------------------------ rendering
     def _record(self) -> None:

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from rov_gym import validation
+from rov_gym.ocean import OceanConditions
 
 
 @dataclass(frozen=True)
@@ -144,6 +145,8 @@ class Scenario:
         reward: Reward weights.
         t_ss: Start of the steady-state window for metrics (s).
         max_position_error, max_speed, max_pitch: Divergence limits (m, m/s or rad/s, rad).
+        conditions: Ocean and navigation models (:class:`rov_gym.ocean.OceanConditions`, a dict of its
+            fields, or a tier name of :data:`rov_gym.ocean_tiers.TIERS`); ``None``: none of them.
         train_seeds, validation_seeds, test_seeds: Published, disjoint seed lists (randomised scenarios):
             training uses ``train_seeds``; early stopping, checkpoint choice and sweeps use
             ``validation_seeds``; reported numbers use ``test_seeds`` only, which touched neither.
@@ -176,9 +179,11 @@ class Scenario:
     train_seeds: tuple[int, ...] = ()
     validation_seeds: tuple[int, ...] = ()
     test_seeds: tuple[int, ...] = ()
+    conditions: OceanConditions | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__  # frozen: normalise the validated values in place
+        set_(self, "conditions", _as_conditions(self.conditions))
         for key in ("name", "description", "vehicle", "actuator", "trajectory"):
             if not isinstance(getattr(self, key), str):
                 raise TypeError(f"{key} must be a string, got {validation.describe(getattr(self, key))}")
@@ -256,6 +261,19 @@ class Scenario:
         return dataclasses.asdict(self)
 
 
+def _as_conditions(value: Any) -> OceanConditions | None:
+    """``conditions`` from ``None``, an :class:`OceanConditions`, a dict of its fields or a tier name."""
+    if value is None or isinstance(value, OceanConditions):
+        return value
+    if isinstance(value, str):
+        from rov_gym.ocean_tiers import TIERS
+
+        if value not in TIERS:
+            raise ValueError(f"unknown conditions {value!r}; valid tier names: {sorted(TIERS)}")
+        return TIERS[value]
+    return _as_config(OceanConditions, value, "conditions")
+
+
 _FIELD_RANDOMIZATION = Randomization(
     damping_rel=0.2, added_mass_rel=0.2, mass_rel=0.05, weight_minus_buoyancy=2.0,
     current_speed_max=0.3 / 1.25, current_variation=0.25, current_turn=0.3, current_period=60.0,
@@ -309,6 +327,12 @@ SCENARIOS: dict[str, Scenario] = {
         ),
     )
 }
+
+
+# The ocean tiers (rov_gym.ocean_tiers): field under each tier's conditions.
+from rov_gym.ocean_tiers import tier_scenarios  # noqa: E402
+
+SCENARIOS.update(tier_scenarios(SCENARIOS["field"]))
 
 
 def available_scenarios() -> list[str]:

@@ -23,6 +23,7 @@ from rov_gym import _kernels, validation
 from rov_gym.actuators import Actuator, make_actuator
 from rov_gym.kernel_dispatch import SerialOrThreaded
 from rov_gym.kinetics import pack_params
+from rov_gym.ocean_sim import OceanRuntime
 from rov_gym.params import VehicleParams, load_vehicle
 from rov_gym.scenarios import Randomization, Scenario
 from rov_gym.spaces import OBS_DIM
@@ -102,7 +103,9 @@ class BatchSimulator:
             raise ValueError("the trajectory returned non-finite values within the scenario's duration")
         rnd = scenario.randomization
         self._randomized = rnd is not None
-        self._noise = rnd is not None and rnd.has_noise
+        cond = scenario.conditions
+        # Sensors (raw samples or the estimate) replace the observation noise of the randomisation.
+        self._noise = rnd is not None and rnd.has_noise and not (cond is not None and cond.replaces_observation)
         self._noise_std = rnd.noise_std if self._noise else None
         self._varying_current = rnd is not None and rnd.current_speed_max > 0
         n, n_act = self.n, self.actuator.n_states
@@ -128,8 +131,16 @@ class BatchSimulator:
         # The last observation and info rows (true eta, nu, eta_d, requested and applied wrench; INFO_SLICES).
         # Every step writes them into fresh arrays, which the environments hand out without copying; a
         # handed-out array is never written again (writers go through _writable_outputs: copy on write).
+        self.ocean = None if cond is None else OceanRuntime(cond, n, self.dt, self.actuator.n_actuators,
+                                                            _kernels.INFO_SIZE)
+        #: The arrays of an ``info`` dict in a row of :attr:`last_info` (:data:`INFO_SLICES` and the ocean's).
+        self.info_slices: dict[str, slice | int] = dict(INFO_SLICES)
+        info_size = _kernels.INFO_SIZE
+        if self.ocean is not None:
+            self.info_slices.update(self.ocean.info_slices)
+            info_size = self.ocean.info_end
         self.last_obs = np.zeros((n, OBS_DIM))
-        self.last_info = np.zeros((n, _kernels.INFO_SIZE))
+        self.last_info = np.zeros((n, info_size))
         self._outputs_handed_out = False
         self._spare_outputs: tuple[np.ndarray, np.ndarray] | None = None
         # The kernel's static arguments, packed (fewer arguments: a cheaper call, which a single env feels).
@@ -178,6 +189,8 @@ class BatchSimulator:
         self._flags[3, idx] = False  # not truncated
         self.step_count[idx] = 0
         self._writable_outputs()
+        if self.ocean is not None:
+            self.ocean.reset(idx, rngs, self.state, self.faults, self.last_info)
         self.last_info[idx, INFO_SLICES["eta"]] = self.state[idx, :6]
         self.last_info[idx, INFO_SLICES["nu"]] = self.state[idx, 6:12]
         self.last_info[idx, INFO_SLICES["eta_d"]] = self.reference_table[0, :6]
@@ -282,17 +295,23 @@ class BatchSimulator:
                 if rngs is None:
                     raise ValueError("rngs are required to draw sensor noise in this scenario")
                 self.noise_block[i] = rngs[i].standard_normal((NOISE_BLOCK, 12))
-        if self._varying_current:
+        if self._varying_current and self.ocean is None:
             self.fluid[:, _kernels.CUR_VELOCITY:_kernels.CUR_VELOCITY + 3] = self.current(
                 self.step_count * self.dt + 0.5 * self.dt)
         obs, info = self._fresh_outputs()
         if active is not self._all_active:  # the environments not stepped keep their outputs
             idle = ~active
             obs[idle], info[idle] = self.last_obs[idle], self.last_info[idle]
+        if self.ocean is not None:
+            base = self.current(self.step_count * self.dt + 0.5 * self.dt) if self._varying_current \
+                else self.current_base
+            self.ocean.before_step(active, self.step_count, self.state, base, self.fluid, self.faults, self.u, info)
         if not self._step_kernel(self.n, active, action, self._cfg, self._mats, self._u_lim, self._act_k, self.state,
                                  self.u, self.faults, self.params, self.fluid, self.step_count, self.reference_table,
                                  self._noise_block_k, self._taus, self._flags, self.last_reward, obs, info):
             _non_finite_action()
+        if self.ocean is not None:
+            self.ocean.after_step(active, self.step_count, self.state, self.faults, obs, info)
         self._spare_outputs = (self.last_obs, self.last_info)
         self.last_obs, self.last_info, self._outputs_handed_out = obs, info, False
         return self.diverged, self.pitch_singular
@@ -317,6 +336,8 @@ class BatchSimulator:
         obs[:, :12] = nav
         obs[:, 12:30] = self.reference_table[np.minimum(self.step_count[idx], self.n_steps)]
         obs[:, 30] = self.step_count[idx] * self.dt
+        if self.ocean is not None:
+            self.ocean.observe(np.arange(self.n)[idx], obs)
         return obs
 
     def truncated(self) -> np.ndarray:

@@ -37,9 +37,9 @@ from rov_gym.env import (
     check_reset_options,
     observation_space,
 )
+from rov_gym.ocean_sim import BOOL_INFO_KEYS
 from rov_gym.params import VehicleParams
 from rov_gym.scenarios import Scenario
-from rov_gym.simulator import INFO_SLICES
 from rov_gym.trajectories import Trajectory
 
 INFO_KEYS = ("t", "eta", "nu", "eta_d", "tau_request", "tau_applied", "saturated", "diverged", "pitch_singular")
@@ -201,8 +201,8 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
         block = sim.hand_out_outputs()[1]
         saturated, diverged, pitch, _ = sim.flags_copy()
         infos: dict[str, Any] = {"t": sim.step_count * sim.dt, "_t": ones}
-        for key, part in INFO_SLICES.items():
-            infos[key] = block[:, part]
+        for key, part in sim.info_slices.items():
+            infos[key] = block[:, part] > 0.5 if key in BOOL_INFO_KEYS else block[:, part]
             infos["_" + key] = ones
         infos.update(saturated=saturated, _saturated=ones, diverged=diverged, _diverged=ones,
                      pitch_singular=pitch, _pitch_singular=ones)

@@ -1,0 +1,614 @@
+"""Compiled per-step code of the ocean and navigation models (:mod:`rov_gym.ocean`), per environment.
+
+Two batched calls wrap the vehicle's control step (:mod:`rov_gym._kernels`):
+
+* :func:`fluid_step_serial` (before it): the Gauss-Markov current at the vehicle's depth and the wave
+  orbital kinematics at its position, written into the fluid rows the vehicle's RK4 holds over the period;
+* :func:`navigation_step_serial` (after it): the sensors sample the true state (rates, latency ring buffer,
+  noise, bias, dropouts), the navigation filter runs, and the observation and the ``info`` columns are written.
+
+Randomness: each environment has its own generator state (``rng``, splitmix64, seeded at reset from the
+environment's NumPy generator), so a run does not depend on how environments are batched. Normal draws use
+Marsaglia's polar method.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from rov_gym._kernels import (
+    CUR_ACCELERATION,
+    CUR_VELOCITY,
+    FAULT_GAIN,
+    FAULT_STUCK,
+    NAV_STATES,
+    NU0,
+    attitude_trig,
+    ssa_scalar,
+)
+from rov_gym.spaces import OBS_ETA, OBS_NU
+
+_JIT = dict(nogil=True, cache=True, fastmath=False, error_model="numpy")
+
+# ------------------------------------------------------------------ layouts
+# current configuration (cur_cfg)
+CC_ON, CC_A, CC_B, CC_PROFILE, CC_DEPTH, CC_EXPONENT = 0, 1, 4, 7, 8, 9
+CC_SIZE = 10
+# per-environment current data (cur_env): mean, lower bound, upper bound of [V, alpha, beta]
+CE_MEAN, CE_LO, CE_HI = 0, 3, 6
+CE_SIZE = 9
+# wave configuration (wave_cfg) and components (waves: N x n_components x WC_SIZE)
+WV_ON, WV_UPDATE_STEPS = 0, 1
+WV_SIZE = 2
+WC_AMP, WC_OMEGA, WC_K, WC_KCOS, WC_KSIN, WC_COS, WC_SIN, WC_PHASE = 0, 1, 2, 3, 4, 5, 6, 7
+WC_SIZE = 8
+# per-environment wave state (wave_state): velocity (3), acceleration (3), time of that evaluation
+WS_VEL, WS_ACC, WS_TIME = 0, 3, 6
+WS_SIZE = 7
+# sensors (rows of sens_cfg, in the order of rov_gym.ocean.SENSOR_NAMES)
+S_AHRS, S_GYRO, S_DVL, S_DEPTH, S_USBL = 0, 1, 2, 3, 4
+N_SENSORS = 5
+SC_ON, SC_PERIOD, SC_LATENCY, SC_NOISE, SC_BIAS_DECAY, SC_BIAS_INNOV = 0, 1, 2, 3, 6, 7
+SC_DROPOUT, SC_P_ENTER, SC_P_LEAVE, SC_MAX_ALT, SC_RANGE_NOISE, SC_OUTLIER_P, SC_OUTLIER_STD, SC_BIAS0 = (
+    10, 11, 12, 13, 14, 15, 16, 17)
+SC_SIZE = 20
+DROP_NONE, DROP_IID, DROP_BURST = 0, 1, 2
+# navigation configuration (nav_cfg)
+NC_MODE, NC_DEPTH, NC_ACCEL_PSD, NC_GATE, NC_DT = 0, 1, 2, 3, 4
+NC_SIZE = 5
+MODE_TRUE_NOISE, MODE_RAW, MODE_ESTIMATOR = 0, 1, 2
+# estimate (est): position NED, velocity NED, attitude, gyro bias; covariances (est_P): 6 two-state filters
+# (x, y, z position/velocity, then phi, theta, psi angle/gyro bias) as [P00, P01, P11]
+E_POS, E_VEL, E_ATT, E_BIAS = 0, 3, 6, 9
+EST_SIZE = 12
+# estimator history (hist: N x ring x HIST_SIZE): posterior of the position filters and the step's measurements
+H_X, H_P, H_DVL, H_DVL_OK, H_DEPTH, H_DEPTH_OK = 0, 6, 15, 18, 19, 20
+HIST_SIZE = 21
+# info columns (icol): start of each block, -1 if absent
+IC_CURRENT, IC_WAVE, IC_RAW_ETA, IC_RAW_NU, IC_VALID, IC_VARIANCE, IC_FAULT = 0, 1, 2, 3, 4, 5, 6
+IC_SIZE = 7
+
+# ------------------------------------------------------------------ random numbers
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX2 = np.uint64(0x94D049BB133111EB)
+_S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
+_TWO_M53 = 1.0 / 9007199254740992.0
+
+
+@nb.njit(inline="always", **_JIT)
+def _next_u64(rng, i):
+    """splitmix64 (Steele, Lea and Flood 2014): the next 64 random bits of environment ``i``'s stream."""
+    s = rng[i] + _GOLDEN
+    rng[i] = s
+    z = (s ^ (s >> _S30)) * _MIX1
+    z = (z ^ (z >> _S27)) * _MIX2
+    return z ^ (z >> _S31)
+
+
+@nb.njit(inline="always", **_JIT)
+def uniform(rng, i):
+    """Uniform in ``[0, 1)`` (53 random bits)."""
+    return float(_next_u64(rng, i) >> _S11) * _TWO_M53
+
+
+@nb.njit(inline="always", **_JIT)
+def normal(rng, i):
+    """Standard normal by Marsaglia's polar method."""
+    while True:
+        u = 2.0 * uniform(rng, i) - 1.0
+        v = 2.0 * uniform(rng, i) - 1.0
+        s = u * u + v * v
+        if 0.0 < s < 1.0:
+            return u * np.sqrt(-2.0 * np.log(s) / s)
+
+
+@nb.njit(**_JIT)
+def draw_normals(rng, i, n):
+    """``n`` standard normals of environment ``i``'s stream (tests)."""
+    out = np.empty(n)
+    for k in range(n):
+        out[k] = normal(rng, i)
+    return out
+
+
+# ------------------------------------------------------------------ fluid: current and waves
+@nb.njit(inline="always", **_JIT)
+def _depth_factor(z, profile, water_depth, exponent):
+    """:func:`rov_gym.ocean.depth_factor` of one depth."""
+    if profile == 0:
+        return 1.0
+    rel = min(max((water_depth - z) / water_depth, 0.0), 1.0)
+    return rel if profile == 1 else rel**exponent
+
+
+@nb.njit(inline="always", **_JIT)
+def _current_row(i, cur_cfg, cur_env, cur_x, z, rng, out):
+    """NED current at depth ``z`` into ``out[:3]``; then one exact Gauss-Markov step of ``[V, alpha, beta]``."""
+    f = _depth_factor(z, int(cur_cfg[CC_PROFILE]), cur_cfg[CC_DEPTH], cur_cfg[CC_EXPONENT])
+    speed, alpha, beta = cur_x[i, 0] * f, cur_x[i, 1], cur_x[i, 2]
+    ca, cb = np.cos(alpha), np.cos(beta)
+    out[0] = speed * ca * cb
+    out[1] = speed * np.sin(beta)
+    out[2] = speed * np.sin(alpha) * cb
+    for j in range(3):
+        mean = cur_env[i, CE_MEAN + j]
+        x = mean + cur_cfg[CC_A + j] * (cur_x[i, j] - mean) + cur_cfg[CC_B + j] * normal(rng, i)
+        cur_x[i, j] = min(max(x, cur_env[i, CE_LO + j]), cur_env[i, CE_HI + j])
+
+
+@nb.njit(inline="always", **_JIT)
+def _orbital_row(comps, x, y, z, t, out):
+    """:func:`rov_gym.ocean.orbital_kinematics` of one environment: velocity ``out[:3]``, acceleration ``out[3:]``."""
+    for j in range(6):
+        out[j] = 0.0
+    zz = max(z, 0.0)
+    for c in range(comps.shape[0]):
+        w = comps[c, WC_OMEGA]
+        theta = comps[c, WC_KCOS] * x + comps[c, WC_KSIN] * y - w * t + comps[c, WC_PHASE]
+        amp = w * comps[c, WC_AMP] * np.exp(-comps[c, WC_K] * zz)
+        ct, st = np.cos(theta), np.sin(theta)
+        h, ha = amp * ct, w * amp * st
+        out[0] += h * comps[c, WC_COS]
+        out[1] += h * comps[c, WC_SIN]
+        out[2] -= amp * st
+        out[3] += ha * comps[c, WC_COS]
+        out[4] += ha * comps[c, WC_SIN]
+        out[5] += w * h
+
+
+@nb.njit(**_JIT)
+def orbital_rows(comps, pos, t, out):
+    """Orbital velocity and acceleration ``(N, 6)`` of components ``(N, n, WC_SIZE)`` at positions ``(N, 3)``."""
+    for i in range(pos.shape[0]):
+        _orbital_row(comps[i], pos[i, 0], pos[i, 1], pos[i, 2], t, out[i])
+
+
+@nb.njit(**_JIT)
+def _fluid_range(lo, hi, active, step_count, state, dt, cur_cfg, cur_env, cur_x, wave_cfg, waves, wave_state,
+                 rng, base, fluid, icol, info):
+    cur = np.zeros(3)
+    kin = np.empty(6)
+    upd = int(wave_cfg[WV_UPDATE_STEPS])
+    for i in range(lo, hi):
+        if not active[i]:
+            continue
+        if cur_cfg[CC_ON] > 0.0:
+            _current_row(i, cur_cfg, cur_env, cur_x, state[i, 2], rng, cur)
+        t_mid = (step_count[i] + 0.5) * dt
+        for j in range(3):
+            fluid[i, CUR_VELOCITY + j] = base[i, j] + cur[j]
+            fluid[i, CUR_ACCELERATION + j] = 0.0
+        if icol[IC_CURRENT] >= 0:
+            for j in range(3):
+                info[i, icol[IC_CURRENT] + j] = cur[j]
+        if wave_cfg[WV_ON] > 0.0:
+            if step_count[i] % upd == 0:
+                t0 = step_count[i] * dt
+                _orbital_row(waves[i], state[i, 0], state[i, 1], state[i, 2], t0, kin)
+                for j in range(6):
+                    wave_state[i, j] = kin[j]
+                wave_state[i, WS_TIME] = t0
+            lag = t_mid - wave_state[i, WS_TIME]
+            for j in range(3):
+                v = wave_state[i, WS_VEL + j] + lag * wave_state[i, WS_ACC + j]  # first-order hold
+                fluid[i, CUR_VELOCITY + j] += v
+                fluid[i, CUR_ACCELERATION + j] = wave_state[i, WS_ACC + j]
+                if icol[IC_WAVE] >= 0:
+                    info[i, icol[IC_WAVE] + j] = v
+
+
+@nb.njit(**_JIT)
+def fluid_step_serial(active, step_count, state, dt, cur_cfg, cur_env, cur_x, wave_cfg, waves, wave_state, rng,
+                      base, fluid, icol, info):
+    """Fluid rows ``(N, 6)`` (velocity, acceleration in NED) of the coming control period at each vehicle.
+
+    The current is the Gauss-Markov state at the start of the period, scaled by the depth profile at the
+    vehicle's depth, then stepped over the period (exact discrete equivalent). The waves' orbital
+    kinematics are evaluated exactly at the vehicle's position every ``WV_UPDATE_STEPS`` periods; the velocity
+    is extrapolated to the middle of each period with the acceleration, the acceleration held (zero-order hold
+    over the period in the RK4). ``base`` ``(N, 3)``: the scenario's own current (NED), added. ``info`` gets
+    the current and wave velocity (columns ``icol``).
+    """
+    _fluid_range(0, state.shape[0], active, step_count, state, dt, cur_cfg, cur_env, cur_x, wave_cfg, waves,
+                 wave_state, rng, base, fluid, icol, info)
+
+
+@nb.njit(parallel=True, **_JIT)
+def fluid_step_parallel(active, step_count, state, dt, cur_cfg, cur_env, cur_x, wave_cfg, waves, wave_state, rng,
+                        base, fluid, icol, info):
+    """As :func:`fluid_step_serial`, environments split in chunks across threads."""
+    n = state.shape[0]
+    n_chunks = min(n, 64)
+    for c in nb.prange(n_chunks):
+        _fluid_range(c * n // n_chunks, (c + 1) * n // n_chunks, active, step_count, state, dt, cur_cfg, cur_env,
+                     cur_x, wave_cfg, waves, wave_state, rng, base, fluid, icol, info)
+
+
+# ------------------------------------------------------------------ sensors
+@nb.njit(inline="always", **_JIT)
+def _axes(s):
+    return 1 if s == S_DEPTH else 3
+
+
+@nb.njit(inline="always", **_JIT)
+def _truth_index(s):
+    """Index in the navigation state ``[eta, nu]`` of the first quantity sensor ``s`` measures."""
+    if s == S_AHRS:
+        return 3
+    if s == S_GYRO:
+        return NU0 + 3
+    if s == S_DVL:
+        return NU0
+    if s == S_DEPTH:
+        return 2
+    return 0
+
+
+@nb.njit(inline="always", **_JIT)
+def _sample(i, s, truth, sens_cfg, water_depth, bias, held, valid, bad, rng, initial):
+    """Measure ``truth`` (12) with sensor ``s``: bias step, noise, outliers, dropouts; update held/valid.
+
+    ``initial``: the fix at reset (always valid, no outlier, the bias drawn from its initial distribution).
+    """
+    cfg = sens_cfg[s]
+    n_ax = _axes(s)
+    for j in range(n_ax):
+        if initial:
+            bias[i, s, j] = cfg[SC_BIAS0 + j] * normal(rng, i)
+        elif cfg[SC_BIAS_INNOV + j] > 0.0:
+            bias[i, s, j] = cfg[SC_BIAS_DECAY] * bias[i, s, j] + cfg[SC_BIAS_INNOV + j] * normal(rng, i)
+    lost = False
+    if not initial:
+        kind = int(cfg[SC_DROPOUT])
+        if kind == DROP_IID:
+            lost = uniform(rng, i) < cfg[SC_P_ENTER]
+        elif kind == DROP_BURST:
+            u = uniform(rng, i)
+            bad[i, s] = (u >= cfg[SC_P_LEAVE]) if bad[i, s] > 0.0 else (u < cfg[SC_P_ENTER])
+            lost = bad[i, s] > 0.0
+    if s == S_DVL and water_depth - truth[2] > cfg[SC_MAX_ALT]:
+        lost = True  # no bottom lock
+    if lost:
+        valid[i, s] = 0.0
+        return
+    valid[i, s] = 1.0
+    extra = 0.0
+    if s == S_USBL:
+        rng_m = np.sqrt(truth[0] * truth[0] + truth[1] * truth[1] + truth[2] * truth[2])
+        extra = cfg[SC_RANGE_NOISE] * rng_m
+    outlier = s == S_USBL and not initial and cfg[SC_OUTLIER_P] > 0.0 and uniform(rng, i) < cfg[SC_OUTLIER_P]
+    base = _truth_index(s)
+    for j in range(n_ax):
+        sd = np.sqrt(cfg[SC_NOISE + j] * cfg[SC_NOISE + j] + extra * extra)
+        v = truth[base + j] + bias[i, s, j] + sd * normal(rng, i)
+        if outlier:
+            v += cfg[SC_OUTLIER_STD] * normal(rng, i)
+        held[i, s, j] = v
+
+
+# ------------------------------------------------------------------ estimator
+@nb.njit(inline="always", **_JIT)
+def _predict_position(x, P, h, q):
+    """Constant-velocity prediction of the three position/velocity filters (white-noise acceleration ``q``)."""
+    for a in range(3):
+        x[a] += h * x[3 + a]
+        p00, p01, p11 = P[a, 0], P[a, 1], P[a, 2]
+        P[a, 0] = p00 + 2.0 * h * p01 + h * h * p11 + q * h * h * h / 3.0
+        P[a, 1] = p01 + h * p11 + 0.5 * q * h * h
+        P[a, 2] = p11 + q * h
+
+
+@nb.njit(inline="always", **_JIT)
+def _update(x, P, a, first, second, which, z, r):
+    """Scalar Kalman update of the two-state filter ``a`` (``x[first], x[second]``) observing state ``which`` (0, 1)."""
+    p00, p01, p11 = P[a, 0], P[a, 1], P[a, 2]
+    if which == 0:
+        s = p00 + r
+        k0, k1 = p00 / s, p01 / s
+        innov = z - x[first]
+        P[a, 0], P[a, 1], P[a, 2] = p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01
+    else:
+        s = p11 + r
+        k0, k1 = p01 / s, p11 / s
+        innov = z - x[second]
+        P[a, 0], P[a, 1], P[a, 2] = p00 - k0 * p01, p01 - k0 * p11, p11 - k1 * p11
+    x[first] += k0 * innov
+    x[second] += k1 * innov
+
+
+@nb.njit(inline="always", **_JIT)
+def _position_measurements(x, P, m, r_dvl, r_depth):
+    """Apply one step's DVL (NED velocity) and depth measurements ``m`` (layout ``H_*``)."""
+    if m[H_DVL_OK] > 0.0:
+        for a in range(3):
+            _update(x, P, a, a, 3 + a, 1, m[H_DVL + a], r_dvl)
+    if m[H_DEPTH_OK] > 0.0:
+        _update(x, P, 2, 2, 5, 0, m[H_DEPTH], r_depth)
+
+
+@nb.njit(inline="always", **_JIT)
+def _store(hist_i, slot, x, P):
+    for j in range(6):
+        hist_i[slot, H_X + j] = x[j]
+    for a in range(3):
+        for b in range(3):
+            hist_i[slot, H_P + 3 * a + b] = P[a, b]
+
+
+@nb.njit(inline="always", **_JIT)
+def _load(hist_i, slot, x, P):
+    for j in range(6):
+        x[j] = hist_i[slot, H_X + j]
+    for a in range(3):
+        for b in range(3):
+            P[a, b] = hist_i[slot, H_P + 3 * a + b]
+
+
+@nb.njit(inline="always", **_JIT)
+def _usbl_update(x, P, z, r, gate):
+    """Gated update of the three position filters with a USBL fix ``z`` (NED); False if rejected."""
+    d2 = 0.0
+    for a in range(3):
+        innov = z[a] - x[a]
+        d2 += innov * innov / (P[a, 0] + r[a])
+    if d2 > gate:
+        return False
+    for a in range(3):
+        _update(x, P, a, a, 3 + a, 0, z[a], r[a])
+    return True
+
+
+@nb.njit(inline="always", **_JIT)
+def _attitude_filter(i, est, est_P, held, new_ahrs, sens_cfg, h, trig):
+    """Angle/gyro-bias filters per Euler angle: predict with ``T(Theta)(gyro - b)``, update with the AHRS."""
+    g = sens_cfg[S_GYRO]
+    wx = held[i, S_GYRO, 0] - est[i, E_BIAS]
+    wy = held[i, S_GYRO, 1] - est[i, E_BIAS + 1]
+    wz = held[i, S_GYRO, 2] - est[i, E_BIAS + 2]
+    cf, sf, ct, st = trig[0], trig[1], trig[2], trig[3]
+    rates = ((wx + (sf * wy + cf * wz) * st / ct), cf * wy - sf * wz, (sf * wy + cf * wz) / ct)
+    for a in range(3):
+        est[i, E_ATT + a] += h * rates[a]
+        P = est_P[i, 3 + a]
+        q_angle = (g[SC_NOISE + a] * h) ** 2
+        q_bias = g[SC_BIAS_INNOV + a] * g[SC_BIAS_INNOV + a] / g[SC_PERIOD]  # per control step
+        p00, p01, p11 = P[0], P[1], P[2]
+        P[0] = p00 - 2.0 * h * p01 + h * h * p11 + q_angle
+        P[1] = p01 - h * p11
+        P[2] = p11 + q_bias
+    if new_ahrs:
+        ah = sens_cfg[S_AHRS]
+        for a in range(3):
+            P = est_P[i, 3 + a]
+            r = ah[SC_NOISE + a] ** 2 + ah[SC_BIAS0 + a] ** 2
+            p00, p01, p11 = P[0], P[1], P[2]
+            s = p00 + r
+            k0, k1 = p00 / s, p01 / s
+            innov = ssa_scalar(held[i, S_AHRS, a] - est[i, E_ATT + a])
+            est[i, E_ATT + a] += k0 * innov
+            est[i, E_BIAS + a] += k1 * innov
+            P[0], P[1], P[2] = p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01
+
+
+@nb.njit(inline="always", **_JIT)
+def _rotate(trig, v0, v1, v2, transpose):
+    """``R v`` (or ``R^T v``) with ``R = Rz Ry Rx`` of ``trig``."""
+    cf, sf, ct, st, cp, sp = trig[0], trig[1], trig[2], trig[3], trig[4], trig[5]
+    r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
+    r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
+    r20, r21, r22 = -st, ct * sf, ct * cf
+    if transpose:
+        return (r00 * v0 + r10 * v1 + r20 * v2, r01 * v0 + r11 * v1 + r21 * v2, r02 * v0 + r12 * v1 + r22 * v2)
+    return (r00 * v0 + r01 * v1 + r02 * v2, r10 * v0 + r11 * v1 + r12 * v2, r20 * v0 + r21 * v1 + r22 * v2)
+
+
+@nb.njit(inline="always", **_JIT)
+def _observe_row(i, r, mode, held, est, trig, obs):
+    """``obs[r, :12]`` of environment ``i``: the held sensor samples (``raw``) or the estimate (``estimator``)."""
+    if mode == MODE_RAW:
+        obs[r, OBS_ETA], obs[r, OBS_ETA + 1] = held[i, S_USBL, 0], held[i, S_USBL, 1]
+        obs[r, OBS_ETA + 2] = held[i, S_DEPTH, 0]
+        for j in range(3):
+            obs[r, OBS_ETA + 3 + j] = held[i, S_AHRS, j]
+            obs[r, OBS_NU + j] = held[i, S_DVL, j]
+            obs[r, OBS_NU + 3 + j] = held[i, S_GYRO, j]
+    elif mode == MODE_ESTIMATOR:
+        vb = _rotate(trig, est[i, E_VEL], est[i, E_VEL + 1], est[i, E_VEL + 2], True)
+        for j in range(3):
+            obs[r, OBS_ETA + j] = est[i, E_POS + j]
+            obs[r, OBS_ETA + 3 + j] = est[i, E_ATT + j]
+            obs[r, OBS_NU + j] = vb[j]
+            obs[r, OBS_NU + 3 + j] = held[i, S_GYRO, j] - est[i, E_BIAS + j]
+
+
+@nb.njit(inline="always", **_JIT)
+def _write_nav_info(i, mode, held, valid, est_P, faults, icol, info):
+    if icol[IC_RAW_ETA] >= 0:
+        c = icol[IC_RAW_ETA]
+        info[i, c], info[i, c + 1], info[i, c + 2] = held[i, S_USBL, 0], held[i, S_USBL, 1], held[i, S_DEPTH, 0]
+        for j in range(3):
+            info[i, c + 3 + j] = held[i, S_AHRS, j]
+            info[i, icol[IC_RAW_NU] + j] = held[i, S_DVL, j]
+            info[i, icol[IC_RAW_NU] + 3 + j] = held[i, S_GYRO, j]
+        for s in range(N_SENSORS):
+            info[i, icol[IC_VALID] + s] = valid[i, s]
+        c = icol[IC_VARIANCE]
+        for a in range(3):
+            info[i, c + a] = est_P[i, a, 0]  # position
+            info[i, c + 3 + a] = est_P[i, a, 2]  # velocity (NED)
+            info[i, c + 6 + a] = est_P[i, 3 + a, 0]  # attitude
+            info[i, c + 9 + a] = est_P[i, 3 + a, 2]  # gyro bias
+    if icol[IC_FAULT] >= 0:
+        c = icol[IC_FAULT]
+        n_act = faults.shape[2]
+        active = 0.0
+        for k in range(n_act):
+            gain, stuck = faults[i, FAULT_GAIN, k], faults[i, FAULT_STUCK, k]
+            info[i, c + 1 + k] = gain
+            info[i, c + 1 + n_act + k] = stuck
+            if gain != 1.0 or stuck > 0.0:
+                active = 1.0
+        info[i, c] = active
+
+
+@nb.njit(**_JIT)
+def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est,
+                      est_P, hist, rng, faults, icol, obs, info):
+    mode = int(nav_cfg[NC_MODE])
+    h = nav_cfg[NC_DT]
+    q = nav_cfg[NC_ACCEL_PSD]
+    n_ring, n_hist = truth.shape[1], hist.shape[1]
+    trig = np.empty(6)
+    x, P = np.empty(6), np.empty((3, 3))
+    z, r_usbl = np.empty(3), np.empty(3)
+    new = np.zeros(N_SENSORS, dtype=np.bool_)
+    r_dvl = sens_cfg[S_DVL, SC_NOISE] ** 2
+    r_depth = sens_cfg[S_DEPTH, SC_NOISE] ** 2 + sens_cfg[S_DEPTH, SC_BIAS0] ** 2
+    lat_usbl = int(sens_cfg[S_USBL, SC_LATENCY])
+    for i in range(lo, hi):
+        if not active[i]:
+            continue
+        k = step_count[i]
+        slot = k % n_ring
+        for j in range(NAV_STATES):
+            truth[i, slot, j] = state[i, j]
+        for s in range(N_SENSORS):
+            new[s] = False
+            cfg = sens_cfg[s]
+            if cfg[SC_ON] <= 0.0:
+                continue
+            m = k - int(cfg[SC_LATENCY])
+            if m >= 0 and m % int(cfg[SC_PERIOD]) == 0:
+                _sample(i, s, truth[i, m % n_ring], sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, False)
+                new[s] = valid[i, s] > 0.0
+        if mode == MODE_ESTIMATOR:
+            attitude_trig(est[i, E_ATT - 3:E_ATT + 3], trig)  # reads [3:6] of its argument: the attitude
+            _attitude_filter(i, est, est_P, held, new[S_AHRS], sens_cfg, h, trig)
+            attitude_trig(est[i, E_ATT - 3:E_ATT + 3], trig)
+            for j in range(6):
+                x[j] = est[i, E_POS + j]
+            for a in range(3):
+                for b in range(3):
+                    P[a, b] = est_P[i, a, b]
+            _predict_position(x, P, h, q)
+            hk = k % n_hist
+            m_row = hist[i, hk]
+            vn = _rotate(trig, held[i, S_DVL, 0], held[i, S_DVL, 1], held[i, S_DVL, 2], False)
+            for j in range(3):
+                m_row[H_DVL + j] = vn[j]
+            m_row[H_DVL_OK] = 1.0 if new[S_DVL] else 0.0
+            m_row[H_DEPTH] = held[i, S_DEPTH, 0]
+            m_row[H_DEPTH_OK] = 1.0 if new[S_DEPTH] else 0.0
+            _position_measurements(x, P, m_row, r_dvl, r_depth)
+            _store(hist[i], hk, x, P)
+            if new[S_USBL] and k - lat_usbl >= 0:
+                # buffer and re-propagate: the fix updates the posterior of its measurement time, then the
+                # stored steps since are predicted and updated again
+                t_fix = k - lat_usbl
+                _load(hist[i], t_fix % n_hist, x, P)
+                u = sens_cfg[S_USBL]
+                tr = truth[i, t_fix % n_ring]
+                rr = u[SC_RANGE_NOISE] * np.sqrt(tr[0] * tr[0] + tr[1] * tr[1] + tr[2] * tr[2])
+                for a in range(3):
+                    z[a] = held[i, S_USBL, a]
+                    r_usbl[a] = u[SC_NOISE + a] ** 2 + rr * rr
+                if _usbl_update(x, P, z, r_usbl, nav_cfg[NC_GATE]):
+                    _store(hist[i], t_fix % n_hist, x, P)
+                    for step in range(t_fix + 1, k + 1):
+                        _predict_position(x, P, h, q)
+                        _position_measurements(x, P, hist[i, step % n_hist], r_dvl, r_depth)
+                        _store(hist[i], step % n_hist, x, P)
+                else:
+                    _load(hist[i], hk, x, P)
+            for j in range(6):
+                est[i, E_POS + j] = x[j]
+            for a in range(3):
+                for b in range(3):
+                    est_P[i, a, b] = P[a, b]
+        _observe_row(i, i, mode, held, est, trig, obs)
+        _write_nav_info(i, mode, held, valid, est_P, faults, icol, info)
+
+
+@nb.njit(**_JIT)
+def navigation_step_serial(active, step_count, state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P,
+                           hist, rng, faults, icol, obs, info):
+    """Sensors, navigation filter, observation and ``info`` columns after a control step.
+
+    The true navigation state of step ``k`` enters the ring buffer ``truth``; sensor ``s`` delivers at step
+    ``k`` the sample measured at ``k - latency`` if that step is one of its sampling steps (every
+    ``period`` steps from the reset). The filter (``estimator`` mode) then predicts and updates; a USBL fix
+    is applied at its measurement time and the steps since are re-propagated from the history ``hist``.
+    """
+    _navigation_range(0, state.shape[0], active, step_count, state, nav_cfg, sens_cfg, truth, bias, held, valid,
+                      bad, est, est_P, hist, rng, faults, icol, obs, info)
+
+
+@nb.njit(parallel=True, **_JIT)
+def navigation_step_parallel(active, step_count, state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P,
+                             hist, rng, faults, icol, obs, info):
+    """As :func:`navigation_step_serial`, environments split in chunks across threads."""
+    n = state.shape[0]
+    n_chunks = min(n, 64)
+    for c in nb.prange(n_chunks):
+        _navigation_range(c * n // n_chunks, (c + 1) * n // n_chunks, active, step_count, state, nav_cfg, sens_cfg,
+                          truth, bias, held, valid, bad, est, est_P, hist, rng, faults, icol, obs, info)
+
+
+@nb.njit(**_JIT)
+def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P, hist, rng):
+    """Reset the sensors and the filter of environments ``idx``: an initial fix of every sensor (valid, no
+    outlier), the truth ring filled with the initial state, the filter started from the fixes."""
+    trig = np.empty(6)
+    x, P = np.empty(6), np.empty((3, 3))
+    for i in idx:
+        for slot in range(truth.shape[1]):
+            for j in range(NAV_STATES):
+                truth[i, slot, j] = state[i, j]
+        for s in range(N_SENSORS):
+            bad[i, s] = 0.0
+            for j in range(3):
+                held[i, s, j] = 0.0
+                bias[i, s, j] = 0.0
+            if sens_cfg[s, SC_ON] > 0.0:
+                _sample(i, s, truth[i, 0], sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, True)
+            else:
+                valid[i, s] = 0.0
+        u = sens_cfg[S_USBL]
+        rr = u[SC_RANGE_NOISE] * np.sqrt(state[i, 0] ** 2 + state[i, 1] ** 2 + state[i, 2] ** 2)
+        for a in range(3):
+            est[i, E_ATT + a] = held[i, S_AHRS, a]
+            est[i, E_BIAS + a] = 0.0
+            g = sens_cfg[S_GYRO, SC_BIAS0 + a]
+            est_P[i, 3 + a, 0] = sens_cfg[S_AHRS, SC_NOISE + a] ** 2 + sens_cfg[S_AHRS, SC_BIAS0 + a] ** 2
+            est_P[i, 3 + a, 1] = 0.0
+            est_P[i, 3 + a, 2] = max(g * g, 1e-12)
+        attitude_trig(est[i, E_ATT - 3:E_ATT + 3], trig)
+        vn = _rotate(trig, held[i, S_DVL, 0], held[i, S_DVL, 1], held[i, S_DVL, 2], False)
+        for a in range(3):
+            x[a] = held[i, S_USBL, a] if a < 2 else held[i, S_DEPTH, 0]
+            x[3 + a] = vn[a] if valid[i, S_DVL] > 0.0 else 0.0
+            pos_var = u[SC_NOISE + a] ** 2 + rr * rr if a < 2 else sens_cfg[S_DEPTH, SC_NOISE] ** 2 + 1e-6
+            P[a, 0] = pos_var
+            P[a, 1] = 0.0
+            P[a, 2] = sens_cfg[S_DVL, SC_NOISE] ** 2 + 1e-6 if valid[i, S_DVL] > 0.0 else 0.01
+        for j in range(6):
+            est[i, E_POS + j] = x[j]
+        for a in range(3):
+            for b in range(3):
+                est_P[i, a, b] = P[a, b]
+        for slot in range(hist.shape[1]):
+            _store(hist[i], slot, x, P)
+            for j in range(H_DVL, HIST_SIZE):
+                hist[i, slot, j] = 0.0
+
+
+@nb.njit(**_JIT)
+def navigation_observe(idx, mode, held, est, obs_rows):
+    """``obs_rows[r, :12]`` for environments ``idx[r]`` (the observation at reset)."""
+    trig = np.empty(6)
+    for r in range(idx.shape[0]):
+        i = idx[r]
+        attitude_trig(est[i, E_ATT - 3:E_ATT + 3], trig)
+        _observe_row(i, r, mode, held, est, trig, obs_rows)
