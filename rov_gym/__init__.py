@@ -16,6 +16,8 @@ from importlib.metadata import PackageNotFoundError, version
 import gymnasium as gym
 
 from rov_gym.env import ROVTrackEnv
+from rov_gym.ocean import OceanConditions
+from rov_gym.ocean_tiers import TIER_ENV_IDS, TIERS
 from rov_gym.params import VehicleParams, available_vehicles, load_vehicle
 from rov_gym.scenarios import SCENARIOS, Randomization, RewardConfig, Scenario, available_scenarios, get_scenario
 from rov_gym.spaces import DOF_NAMES, OBS_DIM, OBS_SLICES, WRENCH_NAMES, split_observation
@@ -30,18 +32,21 @@ ENV_ID = "ROVTrack-v0"
 
 
 def register_envs() -> None:
-    """Register ``ROVTrack-v0`` with Gymnasium unless it is already registered."""
-    if ENV_ID not in gym.registry:
-        # No max_episode_steps: the scenario's duration truncates, and make_vec passes the
-        # spec kwargs through to the vector entry point unchanged.
-        gym.register(ENV_ID, entry_point="rov_gym.env:ROVTrackEnv",
-                     vector_entry_point="rov_gym.vector_env:ROVTrackVectorEnv")
+    """Register ``ROVTrack-v0`` and the ocean tiers' ``ROVTrack-<Tier>-v0`` with Gymnasium (idempotently)."""
+    # No max_episode_steps: the scenario's duration truncates, and make_vec passes the
+    # spec kwargs through to the vector entry point unchanged.
+    ids = {ENV_ID: {}, **{env_id: {"scenario": tier} for tier, env_id in TIER_ENV_IDS.items()}}
+    for env_id, kwargs in ids.items():
+        if env_id not in gym.registry:
+            gym.register(env_id, entry_point="rov_gym.env:ROVTrackEnv",
+                         vector_entry_point="rov_gym.vector_env:ROVTrackVectorEnv", kwargs=kwargs)
 
 
 register_envs()
 
 __all__ = [
-    "DOF_NAMES", "ENV_ID", "OBS_DIM", "OBS_SLICES", "SCENARIOS", "WRENCH_NAMES", "ROVTrackEnv", "ROVTrackVectorEnv",
+    "DOF_NAMES", "ENV_ID", "OBS_DIM", "OBS_SLICES", "SCENARIOS", "TIERS", "TIER_ENV_IDS", "WRENCH_NAMES",
+    "OceanConditions", "ROVTrackEnv", "ROVTrackVectorEnv",
     "Randomization", "RewardConfig", "Scenario", "VehicleParams", "__version__", "available_scenarios",
     "available_vehicles", "get_scenario", "load_vehicle", "register_envs", "split_observation",
 ]
