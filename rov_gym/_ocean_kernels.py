@@ -63,8 +63,9 @@ MODE_TRUE_NOISE, MODE_RAW, MODE_ESTIMATOR = 0, 1, 2
 E_POS, E_VEL, E_ATT, E_BIAS = 0, 3, 6, 9
 EST_SIZE = 12
 # estimator history (hist: N x ring x HIST_SIZE): posterior of the position filters and the step's measurements
-H_X, H_P, H_DVL, H_DVL_OK, H_DEPTH, H_DEPTH_OK = 0, 6, 15, 18, 19, 20
-HIST_SIZE = 21
+# (and the attitude's cosines and sines of that step, which turn the velocity between steps)
+H_X, H_P, H_DVL, H_DVL_OK, H_DEPTH, H_DEPTH_OK, H_TRIG = 0, 6, 15, 18, 19, 20, 21
+HIST_SIZE = 27
 # info columns (icol): start of each block, -1 if absent
 IC_CURRENT, IC_WAVE, IC_RAW_ETA, IC_RAW_NU, IC_VALID, IC_VARIANCE, IC_FAULT = 0, 1, 2, 3, 4, 5, 6
 IC_SIZE = 7
@@ -290,8 +291,12 @@ def _sample(i, s, truth, sens_cfg, water_depth, bias, held, valid, bad, rng, ini
 
 # ------------------------------------------------------------------ estimator
 @nb.njit(inline="always", **_JIT)
-def _predict_position(x, P, h, q):
-    """Constant-velocity prediction of the three position/velocity filters (white-noise acceleration ``q``)."""
+def _predict_position(x, P, h, q, trig_prev, trig):
+    """Prediction of the three position/velocity filters over one step: the velocity, constant in the body
+    frame, turns with the estimated attitude (``trig_prev`` -> ``trig``); then constant velocity in NED with a
+    white-noise acceleration of spectral density ``q``."""
+    vb = _rotate(trig_prev, x[3], x[4], x[5], True)
+    x[3], x[4], x[5] = _rotate(trig, vb[0], vb[1], vb[2], False)
     for a in range(3):
         x[a] += h * x[3 + a]
         p00, p01, p11 = P[a, 0], P[a, 1], P[a, 2]
@@ -319,11 +324,16 @@ def _update(x, P, a, first, second, which, z, r):
 
 
 @nb.njit(inline="always", **_JIT)
-def _position_measurements(x, P, m, r_dvl, r_depth):
-    """Apply one step's DVL (NED velocity) and depth measurements ``m`` (layout ``H_*``)."""
+def _position_measurements(x, P, m, r_dvl, r_depth, var_heading):
+    """Apply one step's DVL (NED velocity) and depth measurements ``m`` (layout ``H_*``).
+
+    The horizontal DVL variance adds the heading uncertainty the rotation to NED carries (first order:
+    ``var_heading |v_h|^2``).
+    """
     if m[H_DVL_OK] > 0.0:
+        r_h = r_dvl + var_heading * (m[H_DVL] * m[H_DVL] + m[H_DVL + 1] * m[H_DVL + 1])
         for a in range(3):
-            _update(x, P, a, a, 3 + a, 1, m[H_DVL + a], r_dvl)
+            _update(x, P, a, a, 3 + a, 1, m[H_DVL + a], r_h if a < 2 else r_dvl)
     if m[H_DEPTH_OK] > 0.0:
         _update(x, P, 2, 2, 5, 0, m[H_DEPTH], r_depth)
 
@@ -389,7 +399,9 @@ def _attitude_filter(i, est, est_P, held, new_ahrs, sens_cfg, h, trig):
             innov = ssa_scalar(held[i, S_AHRS, a] - est[i, E_ATT + a])
             est[i, E_ATT + a] += k0 * innov
             est[i, E_BIAS + a] += k1 * innov
-            P[0], P[1], P[2] = p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01
+            # the AHRS's own bias is unobservable here (no second attitude reference): the angle's variance is
+            # kept at least the bias variance
+            P[0], P[1], P[2] = max(p00 - k0 * p00, ah[SC_BIAS0 + a] ** 2), p01 - k0 * p01, p11 - k1 * p01
 
 
 @nb.njit(inline="always", **_JIT)
@@ -460,7 +472,7 @@ def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, trut
     h = nav_cfg[NC_DT]
     q = nav_cfg[NC_ACCEL_PSD]
     n_ring, n_hist = truth.shape[1], hist.shape[1]
-    trig = np.empty(6)
+    trig, trig0 = np.empty(6), np.empty(6)
     x, P = np.empty(6), np.empty((3, 3))
     z, r_usbl = np.empty(3), np.empty(3)
     new = np.zeros(N_SENSORS, dtype=np.bool_)
@@ -484,24 +496,27 @@ def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, trut
                 _sample(i, s, truth[i, m % n_ring], sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, False)
                 new[s] = valid[i, s] > 0.0
         if mode == MODE_ESTIMATOR:
-            attitude_trig(est[i, E_ATT - 3:E_ATT + 3], trig)  # reads [3:6] of its argument: the attitude
-            _attitude_filter(i, est, est_P, held, new[S_AHRS], sens_cfg, h, trig)
+            attitude_trig(est[i, E_ATT - 3:E_ATT + 3], trig0)  # reads [3:6] of its argument: the attitude
+            _attitude_filter(i, est, est_P, held, new[S_AHRS], sens_cfg, h, trig0)
             attitude_trig(est[i, E_ATT - 3:E_ATT + 3], trig)
             for j in range(6):
                 x[j] = est[i, E_POS + j]
             for a in range(3):
                 for b in range(3):
                     P[a, b] = est_P[i, a, b]
-            _predict_position(x, P, h, q)
+            _predict_position(x, P, h, q, trig0, trig)
             hk = k % n_hist
             m_row = hist[i, hk]
+            for j in range(6):
+                m_row[H_TRIG + j] = trig[j]
             vn = _rotate(trig, held[i, S_DVL, 0], held[i, S_DVL, 1], held[i, S_DVL, 2], False)
             for j in range(3):
                 m_row[H_DVL + j] = vn[j]
             m_row[H_DVL_OK] = 1.0 if new[S_DVL] else 0.0
             m_row[H_DEPTH] = held[i, S_DEPTH, 0]
             m_row[H_DEPTH_OK] = 1.0 if new[S_DEPTH] else 0.0
-            _position_measurements(x, P, m_row, r_dvl, r_depth)
+            var_psi = est_P[i, 5, 0]
+            _position_measurements(x, P, m_row, r_dvl, r_depth, var_psi)
             _store(hist[i], hk, x, P)
             if new[S_USBL] and k - lat_usbl >= 0:
                 # buffer and re-propagate: the fix updates the posterior of its measurement time, then the
@@ -517,8 +532,9 @@ def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, trut
                 if _usbl_update(x, P, z, r_usbl, nav_cfg[NC_GATE]):
                     _store(hist[i], t_fix % n_hist, x, P)
                     for step in range(t_fix + 1, k + 1):
-                        _predict_position(x, P, h, q)
-                        _position_measurements(x, P, hist[i, step % n_hist], r_dvl, r_depth)
+                        _predict_position(x, P, h, q, hist[i, (step - 1) % n_hist, H_TRIG:H_TRIG + 6],
+                                          hist[i, step % n_hist, H_TRIG:H_TRIG + 6])
+                        _position_measurements(x, P, hist[i, step % n_hist], r_dvl, r_depth, var_psi)
                         _store(hist[i], step % n_hist, x, P)
                 else:
                     _load(hist[i], hk, x, P)
@@ -600,8 +616,10 @@ def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, ba
                 est_P[i, a, b] = P[a, b]
         for slot in range(hist.shape[1]):
             _store(hist[i], slot, x, P)
-            for j in range(H_DVL, HIST_SIZE):
+            for j in range(H_DVL, H_TRIG):
                 hist[i, slot, j] = 0.0
+            for j in range(6):
+                hist[i, slot, H_TRIG + j] = trig[j]
 
 
 @nb.njit(**_JIT)

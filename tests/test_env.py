@@ -119,7 +119,7 @@ def test_pitch_singularity_terminates():
 
 
 def test_bad_input_errors_name_the_parameter():
-    with pytest.raises(ValueError, match=r"unknown scenario 'nope'; valid names: \['field', 'paper-example-1'"):
+    with pytest.raises(ValueError, match=r"unknown scenario 'nope'; valid names: \['field', .*'paper-example-1'"):
         ROVTrackEnv("nope")
     with pytest.raises(ValueError, match="dt must be finite and > 0"):
         ROVTrackEnv("paper-example-2", dt=0.0)

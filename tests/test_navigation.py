@@ -1,0 +1,269 @@
+"""Navigation sensors and the estimator (SPEC.md §8); the ocean tiers as environments (check_env, batching,
+bad input, finiteness)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import rov_gym  # noqa: F401  (registers the ids)
+from rov_gym import ROVTrackEnv, ROVTrackVectorEnv
+from rov_gym import _ocean_kernels as ok
+from rov_gym.ocean import Navigation, OceanConditions, SensorSpec
+from rov_gym.ocean_tiers import TIER_ENV_IDS, TIERS
+from rov_gym.scenarios import SCENARIOS, get_scenario
+from rov_gym.simulator import BatchSimulator
+
+QUIET = {"noise": 0.0, "bias": "none", "dropout": "none", "range_noise": 0.0, "outlier_probability": 0.0}
+
+
+def _nav_sim(n: int = 4, mode: str = "raw", duration: float = 3.0, **sensors: dict) -> BatchSimulator:
+    nav = Navigation(mode=mode, **sensors)
+    sc = get_scenario("field", conditions=OceanConditions(navigation=nav), duration=duration)
+    sim = BatchSimulator(sc, n)
+    sim.reset_envs(np.arange(n), [np.random.default_rng(10 + i) for i in range(n)])
+    return sim
+
+
+def _run(sim: BatchSimulator, steps: int, record=lambda sim: None) -> list:
+    rngs = [np.random.default_rng(i) for i in range(sim.n)]
+    action = np.tile([0.3, -0.2, 0.1, 0.0, 0.0, 0.2], (sim.n, 1))
+    out = []
+    for _ in range(steps):
+        sim.advance(action, rngs)
+        out.append(record(sim))
+    return out
+
+
+def test_sensor_rate_and_latency():
+    """A noiseless USBL at 2 Hz, 0.3 s late, delivers at steps 30, 80, 130, ... the true position of 50 steps
+    earlier (0, 50, 100, ...), held in between."""
+    usbl = {**QUIET, "rate": 2.0, "latency": 0.3}
+    sim = _nav_sim(2, usbl=usbl)
+    truth, held = [], []
+    for rec in _run(sim, 200, lambda s: (s.state[:, :3].copy(), s.ocean.held[:, ok.S_USBL].copy())):
+        truth.append(rec[0])
+        held.append(rec[1])
+    truth, held = np.array(truth), np.array(held)  # index k: after step k + 1
+    for k in range(30, 200):
+        step = k + 1
+        last_delivery = 30 + 50 * ((step - 30) // 50)
+        measured = last_delivery - 30
+        expected = truth[measured - 1] if measured > 0 else None
+        if expected is not None:
+            assert np.allclose(held[k], expected, atol=1e-12), step
+
+
+def test_dvl_loses_bottom_lock_above_its_range():
+    sim = _nav_sim(2, dvl={**QUIET, "rate": 10.0, "max_altitude": 25.0})  # seabed at 30 m, vehicle at ~2-4 m
+    valid = _run(sim, 50, lambda s: s.ocean.valid[:, ok.S_DVL].copy())
+    assert not np.any(np.array(valid)[10:])
+    sim = _nav_sim(2, dvl={**QUIET, "rate": 10.0, "max_altitude": 50.0})
+    assert np.all(np.array(_run(sim, 50, lambda s: s.ocean.valid[:, ok.S_DVL].copy())))
+
+
+@pytest.mark.parametrize("kind", ["iid", "burst"])
+def test_dropout_fraction_and_burst_length(kind):
+    q, length = 0.2, 5.0
+    depth = {**QUIET, "rate": 100.0, "dropout": kind, "dropout_probability": q, "burst_length": length}
+    sim = _nav_sim(64, depth=depth, duration=20.0)
+    lost = ~np.array(_run(sim, 1500, lambda s: s.ocean.valid[:, ok.S_DEPTH] > 0))
+    assert lost.mean() == pytest.approx(q, abs=0.02)
+    # mean length of the runs of lost samples
+    runs = []
+    for col in lost.T:
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], col.astype(int), [0]])))
+        runs.extend(edges[1::2] - edges[::2])
+    expected = 1 / (1 - q) if kind == "iid" else length
+    assert np.mean(runs) == pytest.approx(expected, rel=0.1)
+
+
+def test_bias_random_walk_and_gauss_markov_variance():
+    """Var b(T) = b0^2 + walk^2 T (random walk); stays b_std^2 (Gauss-Markov), over 1024 environments."""
+    gyro = {**QUIET, "rate": 100.0, "bias": "random_walk", "bias_std": 0.01, "bias_walk": 0.02}
+    ahrs = {**QUIET, "rate": 50.0, "bias": "gauss_markov", "bias_std": 0.03, "bias_tau": 2.0}
+    sim = _nav_sim(1024, gyro=gyro, ahrs=ahrs, duration=20.0)
+    b = _run(sim, 500, lambda s: (s.ocean.bias[:, ok.S_GYRO, 0].copy(), s.ocean.bias[:, ok.S_AHRS, 2].copy()))
+    assert b[-1][0].var() == pytest.approx(0.01**2 + 0.02**2 * 5.0, rel=0.1)
+    assert b[-1][1].var() == pytest.approx(0.03**2, rel=0.1)
+    lag = 200  # 2 s = tau
+    c = np.corrcoef(b[-1 - lag][1], b[-1][1])[0, 1]
+    assert c == pytest.approx(np.exp(-1), abs=0.06)
+
+
+def test_usbl_outliers_and_range_noise():
+    usbl = {**QUIET, "rate": 10.0, "latency": 0.0, "noise": 0.0, "range_noise": 0.01, "outlier_probability": 0.1,
+            "outlier_std": 5.0}
+    sim = _nav_sim(32, usbl=usbl, duration=10.0)
+    rec = _run(sim, 600, lambda s: (s.ocean.held[:, ok.S_USBL].copy(), s.ocean.truth.copy()))
+    err = np.array([r[0] for r in rec[::10]])  # held values at delivery steps (rate 10 Hz, no latency)
+    truth = np.array([rec[k][1][np.arange(32), (k + 1) % rec[k][1].shape[1]][:, :3] for k in range(0, 600, 10)])
+    e = np.linalg.norm(err - truth, axis=-1)
+    r = np.linalg.norm(truth, axis=-1)
+    big = e > 8 * 0.01 * r * np.sqrt(3)
+    assert big.mean() == pytest.approx(0.1, abs=0.04)
+    assert np.median(e[~big] / r[~big]) == pytest.approx(0.01 * 1.54, rel=0.2)  # chi(3) median 1.54
+
+
+def test_raw_observation_is_the_held_samples():
+    sim = _nav_sim(3, mode="raw")
+    _run(sim, 30)
+    held = sim.ocean.held
+    obs = sim.last_obs
+    assert np.array_equal(obs[:, :2], held[:, ok.S_USBL, :2])
+    assert np.array_equal(obs[:, 2], held[:, ok.S_DEPTH, 0])
+    assert np.array_equal(obs[:, 3:6], held[:, ok.S_AHRS])
+    assert np.array_equal(obs[:, 6:9], held[:, ok.S_DVL])
+    assert np.array_equal(obs[:, 9:12], held[:, ok.S_GYRO])
+    assert np.array_equal(sim.last_info[:, sim.info_slices["raw_eta"]], obs[:, :6])
+
+
+def test_estimator_tracks_the_true_state_within_its_covariance():
+    """Over 20 s of the ocean-nav sensors, the estimate's position error stays within 3 sigma of its own
+    variance most of the time, and beats the raw USBL fix.
+
+    Measured (16 envs, this manoeuvre): 89 % of the horizontal errors within 3 sigma, not 99.7 %: the AHRS
+    heading bias (2 deg, correlated over minutes) turns the DVL velocity by a constant angle, an error the
+    filter's white-noise model spreads over time; the depth errors are consistent (99.98 %).
+    """
+    sim = _nav_sim(16, mode="estimator", duration=20.0, **{})
+    rec = _run(sim, 2000, lambda s: (s.last_obs[:, :12].copy(), s.state[:, :12].copy(),
+                                     s.last_info[:, s.info_slices["estimate_variance"]].copy(),
+                                     s.last_info[:, s.info_slices["raw_eta"]].copy()))
+    est = np.array([r[0] for r in rec])[200:]
+    true = np.array([r[1] for r in rec])[200:]
+    var = np.array([r[2] for r in rec])[200:]
+    raw = np.array([r[3] for r in rec])[200:]
+    err = est[..., :3] - true[..., :3]
+    inside = (np.abs(err) <= 3 * np.sqrt(var[..., :3])).mean(axis=(0, 1))
+    assert inside[:2].min() > 0.85 and inside[2] > 0.99
+    assert np.sqrt(np.mean(err[..., :2] ** 2)) < np.sqrt(np.mean((raw[..., :2] - true[..., :2]) ** 2))
+    vel_err = est[..., 6:9] - true[..., 6:9]
+    assert np.sqrt(np.mean(vel_err**2)) < 0.05
+
+
+def test_estimator_handles_the_usbl_latency():
+    """A USBL fix 0.8 s late, re-propagated from its measurement time, gives about the error of a fix on
+    time; applied as if current it would be off by the distance travelled in 0.8 s."""
+    def position_rms(latency: float) -> tuple[float, float]:
+        usbl = {**QUIET, "rate": 1.0, "latency": latency, "noise": 0.02}
+        sim = _nav_sim(8, mode="estimator", duration=10.0, usbl=usbl)
+        rec = _run(sim, 900, lambda s: (s.last_obs[:, :3].copy(), s.state[:, :3].copy(), s.state[:, 6:9].copy()))
+        est, true = np.array([r[0] for r in rec])[300:], np.array([r[1] for r in rec])[300:]
+        speed = np.linalg.norm(np.array([r[2] for r in rec])[300:], axis=-1).mean()
+        return float(np.sqrt(np.mean((est - true) ** 2))), float(speed)
+
+    on_time, _ = position_rms(0.0)
+    late, speed = position_rms(0.8)
+    assert late < 1.5 * on_time + 0.01
+    assert late < 0.2 * speed * 0.8
+
+
+# ------------------------------------------------------------------ the tiers as environments
+@pytest.mark.parametrize("tier", sorted(TIER_ENV_IDS))
+def test_check_env_on_every_tier_id(tier):
+    env = gym.make(TIER_ENV_IDS[tier], duration=2.0)
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (31,) and "current" in info
+    env.close()
+
+
+def test_tier_seed_sets_are_disjoint_from_each_other_and_from_field():
+    names = ["field", *TIERS]
+    seen: dict[int, str] = {}
+    for name in names:
+        sc = SCENARIOS[name]
+        for s in (*sc.train_seeds, *sc.validation_seeds, *sc.test_seeds):
+            assert s not in seen, (name, seen.get(s))
+            seen[s] = name
+
+
+def test_tiers_combine_with_any_reference():
+    sc = get_scenario("paper-example-2", conditions="ocean-nav", duration=1.0)
+    assert sc.conditions is TIERS["ocean-nav"] and sc.trajectory == "helix"
+    env = ROVTrackEnv(sc)
+    env.reset(seed=1)
+    _, _, _, _, info = env.step(np.zeros(6))
+    assert info["sensor_valid"].dtype == bool and info["estimate_variance"].shape == (12,)
+
+
+def test_vector_env_equals_single_envs_on_a_tier():
+    n, steps = 3, 60
+    venv = ROVTrackVectorEnv(n, "ocean-fault", autoreset_mode="disabled", duration=1.0)
+    obs_v, _ = venv.reset(seed=5)
+    singles = [ROVTrackEnv("ocean-fault", duration=1.0) for _ in range(n)]
+    obs_s = [e.reset(seed=5 + i)[0] for i, e in enumerate(singles)]
+    assert np.array_equal(obs_v, np.array(obs_s))
+    actions = np.random.default_rng(0).uniform(-1, 1, (steps, n, 6))
+    for a in actions:
+        obs_v, rew_v, _, _, info_v = venv.step(a)
+        for i, e in enumerate(singles):
+            o, r, _, _, info = e.step(a[i])
+            assert np.array_equal(o, obs_v[i]) and r == rew_v[i]
+            assert np.array_equal(info["estimate_variance"], info_v["estimate_variance"][i])
+
+
+def test_nothing_non_finite_reaches_observation_or_reward():
+    """Random actions under harsh random conditions (strong current and waves, many faults, lossy sensors)."""
+    rng = np.random.default_rng(7)
+    for trial in range(4):
+        cond = {
+            "current": {"speed_mean": rng.uniform(0, 1.5), "speed_max": 2.0, "speed_std": rng.uniform(0, 0.5),
+                        "profile": ["uniform", "linear", "power"][trial % 3]},
+            "waves": {"hs": rng.uniform(0, 4), "tp": rng.uniform(2, 15), "n_components": 8},
+            "fault": {"kind": ["loss", "stuck"][trial % 2], "n_thrusters": 3, "onset_min": 0.0, "onset_max": 1.0,
+                      "loss_max": 1.0},
+            "navigation": {"mode": ["raw", "estimator"][trial % 2],
+                           "dvl": {"rate": 5.0, "dropout": "burst", "dropout_probability": 0.6, "burst_length": 30},
+                           "usbl": {"rate": 1.0, "latency": 2.0, "dropout_probability": 0.5,
+                                    "outlier_probability": 0.5, "outlier_std": 50.0}},
+            "water_depth": rng.uniform(1, 100),
+        }
+        venv = ROVTrackVectorEnv(4, "ocean-current", conditions=cond, duration=3.0)
+        venv.reset(seed=trial)
+        for _ in range(300):
+            obs, rew, term, trunc, info = venv.step(rng.uniform(-1, 1, (4, 6)))
+            assert np.isfinite(obs).all() and np.isfinite(rew).all()
+
+
+@pytest.mark.parametrize(("conditions", "error", "text"), [
+    ({"current": {"speed_tau": 0.0}}, ValueError, "conditions.current.speed_tau must be finite and > 0"),
+    ({"current": {"speed_mean": 2.0}}, ValueError, "conditions.current.speed_mean must be finite and in"),
+    ({"current": {"profile": "log"}}, ValueError, "conditions.current.profile must be one of"),
+    ({"current": {"speed_std": "0.1"}}, TypeError, "conditions.current.speed_std must be a real number"),
+    ({"current": {"speed": 1.0}}, ValueError, "unknown conditions.current key"),
+    ({"waves": {"hs": -1.0}}, ValueError, "conditions.waves.hs must be finite and >= 0"),
+    ({"waves": {"tp": float("nan")}}, ValueError, "conditions.waves.tp must be finite"),
+    ({"waves": {"n_components": 0}}, ValueError, "conditions.waves.n_components must be an integer"),
+    ({"waves": {"spectrum": "bretschneider"}}, ValueError, "conditions.waves.spectrum must be one of"),
+    ({"waves": {"gamma": 0.5}}, ValueError, "conditions.waves.gamma"),
+    ({"fault": {"kind": "fire"}}, ValueError, "conditions.fault.kind must be one of"),
+    ({"fault": {"probability": 1.5}}, ValueError, "conditions.fault.probability"),
+    ({"fault": {"loss_min": 0.9, "loss_max": 0.5}}, ValueError, "conditions.fault.loss_max"),
+    ({"fault": {"onset_min": -1.0}}, ValueError, "conditions.fault.onset_min"),
+    ({"navigation": {"mode": "oracle"}}, ValueError, "conditions.navigation.mode must be one of"),
+    ({"navigation": {"dvl": {"rate": 0.0}}}, ValueError, "conditions.navigation.dvl.rate must be finite and > 0"),
+    ({"navigation": {"usbl": {"latency": -0.1}}}, ValueError, "conditions.navigation.usbl.latency"),
+    ({"navigation": {"gyro": {"noise": [0.1, 0.2]}}}, ValueError, "conditions.navigation.gyro.noise must be"),
+    ({"navigation": {"ahrs": {"bias": "drift"}}}, ValueError, "conditions.navigation.ahrs.bias must be one of"),
+    ({"navigation": {"depth": {"dropout_probability": 1.0}}}, ValueError,
+     "conditions.navigation.depth.dropout_probability"),
+    ({"navigation": {"dvl": {"burst_length": 0.5}}}, ValueError, "conditions.navigation.dvl.burst_length"),
+    ({"navigation": {"usbl": {"colour": 1}}}, ValueError, "unknown conditions.navigation.usbl key"),
+    ({"navigation": {"estimator": {"accel_psd": 0.0}}}, ValueError, "conditions.navigation.estimator.accel_psd"),
+    ({"water_depth": 0.0}, ValueError, "conditions.water_depth must be finite and > 0"),
+    ({"tides": 1}, ValueError, "unknown conditions key"),
+    ("ocean-storm", ValueError, "unknown conditions 'ocean-storm'"),
+    (3, TypeError, "conditions must be"),
+])
+def test_every_new_parameter_has_a_named_error(conditions, error, text):
+    with pytest.raises(error, match=text.replace("(", r"\(").replace("[", r"\[")):
+        get_scenario("field", conditions=conditions)
+
+
+def test_sensor_spec_is_validated_where_it_is_used():
+    with pytest.raises(ValueError, match="conditions.navigation.usbl.rate"):
+        Navigation(usbl=SensorSpec(rate=-1.0))
