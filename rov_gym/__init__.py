@@ -17,6 +17,8 @@ from importlib.metadata import PackageNotFoundError, version
 import gymnasium as gym
 
 from rov_gym.env import ROVTrackEnv
+from rov_gym.ocean import OceanConditions
+from rov_gym.ocean_tiers import TIER_ENV_IDS, TIERS
 from rov_gym.params import VehicleParams, available_vehicles, load_vehicle
 from rov_gym.references import FeasibilityReport, ReferenceFamily, check_feasible
 from rov_gym.scenarios import SCENARIOS, Randomization, RewardConfig, Scenario, available_scenarios, get_scenario
@@ -53,7 +55,8 @@ register_envs()
 
 __all__ = [
     "DOF_NAMES", "ENV_ID", "FeasibilityReport", "ReferenceFamily", "check_feasible", "task_env_id",
-    "OBS_DIM", "OBS_SLICES", "SCENARIOS", "WRENCH_NAMES", "ROVTrackEnv", "ROVTrackVectorEnv",
+    "OBS_DIM", "OBS_SLICES", "SCENARIOS", "TIERS", "TIER_ENV_IDS", "WRENCH_NAMES",
+    "OceanConditions", "ROVTrackEnv", "ROVTrackVectorEnv",
     "Randomization", "RewardConfig", "Scenario", "VehicleParams", "__version__", "available_scenarios",
     "available_vehicles", "get_scenario", "load_vehicle", "register_envs", "split_observation",
 ]
