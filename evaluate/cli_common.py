@@ -11,7 +11,9 @@ train.sweep``:
 * **The results directory** (:func:`results_directory`): everything is written into a hidden sibling
   ``.<name>.partial-<pid>-<hex>`` and moved into place only when the block completes, so a failed or
   interrupted run leaves nothing behind; an existing directory is replaced (with ``--overwrite``) only
-  when the new one is complete, and only if this tool wrote it (it holds ``config.json``).
+  when the new one is complete, and only if this tool wrote it (it holds ``config.json``). A ``SIGKILL``
+  leaves the hidden sibling behind (nothing in it is complete); the next run into the same ``out`` names it
+  with the command that removes it (:func:`partial_siblings`).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import argparse
 import contextlib
 import os
 import secrets
+import shlex
 import shutil
 import sys
 from collections.abc import Callable, Iterator, Sequence
@@ -52,6 +55,39 @@ def prepare_out_dir(out: Path, overwrite: bool, marker: str = "config.json") -> 
                                 "written by this tool); refusing to replace it even with --overwrite")
 
 
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def partial_siblings(out: Path | str) -> list[tuple[Path, bool]]:
+    """The hidden temporary directories of :func:`results_directory` beside ``out``, with whether the process
+    that writes each one is still running (``False``: it was killed, the directory is stale)."""
+    out = Path(out)
+    if not out.parent.is_dir():
+        return []
+    found = []
+    for p in sorted(out.parent.glob(f".{out.name}.partial-*")):
+        pid = p.name.rsplit(".partial-", 1)[1].split("-")[0]
+        if p.is_dir() and pid.isdigit():
+            found.append((p, _process_alive(int(pid))))
+    return found
+
+
+def name_stale_partials(out: Path | str) -> list[Path]:
+    """Print (on stderr) the stale partial directories beside ``out`` that killed runs left; returns them."""
+    stale = [p for p, alive in partial_siblings(out) if not alive]
+    for p in stale:
+        print(f"note: {p} holds the partial results of a run into {out} that was killed (its process is gone); "
+              f"nothing in it is complete: remove it with: rm -r {shlex.quote(str(p))}", file=sys.stderr)
+    return stale
+
+
 @contextlib.contextmanager
 def results_directory(out: Path | str, overwrite: bool = False) -> Iterator[Path]:
     """Write a results directory atomically: yields an empty temporary directory beside ``out``.
@@ -63,6 +99,7 @@ def results_directory(out: Path | str, overwrite: bool = False) -> Iterator[Path
     out = Path(out)
     prepare_out_dir(out, overwrite)
     out.parent.mkdir(parents=True, exist_ok=True)
+    name_stale_partials(out)
     tmp = out.parent / f".{out.name}.partial-{os.getpid()}-{secrets.token_hex(3)}"
     tmp.mkdir()
     try:

@@ -1,4 +1,5 @@
-"""Callbacks: evaluation with tracking metrics (an ``EvalCallback``) and training-episode metrics."""
+"""Callbacks: validation with tracking metrics (an ``EvalCallback``), checkpoints that survive a hard kill
+(:mod:`train.rundir`) and training-episode metrics."""
 
 from __future__ import annotations
 
@@ -10,6 +11,10 @@ from typing import Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+from stable_baselines3.common.evaluation import evaluate_policy
+
+from train.faults import pause_point
+from train.rundir import EVAL_CSV, save_best, write_csv_rows
 
 EVAL_CSV_FIELDS = ("timesteps", "wall_time_s", "mean_reward", "std_reward", "pos_rmse", "pos_rmse_std", "att_rmse",
                    "pos_rmse_tc", "pos_rmse_ss", "att_rmse_tc", "att_rmse_ss", "effort", "saturated_fraction",
@@ -17,37 +22,31 @@ EVAL_CSV_FIELDS = ("timesteps", "wall_time_s", "mean_reward", "std_reward", "pos
 
 
 class ResidualEvalCallback(EvalCallback):
-    """``EvalCallback`` that also logs the true position/attitude RMSE and effort of the evaluation episodes
-    (``eval/pos_rmse``...), appends a row per evaluation to ``eval_metrics.csv`` and evaluates once at the start
-    of training (step 0 of a fresh run = the zero residual, i.e. M4). Keeps ``best_mean_reward`` across resumes.
+    """Validation during training: every ``eval_every`` steps (counted in ``num_timesteps``, so a resumed run
+    evaluates at the same steps as an unbroken one) and at step 0 of a fresh run (the zero residual, i.e. the
+    base controller). Logs the true position/attitude RMSE and effort (``eval/pos_rmse``...), writes a row per
+    evaluation to ``eval_metrics.csv`` (the whole file atomically) and saves a new best model atomically
+    (:func:`train.rundir.save_best`). The best return so far is read back from the rows on resume.
     """
 
-    def __init__(self, *args: Any, csv_path: str | os.PathLike, wall_time_offset: float = 0.0,
-                 evaluate_at_start: bool = True, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self.csv_path = Path(csv_path)
+    def __init__(self, eval_env: Any, *, n_eval_episodes: int, eval_every: int, run_dir: str | os.PathLike,
+                 deterministic: bool = True, verbose: int = 0, wall_time_offset: float = 0.0) -> None:
+        super().__init__(eval_env, n_eval_episodes=n_eval_episodes, eval_freq=1, log_path=None,
+                         best_model_save_path=None, deterministic=deterministic, verbose=verbose, warn=False)
+        self.eval_every = int(eval_every)
+        self.run_dir = Path(run_dir)
+        self.csv_path = self.run_dir / EVAL_CSV
         self.wall_time_offset = wall_time_offset
-        self.evaluate_at_start = evaluate_at_start
         self._episode_metrics: list[dict[str, float]] = []
         self._t0 = time.time()
-        if self.csv_path.exists():
-            rows = read_eval_csv(self.csv_path)
-            if rows:
-                self.best_mean_reward = max(float(r["mean_reward"]) for r in rows)
+        rows = read_eval_csv(self.csv_path)
+        if rows:
+            self.best_mean_reward = max(float(r["mean_reward"]) for r in rows)
 
     def _on_training_start(self) -> None:
         self._t0 = time.time()
-        if self.evaluate_at_start:
-            done_steps = {int(float(r["timesteps"])) for r in read_eval_csv(self.csv_path)}
-            if self.num_timesteps not in done_steps:
-                self._evaluate_now()
-
-    def _evaluate_now(self) -> None:
-        n_calls, self.n_calls = self.n_calls, 0  # n_calls % eval_freq == 0
-        try:
-            self._on_step()
-        finally:
-            self.n_calls = n_calls
+        if self.num_timesteps == 0 and not read_eval_csv(self.csv_path):
+            self.evaluate()
 
     def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
         super()._log_success_callback(locals_, globals_)
@@ -55,43 +54,69 @@ class ResidualEvalCallback(EvalCallback):
             m = locals_["info"].get("episode_metrics")
             if m is not None:
                 self._episode_metrics.append(m)
-                self.logger.record("eval/pos_rmse", float(np.mean([e["pos_rmse"] for e in self._episode_metrics])))
-                self.logger.record("eval/att_rmse", float(np.mean([e["att_rmse"] for e in self._episode_metrics])))
-                self.logger.record("eval/effort", float(np.mean([e["effort"] for e in self._episode_metrics])))
 
     def _on_step(self) -> bool:
-        n_before = len(self.evaluations_timesteps)
-        due = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
-        if due:
-            self._episode_metrics = []
-        cont = super()._on_step()
-        if due and len(self.evaluations_timesteps) > n_before:
-            rewards = np.asarray(self.evaluations_results[-1], dtype=float)
-            ms = self._episode_metrics
-            row = {
-                "timesteps": self.num_timesteps,
+        if self.eval_every > 0 and self.num_timesteps % self.eval_every == 0:
+            self.evaluate()
+        return True
+
+    def evaluate(self) -> dict[str, Any]:
+        """Run the validation episodes now; returns the row written to ``eval_metrics.csv``."""
+        self._episode_metrics = []
+        rewards, _ = evaluate_policy(self.model, self.eval_env, n_eval_episodes=self.n_eval_episodes,
+                                     deterministic=self.deterministic, return_episode_rewards=True, warn=False,
+                                     callback=self._log_success_callback)
+        pause_point("eval")
+        row = self._row(np.asarray(rewards, dtype=float), self._episode_metrics)
+        write_csv_rows(self.csv_path, EVAL_CSV_FIELDS, [*read_eval_csv(self.csv_path), row])
+        self.last_mean_reward = row["mean_reward"]
+        if row["mean_reward"] > self.best_mean_reward:
+            self.best_mean_reward = row["mean_reward"]
+            save_best(self.model, self.run_dir)
+        for key in ("mean_reward", "pos_rmse", "att_rmse", "effort"):
+            self.logger.record(f"eval/{key}", row[key])
+        self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        self.logger.dump(self.num_timesteps)
+        if self.verbose:
+            print(f"[eval] t={row['timesteps']} pos_rmse={row['pos_rmse']:.4f} m, t>=Tc {row['pos_rmse_tc']:.4f}, "
+                  f"t>=t_ss {row['pos_rmse_ss']:.4f}; att t>=Tc {row['att_rmse_tc']:.4f} rad; "
+                  f"effort={row['effort']:.0f} reward={row['mean_reward']:.2f}", flush=True)
+        return row
+
+    def _row(self, rewards: np.ndarray, ms: list[dict[str, float]]) -> dict[str, Any]:
+        def mean(key: str) -> float:  # over every episode (a diverged one makes it inf)
+            return float(np.mean([m[key] for m in ms])) if ms else float("nan")
+
+        return {"timesteps": self.num_timesteps,
                 "wall_time_s": round(self.wall_time_offset + time.time() - self._t0, 2),
                 "mean_reward": float(rewards.mean()), "std_reward": float(rewards.std()),
-                "pos_rmse": float(np.mean([m["pos_rmse"] for m in ms])) if ms else float("nan"),
+                "pos_rmse": mean("pos_rmse"),
                 "pos_rmse_std": float(np.std([m["pos_rmse"] for m in ms])) if ms else float("nan"),
-                "att_rmse": float(np.mean([m["att_rmse"] for m in ms])) if ms else float("nan"),
+                "att_rmse": mean("att_rmse"),
                 **{k: _mean_or_nan([m.get(k, np.nan) for m in ms])
                    for k in ("pos_rmse_tc", "pos_rmse_ss", "att_rmse_tc", "att_rmse_ss")},
-                "effort": float(np.mean([m["effort"] for m in ms])) if ms else float("nan"),
-                "saturated_fraction": float(np.mean([m["saturated_fraction"] for m in ms])) if ms else float("nan"),
-                "n_episodes": len(rewards),
-            }
-            new = not self.csv_path.exists()
-            with self.csv_path.open("a", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=EVAL_CSV_FIELDS)
-                if new:
-                    w.writeheader()
-                w.writerow(row)
-            if self.verbose:
-                print(f"[eval] t={row['timesteps']} pos_rmse={row['pos_rmse']:.4f} m, t>=Tc {row['pos_rmse_tc']:.4f}, "
-                      f"t>=t_ss {row['pos_rmse_ss']:.4f}; att t>=Tc {row['att_rmse_tc']:.4f} rad; "
-                      f"effort={row['effort']:.0f} reward={row['mean_reward']:.2f}", flush=True)
-        return cont
+                "effort": mean("effort"), "saturated_fraction": mean("saturated_fraction"),
+                "n_episodes": len(rewards)}
+
+
+class RunCheckpointCallback(BaseCallback):
+    """A checkpoint every ``every`` steps (at multiples of ``every`` in ``num_timesteps``, so a resumed run keeps
+    the schedule), taken between rollouts: after the learner's update, with the replay buffer holding every
+    transition so far. ``save(model)`` writes it (:func:`train.rundir.save_checkpoint` with the run's state)."""
+
+    def __init__(self, every: int, save: Any, start_steps: int = 0) -> None:
+        super().__init__()
+        self.every = int(every)
+        self.save = save
+        self._last = int(start_steps)
+
+    def _on_rollout_start(self) -> None:
+        if self.every > 0 and self.num_timesteps // self.every > self._last // self.every:
+            self.save(self.model)
+            self._last = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        return True
 
 
 def _mean_or_nan(values: list[float]) -> float:
@@ -117,6 +142,7 @@ class EpisodeMetricsCallback(BaseCallback):
         self._buf: list[dict[str, float]] = []
 
     def _on_step(self) -> bool:
+        pause_point("step")
         for info in self.locals.get("infos", []):
             m = info.get("episode_metrics")
             if m is not None:

@@ -7,24 +7,31 @@ Examples (each shipped policy's command is recorded in ``agents/pretrained/*.jso
     python -m train --algo sac --base none --steps 1000000 --out runs/sac0   # SAC from scratch on ROVTrack-v0
 
 ``--steps`` is the *total* number of RL steps (transitions) of the run: ``--resume`` continues the step
-count (``reset_num_timesteps=False``) from the newest of the final model and the checkpoints, up to
-``--steps``. An existing output directory is never overwritten unless ``--overwrite`` is given.
+count (``reset_num_timesteps=False``) from the run's newest complete checkpoint, up to ``--steps`` (default the
+run's). An existing run directory is never overwritten unless ``--overwrite`` is given, and then only once the
+new run is complete (it is built in ``<out>.next``).
 
-Output directory::
+The run is written into its directory as it goes, each file atomically (:mod:`train.rundir`); a hard kill
+(``SIGKILL``, the OOM killer, a power loss) loses at most one ``--checkpoint-freq`` interval, and
+``python -m train --out DIR --resume`` continues it (``docs/reliability.md``). Output directory::
 
     config.json            full configuration: algo, hyper-parameters, residual config, seeds, steps, wall time,
-                           command lines of every segment, library versions
-    model.zip              final SB3 model (+ replay_buffer.pkl for SAC/TD3, to resume)
-    best/best_model.zip    best model by evaluation return (EvalCallback)
-    checkpoints/           CheckpointCallback snapshots (+ replay buffers)
+                           command lines of every segment (a killed one marked "killed"), library versions
+    COMPLETE.json          written last: the run finished (steps, wall time, versions); without it the run is
+                           unfinished (evaluate, train.ship and ResidualPolicy.load say so)
+    model.zip              final SB3 model (+ replay_buffer.pkl for SAC/TD3)
+    best/best_model.zip    best model by validation return (best_model_<N>_steps.zip: each new best)
+    checkpoints/           model_<N>_steps.zip (+ the newest model_replay_buffer_<N>_steps.pkl) and
+                           checkpoint_<N>_steps.json (the manifest: the checkpoint is complete; training-seed
+                           schedule, wall time); one at the end of the run too
     eval_metrics.csv       one row per evaluation: steps, wall time, return, position RMSE, effort...
-    eval/evaluations.npz   EvalCallback's record
     logs/run_<k>/          SB3 CSV (progress.csv) and TensorBoard logs of each segment
     learning_curve.png     evaluation RMSE / return / effort against steps
     policy_final.{json,npz}, policy_best.{json,npz}
                            exported actors, loadable with agents.residual.ResidualPolicy.load(path, env)
 
-No ``VecNormalize`` is used: the learner's features have fixed scales (agents.residual_features), saved in config.json.
+No ``VecNormalize`` is used: the learner's features have fixed scales (agents.residual_features), saved in
+config.json; there are no normalisation statistics to checkpoint.
 """
 
 from __future__ import annotations
@@ -40,14 +47,8 @@ from pathlib import Path
 from typing import Any
 
 from agents.residual_features import ResidualConfig, ZeroPolicy
-from evaluate.cli_common import (
-    integer_type,
-    prepare_out_dir,
-    real_type,
-    results_directory,
-    run_checked,
-    scenario_type,
-)
+from agents.training_run import RUN_FORMAT, resume_command, training_run_state
+from evaluate.cli_common import integer_type, real_type, run_checked, scenario_type
 from rov_gym.scenarios import get_scenario
 from train.residual_env import RewardShaping
 
@@ -63,9 +64,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="base controller (a name of agents.make_policy, e.g. M4), or 'none' to learn from scratch")
     p.add_argument("--base-kwargs", type=_json_object, default={}, metavar="JSON",
                    help='base controller options, e.g. \'{"gamma": [0, 0, 0, 1.6, 1.6, 1.6]}\'')
-    p.add_argument("--steps", type=integer_type(1), required=True, help="total RL steps (transitions) of the run")
+    p.add_argument("--steps", type=integer_type(1), default=None,
+                   help="total RL steps (transitions) of the run (required for a new run; --resume: the run's)")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out (step count continues)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its newest complete checkpoint (also after a kill)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace an existing run directory --out (once the new run is complete)")
     p.add_argument("--seed", type=integer_type(0), default=0)
@@ -147,23 +150,6 @@ def _parse_hp(items: list[str]) -> dict[str, Any]:
     return out
 
 
-def _latest(out: Path, config: dict[str, Any]) -> tuple[int, Path, Path | None]:
-    """The newest saved model: ``(num_timesteps, model_path, replay_buffer_path_or_None)``."""
-    cands: list[tuple[int, Path, Path | None]] = []
-    if (out / "model.zip").exists():
-        rb = out / "replay_buffer.pkl"
-        cands.append((int(config.get("num_timesteps", 0)), out / "model.zip", rb if rb.exists() else None))
-    for f in (out / "checkpoints").glob("model_*_steps.zip"):
-        m = re.fullmatch(r"model_(\d+)_steps\.zip", f.name)
-        if m:
-            n = int(m.group(1))
-            rb = out / "checkpoints" / f"model_replay_buffer_{n}_steps.pkl"
-            cands.append((n, f, rb if rb.exists() else None))
-    if not cands:
-        raise SystemExit(f"--resume: no model.zip or checkpoint in {out}")
-    return max(cands, key=lambda c: (c[0], c[1].name == "model.zip"))
-
-
 def residual_config(args: argparse.Namespace) -> tuple[ResidualConfig, RewardShaping]:
     """The residual configuration and reward of a new run: :data:`TRAIN_DEFAULTS` with the command line's values."""
     defaults = TRAIN_DEFAULTS[NO_BASE if args.base == NO_BASE else "M4"]
@@ -184,13 +170,13 @@ def residual_config(args: argparse.Namespace) -> tuple[ResidualConfig, RewardSha
 def check_arguments(args: argparse.Namespace) -> None:
     """Refuse bad arguments before anything is written or trained (:func:`main` makes them exit status 2)."""
     from train.algos import hyperparameters
+    from train.rundir import plan_run
 
-    out = Path(args.out)
+    plan_run(args.out, resume=args.resume, overwrite=args.overwrite)
     if args.resume:
-        if not (out / "config.json").exists():
-            raise ValueError(f"--resume: {out / 'config.json'} not found")
         return
-    prepare_out_dir(out, args.overwrite)
+    if args.steps is None:
+        raise ValueError("--steps is required for a new run (the total RL steps; --resume reads the run's)")
     residual_config(args)
     hyperparameters(args.algo, _parse_hp(args.hp), n_envs=args.n_envs)
     n_seeds = len(get_scenario(args.scenario).validation_seeds)
@@ -202,117 +188,223 @@ def check_arguments(args: argparse.Namespace) -> None:
 def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[str, Any], Any]:
     """Train as the command line says; returns ``(saved configuration, trained model)``.
 
-    A new run is written atomically (:func:`evaluate.cli_common.results_directory`): into a hidden sibling of
-    ``--out``, moved into place when training ends (also when interrupted: the model is saved first), so a run
-    that fails leaves nothing behind and ``--overwrite`` replaces the old run only then. ``--resume`` continues
-    the run in place.
+    The run is written into its directory as it goes (:mod:`train.rundir`: every file atomic, a checkpoint
+    complete once its manifest is written, ``COMPLETE.json`` last), so a hard kill loses at most one checkpoint
+    interval and ``--resume`` continues from the newest complete checkpoint. ``--overwrite`` builds the new run
+    in ``<out>.next`` and swaps it in when it is complete. An interrupted run (``SIGTERM``, ``SIGINT``) saves a
+    checkpoint at its step and stays unfinished (``config["interrupted"]`` holds the signal).
     """
-    if args.resume:
-        result = _train(args, argv, Path(args.out))
-    else:
-        with results_directory(args.out, args.overwrite) as tmp:
-            result = _train(args, argv, tmp)
-    print(f"saved {args.out} ({result[0]['num_timesteps']} steps, {result[0]['wall_time_s']:.0f} s)", flush=True)
-    return result
+    from train.rundir import plan_run
+
+    target = plan_run(args.out, resume=args.resume, overwrite=args.overwrite)
+    config, model = _train(args, argv, target.work, target.resume, replaces=target.out if target.replaces else None)
+    if config.get("interrupted"):
+        print(f"interrupted at {config['num_timesteps']} of {config['steps']} steps; {target.work} holds the "
+              f"checkpoint: resume with: {resume_command(target.out)}", flush=True)
+        return config, model
+    target.commit()
+    print(f"saved {args.out} ({config['num_timesteps']} steps, {config['wall_time_s']:.0f} s)", flush=True)
+    return config, model
 
 
-def _train(args: argparse.Namespace, argv: list[str] | None, out: Path) -> tuple[dict[str, Any], Any]:
-    """Train into ``out`` (the run directory, or the temporary one of a new run)."""
-    import torch
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+def _train(args: argparse.Namespace, argv: list[str] | None, out: Path, resume: bool,
+           replaces: Path | None = None) -> tuple[dict[str, Any], Any]:
+    """Train into ``out`` (the run directory, or the one replacing it), in named steps."""
     from stable_baselines3.common.logger import configure
 
-    from train.algos import ALGORITHMS, OFF_POLICY, build_model, hyperparameters
-    from train.callbacks import EpisodeMetricsCallback, ResidualEvalCallback
-    from train.envs import make_eval_env, make_train_env
-    from train.export import export_actor
-    from train.plot import plot_learning_curve
+    from train.rundir import write_json
+
+    _set_threads(args)
+    argv = list(argv if argv is not None else sys.argv[1:])
+    command = "python -m train " + " ".join(shlex.quote(a) for a in argv)
+    config = _resumed_config(args, argv, out) if resume else _new_config(args, replaces)
+    if args.steps is not None:
+        config["steps"] = int(args.steps)
+    config["versions"] = versions()
+    if resume and _already_complete(out, config):
+        print(f"{out} is complete at {config['num_timesteps']} steps (--steps {config['steps']}): nothing to do",
+              flush=True)
+        return config, _load_final(out, config)
+    checkpoint = _resume_point(out, config) if resume else None
+    train_env, eval_env = _environments(config)
+    model = _model(config, train_env, checkpoint)
+    run_index = _next_log_index(out)
+    formats = ["csv", "tensorboard"] + (["stdout"] if args.verbose >= 2 else [])
+    model.set_logger(configure(str(out / "logs" / f"run_{run_index}"), formats))
+    segment = {"command": command, "start_timesteps": int(model.num_timesteps), "log": f"logs/run_{run_index}",
+               "started_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    write_json(out / "config.json", {**config, "segments": [*config["segments"], {**segment, "running": True}]})
+    t0 = time.time()
+    saver = _checkpoint_saver(out, train_env, float(config["wall_time_s"]), t0)
+    callbacks = _callbacks(config, out, eval_env, saver, int(model.num_timesteps), args.verbose)
+    signum = _learn(model, callbacks, int(config["steps"]) - int(model.num_timesteps), args, run_index)
+    saved = saver(model)
+    wall = time.time() - t0
+    segment.update({"end_timesteps": int(model.num_timesteps), "wall_time_s": round(wall, 2),
+                    "interrupted": bool(signum)})
+    config["segments"].append(segment)
+    config.update({"num_timesteps": int(model.num_timesteps), "wall_time_s": saved.wall_time_s,
+                   "interrupted": signal.Signals(signum).name if signum else None})
+    if signum:
+        write_json(out / "config.json", config)
+    else:
+        _finish(model, config, out, saved)
+    train_env.close()
+    if eval_env is not None:
+        eval_env.close()
+    return config, model
+
+
+def _set_threads(args: argparse.Namespace) -> None:
+    import torch
 
     torch.set_num_threads(max(1, args.threads))
     if args.sim_threads:
         import numba
 
         numba.set_num_threads(args.sim_threads)
-    command = "python -m train " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
-    if args.resume and not (out / "config.json").exists():
-        raise SystemExit(f"--resume: {out / 'config.json'} not found")
 
-    if args.resume:
-        config = json.loads((out / "config.json").read_text())
-        # a segment still marked running was killed before it could save: its steps live in checkpoints only
-        config["segments"] = [s for s in config["segments"] if not s.get("running")]
-        if config["algo"] != args.algo and "--algo" in (argv or sys.argv):
-            raise SystemExit(f"--resume: the run in {out} uses --algo {config['algo']}, not {args.algo}")
-        algo = config["algo"]
-        residual = ResidualConfig.from_dict(config["residual"])
-        reward = RewardShaping.from_dict(config.get("reward"))
-        hp = config["hyperparameters"]
-    else:
-        algo = args.algo
-        residual, reward = residual_config(args)
-        hp = hyperparameters(algo, _parse_hp(args.hp), n_envs=args.n_envs)
-        sc = get_scenario(args.scenario)
-        config = {
-            "algo": algo, "hyperparameters": hp, "residual": residual.as_dict(), "reward": reward.as_dict(),
-            "base": args.base, "base_kwargs": dict(args.base_kwargs),
-            "scenario": args.scenario, "dt": sc.dt, "train_duration": args.train_duration,
-            "eval_duration": args.eval_duration if args.eval_duration is not None else sc.duration,
-            "n_envs": args.n_envs, "seed": args.seed,
-            "train_seeds": f"scenario {args.scenario!r} train_seeds ({len(sc.train_seeds)} seeds, permuted by seed)",
-            "eval": {"n_episodes": args.n_eval, "validation_seeds": list(sc.validation_seeds[:args.n_eval]),
-                     "eval_freq": args.eval_freq, "deterministic": True},
-            "checkpoint_freq": args.checkpoint_freq, "threads": args.threads, "vecnormalize": False,
-            "feature_dim": residual.feature_dim, "num_timesteps": 0, "segments": [], "wall_time_s": 0.0,
-        }
-    config["steps"] = int(args.steps)
-    config["versions"] = versions()
-    n_envs = int(config["n_envs"])
-    seed = int(config["seed"])
-    scenario = config["scenario"]
-    algo_cls = ALGORITHMS[algo]
 
-    start_steps = 0
-    if args.resume:
-        start_steps, model_path, rb_path = _latest(out, config)
+def _new_config(args: argparse.Namespace, replaces: Path | None) -> dict[str, Any]:
+    """The configuration of a new run from the command line."""
+    from train.algos import hyperparameters
+
+    residual, reward = residual_config(args)
+    sc = get_scenario(args.scenario)
+    return {
+        "run_format": RUN_FORMAT, "algo": args.algo,
+        "hyperparameters": hyperparameters(args.algo, _parse_hp(args.hp), n_envs=args.n_envs),
+        "residual": residual.as_dict(), "reward": reward.as_dict(),
+        "base": args.base, "base_kwargs": dict(args.base_kwargs),
+        "scenario": args.scenario, "dt": sc.dt, "train_duration": args.train_duration,
+        "eval_duration": args.eval_duration if args.eval_duration is not None else sc.duration,
+        "n_envs": args.n_envs, "seed": args.seed,
+        "train_seeds": f"scenario {args.scenario!r} train_seeds ({len(sc.train_seeds)} seeds, permuted by seed)",
+        "eval": {"n_episodes": args.n_eval, "validation_seeds": list(sc.validation_seeds[:args.n_eval]),
+                 "eval_freq": args.eval_freq, "deterministic": True},
+        "checkpoint_freq": args.checkpoint_freq, "threads": args.threads, "vecnormalize": False,
+        "feature_dim": residual.feature_dim, "num_timesteps": 0, "segments": [], "wall_time_s": 0.0,
+        **({"replaces": str(replaces)} if replaces is not None else {}),
+    }
+
+
+def _resumed_config(args: argparse.Namespace, argv: list[str], out: Path) -> dict[str, Any]:
+    """The saved configuration of the run in ``out``; a segment still marked running was killed."""
+    config = json.loads((out / "config.json").read_text())
+    if config["algo"] != args.algo and "--algo" in argv:
+        raise SystemExit(f"--resume: the run in {out} uses --algo {config['algo']}, not {args.algo}")
+    config["segments"] = [({k: v for k, v in s.items() if k != "running"} | {"killed": True}) if s.get("running")
+                          else s for s in config["segments"]]
+    return config
+
+
+def _already_complete(out: Path, config: dict[str, Any]) -> bool:
+    state = training_run_state(out)
+    return state is not None and state.complete and int(config["num_timesteps"]) >= int(config["steps"])
+
+
+def _load_final(out: Path, config: dict[str, Any]) -> Any:
+    from train.algos import ALGORITHMS
+
+    return ALGORITHMS[config["algo"]].load(out / "model.zip", device="cpu")
+
+
+def _resume_point(out: Path, config: dict[str, Any]) -> Any:
+    """The newest complete checkpoint, after cutting the run back to it (:func:`train.rundir.rewind_to_checkpoint`);
+    ``None`` (the run starts again) when a kill came before the first one."""
+    from train.rundir import latest_checkpoint, rewind_to_checkpoint
+
+    checkpoint = latest_checkpoint(out, config)
+    steps = checkpoint.steps if checkpoint is not None else 0
+    removed = rewind_to_checkpoint(out, steps)
+    if removed:
+        print(f"resume: removed what the run wrote after step {steps}: {', '.join(removed)}", flush=True)
+    if config["segments"] and config["segments"][-1].get("killed"):
+        config["segments"][-1]["resumed_from_timesteps"] = steps
+    config["num_timesteps"] = steps
+    config["wall_time_s"] = checkpoint.wall_time_s if checkpoint is not None else 0.0
+    config["run_format"] = RUN_FORMAT
+    if checkpoint is None:
+        print(f"resume: {out} has no complete checkpoint: the run starts again from step 0", flush=True)
+    return checkpoint
+
+
+def _environments(config: dict[str, Any]) -> tuple[Any, Any]:
+    """The batched training env (the run's seed, its training-seed permutation) and the validation env."""
+    from train.envs import make_eval_env, make_train_env
+
+    residual = ResidualConfig.from_dict(config["residual"])
+    reward = RewardShaping.from_dict(config.get("reward"))
     base, base_kwargs = config.get("base", "M4"), config.get("base_kwargs", {})
-    train_env = make_train_env(n_envs, residual, reward=reward, scenario=scenario,
+    train_env = make_train_env(int(config["n_envs"]), residual, reward=reward, scenario=config["scenario"],
                                train_duration=config["train_duration"], base=base, base_kwargs=base_kwargs,
-                               seed=seed + start_steps)
+                               seed=int(config["seed"]))
     ev = config["eval"]
-    eval_env = (make_eval_env(ev["n_episodes"], residual, reward=reward, scenario=scenario, base=base,
+    eval_env = (make_eval_env(ev["n_episodes"], residual, reward=reward, scenario=config["scenario"], base=base,
                               base_kwargs=base_kwargs, duration=config["eval_duration"])
                 if ev["eval_freq"] > 0 else None)
-    if args.resume:
-        model = algo_cls.load(model_path, env=train_env, device="cpu")
-        if algo in OFF_POLICY and rb_path is not None:
-            model.load_replay_buffer(rb_path)
-        print(f"resuming {algo} from {model_path} at {model.num_timesteps} steps", flush=True)
-    else:
-        model = build_model(algo, train_env, hp, seed=seed)
-    run_index = len(config["segments"]) + 1
-    formats = ["csv", "tensorboard"] + (["stdout"] if args.verbose >= 2 else [])
-    model.set_logger(configure(str(out / "logs" / f"run_{run_index}"), formats))
+    return train_env, eval_env
 
+
+def _model(config: dict[str, Any], train_env: Any, checkpoint: Any) -> Any:
+    """A new model, or the checkpoint's (policy, optimiser, step count, replay buffer, training-seed schedule)."""
+    from train.algos import ALGORITHMS, build_model
+
+    if checkpoint is None:
+        return build_model(config["algo"], train_env, config["hyperparameters"], seed=int(config["seed"]))
+    model = ALGORITHMS[config["algo"]].load(checkpoint.model, env=train_env, device="cpu")
+    if checkpoint.replay_buffer is not None:
+        model.load_replay_buffer(checkpoint.replay_buffer)
+    if checkpoint.schedule is not None:
+        train_env.venv.resume_schedule(checkpoint.schedule)
+    if checkpoint.gap:
+        print(f"resume: {checkpoint.gap}", flush=True)
+    print(f"resuming {config['algo']} from {checkpoint.model} at {model.num_timesteps} steps", flush=True)
+    return model
+
+
+def _next_log_index(out: Path) -> int:
+    """The first unused ``logs/run_<k>`` (a killed segment keeps its logs)."""
+    used = [int(m.group(1)) for p in (out / "logs").glob("run_*") if (m := re.fullmatch(r"run_(\d+)", p.name))]
+    return max(used, default=0) + 1
+
+
+def _checkpoint_saver(out: Path, train_env: Any, wall_offset: float, t0: float) -> Any:
+    """``save(model) -> Checkpoint``: a checkpoint with the training-seed schedule and the run's wall time."""
+    from train.rundir import save_checkpoint
+
+    def save(model: Any) -> Any:
+        return save_checkpoint(model, out, schedule=train_env.venv.schedule_state(),
+                               wall_time_s=wall_offset + time.time() - t0)
+
+    return save
+
+
+def _callbacks(config: dict[str, Any], out: Path, eval_env: Any, saver: Any, start_steps: int,
+               verbose: int) -> list[Any]:
+    from train.callbacks import EpisodeMetricsCallback, ResidualEvalCallback, RunCheckpointCallback
+
+    n_envs = int(config["n_envs"])
+    ev = config["eval"]
     callbacks: list[Any] = [EpisodeMetricsCallback()]
     if eval_env is not None:
         callbacks.append(ResidualEvalCallback(
-            eval_env, n_eval_episodes=ev["n_episodes"], eval_freq=max(ev["eval_freq"] // n_envs, 1),
-            log_path=str(out / "eval"), best_model_save_path=str(out / "best"), deterministic=True,
-            verbose=args.verbose, warn=False, csv_path=out / "eval_metrics.csv",
-            wall_time_offset=float(config["wall_time_s"])))
+            eval_env, n_eval_episodes=ev["n_episodes"], eval_every=max(ev["eval_freq"] // n_envs, 1) * n_envs,
+            run_dir=out, deterministic=True, verbose=verbose, wall_time_offset=float(config["wall_time_s"])))
     if config["checkpoint_freq"] > 0:
-        callbacks.append(CheckpointCallback(max(config["checkpoint_freq"] // n_envs, 1), str(out / "checkpoints"),
-                                            name_prefix="model", save_replay_buffer=algo in OFF_POLICY))
+        callbacks.append(RunCheckpointCallback(config["checkpoint_freq"], saver, start_steps))
+    return callbacks
 
-    remaining = max(0, int(args.steps) - int(model.num_timesteps))
-    segment = {"command": command, "start_timesteps": int(model.num_timesteps),
-               "started_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
-    running = {**config, "segments": [*config["segments"], {**segment, "running": True}]}
-    (out / "config.json").write_text(json.dumps(running, indent=2) + "\n")
-    t0 = time.time()
-    interrupted = False
+
+def _learn(model: Any, callbacks: list[Any], remaining: int, args: argparse.Namespace, run_index: int) -> int:
+    """``model.learn`` for the remaining steps; returns the number of the signal that interrupted it (0: none)."""
+    from stable_baselines3.common.callbacks import CallbackList
+
+    caught = 0
 
     def _term(signum: int, frame: Any) -> None:
+        nonlocal caught
+        caught = signum
         raise KeyboardInterrupt
 
     old = signal.signal(signal.SIGTERM, _term)
@@ -321,40 +413,43 @@ def _train(args: argparse.Namespace, argv: list[str] | None, out: Path) -> tuple
             model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), reset_num_timesteps=False,
                         progress_bar=not args.no_progress, tb_log_name=f"run_{run_index}")
     except KeyboardInterrupt:
-        interrupted = True
-        print("interrupted: saving the model", flush=True)
+        caught = caught or signal.SIGINT
+        print(f"interrupted ({signal.Signals(caught).name}): saving a checkpoint", flush=True)
     finally:
         signal.signal(signal.SIGTERM, old)
-    wall = time.time() - t0
+    return int(caught)
 
-    model.save(out / "model.zip")
-    if algo in OFF_POLICY:
-        model.save_replay_buffer(out / "replay_buffer.pkl")
-    segment.update({"end_timesteps": int(model.num_timesteps), "wall_time_s": round(wall, 2),
-                    "interrupted": interrupted})
-    config["segments"].append(segment)
-    config["num_timesteps"] = int(model.num_timesteps)
-    config["wall_time_s"] = round(float(config["wall_time_s"]) + wall, 2)
-    (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
 
-    provenance = {"training_command": command, "commands": [s["command"] for s in config["segments"]],
-                  "seed": seed, "steps": config["num_timesteps"], "wall_time_s": config["wall_time_s"],
-                  "scenario": scenario, "dt": config["dt"], "train_duration": config["train_duration"],
-                  "n_envs": n_envs, "hyperparameters": hp, "versions": config["versions"]}
-    export_actor(model, out / "policy_final", residual.as_dict(), base=base, base_kwargs=base_kwargs,
+def _finish(model: Any, config: dict[str, Any], out: Path, saved: Any) -> None:
+    """The final model (the last checkpoint's files), exported actors, learning curve, then ``COMPLETE.json``."""
+    from train.algos import ALGORITHMS
+    from train.export import export_actor
+    from train.plot import plot_learning_curve
+    from train.rundir import BEST_DIR, BEST_MODEL, EVAL_CSV, link_atomically, mark_complete, write_json
+
+    link_atomically(saved.model, out / "model.zip")
+    if saved.replay_buffer is not None:
+        link_atomically(saved.replay_buffer, out / "replay_buffer.pkl")
+    write_json(out / "config.json", config)
+    residual, base, base_kwargs = config["residual"], config.get("base", "M4"), config.get("base_kwargs", {})
+    provenance = {"training_command": config["segments"][-1]["command"],
+                  "commands": [s["command"] for s in config["segments"]],
+                  "seed": config["seed"], "steps": config["num_timesteps"], "wall_time_s": config["wall_time_s"],
+                  "scenario": config["scenario"], "dt": config["dt"], "train_duration": config["train_duration"],
+                  "n_envs": config["n_envs"], "hyperparameters": config["hyperparameters"],
+                  "versions": config["versions"]}
+    export_actor(model, out / "policy_final", residual, base=base, base_kwargs=base_kwargs,
                  metadata={**provenance, "which": "final"})
-    best = out / "best" / "best_model.zip"
+    best = out / BEST_DIR / BEST_MODEL
     if best.exists():
-        best_model = algo_cls.load(best, device="cpu")
-        export_actor(best_model, out / "policy_best", residual.as_dict(), base=base, base_kwargs=base_kwargs,
+        best_model = ALGORITHMS[config["algo"]].load(best, device="cpu")
+        export_actor(best_model, out / "policy_best", residual, base=base, base_kwargs=base_kwargs,
                      metadata={**provenance, "which": "best", "steps_of_best": int(best_model.num_timesteps)})
-    plot_learning_curve(out / "eval_metrics.csv", out / "learning_curve.png",
-                        title=f"{algo.upper()} {'from scratch' if base == NO_BASE else 'residual on ' + base}, "
-                              f"{scenario}, seed {seed}")
-    train_env.close()
-    if eval_env is not None:
-        eval_env.close()
-    return config, model
+    plot_learning_curve(out / EVAL_CSV, out / "learning_curve.png",
+                        title=f"{config['algo'].upper()} "
+                              f"{'from scratch' if base == NO_BASE else 'residual on ' + base}, "
+                              f"{config['scenario']}, seed {config['seed']}")
+    mark_complete(out, config)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -17,6 +17,8 @@ import torch as th
 from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 
+from train.rundir import atomic_write, write_text
+
 FORMAT = "rovtrack-residual-actor/1"
 
 _ACT_NAMES = {th.nn.ReLU: "relu", th.nn.Tanh: "tanh", th.nn.ELU: "elu"}
@@ -66,7 +68,7 @@ def export_actor(model: BaseAlgorithm, path: str | Path, residual_config: dict[s
     for i, (w, b) in enumerate(layers):
         arrays[f"W{i}"], arrays[f"b{i}"] = w, b
     npz = stem.with_suffix(".npz")
-    np.savez_compressed(npz, **arrays)
+    atomic_write(npz, lambda tmp: np.savez_compressed(tmp, **arrays))
     meta = {
         "format": FORMAT,
         "weights": npz.name,
@@ -81,7 +83,7 @@ def export_actor(model: BaseAlgorithm, path: str | Path, residual_config: dict[s
         **(metadata or {}),
     }
     js = stem.with_suffix(".json")
-    js.write_text(json.dumps(meta, indent=2, default=_json_default) + "\n")
+    write_text(js, json.dumps(meta, indent=2, default=_json_default) + "\n")
     return js
 
 

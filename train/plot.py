@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from train.callbacks import read_eval_csv
+from train.rundir import atomic_write
 
 
 def plot_learning_curve(eval_csv: str | Path, out_png: str | Path, title: str = "") -> Path | None:
@@ -52,7 +53,7 @@ def plot_learning_curve(eval_csv: str | Path, out_png: str | Path, title: str = 
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     out = Path(out_png)
-    fig.savefig(out, dpi=110)
+    atomic_write(out, lambda tmp: fig.savefig(tmp, dpi=110))
     plt.close(fig)
     return out
 
@@ -95,6 +96,6 @@ def plot_seed_curves(groups: dict[str, list[str | Path]], out_png: str | Path, *
     fig.tight_layout()
     out = Path(out_png)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    atomic_write(out, lambda tmp: fig.savefig(tmp, dpi=110))
     plt.close(fig)
     return out

@@ -389,6 +389,7 @@ class ResidualVecEnv(SharedSimulatorVecEnvMethods, _SB3VecEnv):  # type: ignore[
         self._ended_seeds: list[int | None] = []
         self._actions: np.ndarray | None = None
         self._started = False
+        self._resume_state: dict[str, Any] | None = None
 
     # Attributes controllers and scripts read (scenario, vehicle, dt, tc, action_scale...) pass through.
     def __getattr__(self, name: str) -> Any:
@@ -410,12 +411,33 @@ class ResidualVecEnv(SharedSimulatorVecEnvMethods, _SB3VecEnv):  # type: ignore[
         """The seed of each environment's current episode (``None`` when not seeded from a list)."""
         return list(self._episode_seeds)
 
+    def schedule_state(self) -> dict[str, Any]:
+        """Where the training-seed schedule stands: the seed of every environment's current episode and how
+        many seeds were drawn from the (seeded) permutation. :meth:`resume_schedule` continues from it."""
+        return {"episode_seeds": [None if s is None else int(s) for s in self._episode_seeds],
+                "drawn": int(self._seed_list.cursor)}
+
+    def resume_schedule(self, state: dict[str, Any]) -> None:
+        """Make the next :meth:`reset` continue a :meth:`schedule_state`: every environment restarts the episode
+        it was in (same seed), and later episodes take the seeds that came next. Needs the same ``seed()`` and
+        seed list as the run that saved it."""
+        seeds = list(state["episode_seeds"])
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"a training-seed schedule of {len(seeds)} environments cannot resume "
+                             f"{self.num_envs} environments")
+        self._resume_state = {"episode_seeds": seeds, "drawn": int(state["drawn"])}
+
     def reset(self) -> np.ndarray:
         n = self.num_envs
         seed0 = self._seeds[0] if self._seeds and self._seeds[0] is not None else None
-        if self._seed_list.seeds is not None:
+        resume, self._resume_state = self._resume_state, None
+        if resume is not None and self._seed_list.seeds is not None:
             self._seed_list.restart(seed0)
-            seeds: Any = [self._seed_list.next() for _ in range(n)]
+            self._seed_list.cursor = resume["drawn"]
+            seeds: Any = resume["episode_seeds"]
+        elif self._seed_list.seeds is not None:
+            self._seed_list.restart(seed0)
+            seeds = [self._seed_list.next() for _ in range(n)]
         else:
             seeds = None if seed0 is None else [int(seed0) + i for i in range(n)]
         self._episode_seeds = list(seeds) if seeds is not None else [None] * n
