@@ -21,7 +21,9 @@ Loading (:meth:`ResidualPolicy.load`):
   ``agents/pretrained/`` ships): evaluated in NumPy, no torch needed;
 * a training output directory (``config.json`` + ``model.zip``, or ``best/best_model.zip`` with
   ``which="best"``) or an SB3 ``.zip`` beside such a ``config.json``: evaluated with SB3 (needs the ``rl`` extra;
-  ``stable_baselines3`` is imported lazily, never :mod:`train`).
+  ``stable_baselines3`` is imported lazily, never :mod:`train`). A file of an unfinished run (no
+  ``COMPLETE.json``: killed or interrupted, :mod:`agents.training_run`) loads with a ``RuntimeWarning`` naming the
+  command that resumes the run; its missing final model is a ``ValueError`` with the same command.
 
 This module needs NumPy only for an exported actor: it imports neither torch, Stable-Baselines3 nor :mod:`train`.
 
@@ -40,6 +42,7 @@ import numpy as np
 
 from agents.base import episode_start_mask, observation_batch
 from agents.residual_features import ResidualConfig, ResidualStepper, ZeroPolicy
+from agents.training_run import unfinished_run_state
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 #: The shipped residual policy (exported actor + metadata).
@@ -168,6 +171,7 @@ class ResidualPolicy:
             cands = sorted(p.glob("*.json"))
             if len(cands) == 1:
                 p = cands[0]
+        _check_finished(p)
         if p.suffix == ".json" and p.name != "config.json":
             meta = json.loads(p.read_text())
             if meta.get("format", "").split("/")[0] != "rovtrack-residual-actor":
@@ -190,6 +194,9 @@ class ResidualPolicy:
                 zip_path = p
             else:
                 zip_path = cfg_path.parent / ("best/best_model.zip" if which == "best" else "model.zip")
+            if not zip_path.is_file():
+                state = unfinished_run_state(cfg_path.parent)
+                raise ValueError(f"{zip_path} not found" + (f": {state.message()}" if state is not None else ""))
             import stable_baselines3  # a raw training run needs SB3 (the rl extra); exported actors do not
 
             model = getattr(stable_baselines3, meta["algo"].upper()).load(zip_path, device="cpu")
@@ -264,6 +271,14 @@ def _env_dt(env: Any) -> float | None:
     if hasattr(env, "get_attr"):
         return float(env.get_attr("dt")[0])
     return None
+
+
+def _check_finished(path: Path) -> None:
+    """Warn when ``path`` belongs to an unfinished training run (its files are those of the last checkpoint or
+    evaluation, not of the requested steps); the message names the command that resumes it."""
+    state = unfinished_run_state(path)
+    if state is not None:
+        warnings.warn(f"evaluating a file of an unfinished run: {state.message()}", RuntimeWarning, stacklevel=3)
 
 
 def load_pretrained(env: Any, **kwargs: Any) -> ResidualPolicy:

@@ -5,7 +5,8 @@
 
 Writes ``agents/pretrained/<name>.npz`` (the actor's weights) and ``<name>.json`` (format, residual config,
 training command, seed, steps, wall time, versions and, with ``--compare``, the figures of
-``python -m train.compare --json``, without the per-episode lists).
+``python -m train.compare --json``, without the per-episode lists). An unfinished run (no ``COMPLETE.json``) is
+refused, with the command that resumes it.
 """
 
 from __future__ import annotations
@@ -15,12 +16,17 @@ import json
 import shutil
 from pathlib import Path
 
+from agents.training_run import training_run_state
+
 
 def ship(run_dir: str | Path, which: str = "best", name: str = "m4_residual", compare: str | None = None,
          dest: str | Path | None = None, label: str | None = None) -> Path:
     from agents.residual import PRETRAINED_DIR
 
     run = Path(run_dir)
+    state = training_run_state(run)
+    if state is not None and not state.complete:
+        raise SystemExit(f"train.ship: {state.message()}")
     src = run / f"policy_{which}.json"
     if not src.exists():
         raise SystemExit(f"{src} not found")
