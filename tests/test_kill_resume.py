@@ -35,7 +35,7 @@ from train.algos import ALGORITHMS  # noqa: E402
 from train.callbacks import read_eval_csv  # noqa: E402
 from train.envs import make_train_env  # noqa: E402
 from train.faults import PAUSE_AT_ENV, PAUSE_FILE_ENV  # noqa: E402
-from train.rundir import plan_run  # noqa: E402
+from train.rundir import check_run_directory, plan_run  # noqa: E402
 from train.ship import ship  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -118,16 +118,10 @@ def assert_unfinished_and_named(out: Path, algo: str, capsys: pytest.CaptureFixt
 
 def assert_complete(out: Path, algo: str, steps: int) -> dict:
     """The run finished at exactly ``steps``; everything in it loads; one learning-curve row per evaluation."""
-    done = json.loads((out / COMPLETE_MARKER).read_text())
     cfg = json.loads((out / "config.json").read_text())
-    assert done["num_timesteps"] == cfg["num_timesteps"] == steps
-    cls = ALGORITHMS[algo]
-    assert cls.load(out / "model.zip", device="cpu").num_timesteps == steps
-    zips = sorted((out / "checkpoints").glob("model_*_steps.zip")) + sorted((out / "best").glob("*_steps.zip"))
-    assert zips
-    for z in zips:
-        assert cls.load(z, device="cpu").num_timesteps == int(z.stem.split("_")[-2]), z
-    assert cls.load(out / "best" / "best_model.zip", device="cpu").num_timesteps <= steps
+    assert json.loads((out / COMPLETE_MARKER).read_text())["num_timesteps"] == cfg["num_timesteps"] == steps
+    assert check_run_directory(out) == []  # every model loads with its steps, one row per evaluation, no temp file
+    assert len(list((out / "checkpoints").glob("model_*_steps.zip"))) == steps // 400
     rows = [int(float(r["timesteps"])) for r in read_eval_csv(out / "eval_metrics.csv")]
     assert rows == list(range(0, steps + 1, EVAL_EVERY))
     best = max(read_eval_csv(out / "eval_metrics.csv"), key=lambda r: float(r["mean_reward"]))
@@ -137,7 +131,6 @@ def assert_complete(out: Path, algo: str, steps: int) -> dict:
         with (out / seg["log"] / "progress.csv").open() as f:
             logged += [int(float(r["time/total_timesteps"])) for r in csv.DictReader(f) if r["time/total_timesteps"]]
     assert logged == sorted(logged) and logged[-1] == steps
-    assert not [p for p in out.rglob(".*") if ".tmp-" in p.name]
     assert not list(out.parent.glob(f".{out.name}.*"))
     return cfg
 

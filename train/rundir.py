@@ -383,3 +383,46 @@ def _partials_hint(out: Path) -> str:
                      f"{shlex.quote(str(dest))} && {resume_command(dest)}; or remove it with: "
                      f"rm -r {shlex.quote(str(p))}")
     return "".join("; " + s for s in parts)
+
+
+# --------------------------------------------------------------------------------------------------
+# checking a run directory
+# --------------------------------------------------------------------------------------------------
+def check_run_directory(run_dir: str | Path) -> list[str]:
+    """What is wrong with a finished run directory (empty: nothing): no :data:`COMPLETE_MARKER`, fewer steps
+    than requested (SB3 ends at a whole rollout: PPO may do more), a model or checkpoint that does not load or
+    holds other steps than its name says, learning-curve rows other than one per scheduled evaluation, a
+    temporary file left behind."""
+    from train.algos import ALGORITHMS
+    from train.callbacks import read_eval_csv
+
+    run = Path(run_dir)
+    problems: list[str] = []
+    cfg = json.loads((run / "config.json").read_text())
+    steps = int(cfg["num_timesteps"])
+    marker = run / COMPLETE_MARKER
+    if not marker.is_file():
+        return [f"{run}: no {COMPLETE_MARKER}"]
+    done = json.loads(marker.read_text())
+    if int(done["num_timesteps"]) != steps or steps < int(cfg["steps"]):
+        problems.append(f"{COMPLETE_MARKER} says {done['num_timesteps']} steps, config.json {steps}, "
+                        f"requested {cfg['steps']}")
+    cls = ALGORITHMS[cfg["algo"]]
+    zips = [run / "model.zip", *(run / CHECKPOINTS).glob("model_*_steps.zip"), *(run / BEST_DIR).glob("*.zip")]
+    for z in zips:
+        try:
+            n = int(cls.load(z, device="cpu").num_timesteps)
+        except Exception as exc:  # noqa: BLE001 - every failure to load is a finding
+            problems.append(f"{z.relative_to(run)} does not load: {type(exc).__name__}: {exc}")
+            continue
+        expected = steps if z.name == "model.zip" else _steps_of(z)
+        if expected is not None and n != expected:
+            problems.append(f"{z.relative_to(run)} holds {n} steps")
+    eval_freq = int(cfg["eval"]["eval_freq"])
+    if eval_freq > 0:
+        every = max(eval_freq // int(cfg["n_envs"]), 1) * int(cfg["n_envs"])
+        rows = [int(float(r["timesteps"])) for r in read_eval_csv(run / EVAL_CSV)]
+        if rows != list(range(0, steps + 1, every)):
+            problems.append(f"{EVAL_CSV} rows at steps {rows}, expected 0, {every}, ... {steps}")
+    problems += [f"temporary file left: {p.relative_to(run)}" for p in run.rglob(".*") if _TMP_RE.match(p.name)]
+    return problems

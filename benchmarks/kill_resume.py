@@ -1,0 +1,144 @@
+"""The long kill-and-resume check: ``python -m train`` runs SIGKILLed many times, at random moments, then resumed.
+
+    python benchmarks/kill_resume.py [--algos ppo sac] [--kills 6] [--steps 20000] [--n-envs 8] [--seed 0]
+
+Each run (small networks, 2 s episodes, a checkpoint and a validation every ``--every`` steps) is killed
+``--kills`` times: half of the kills at a named point of :mod:`train.faults` drawn at random (a step, an atomic
+file write, a checkpoint, a validation; which passage of it drawn too), half after a random delay with no hook
+at all (wherever the process happens to be). After every kill it is resumed with ``python -m train --out DIR
+--resume``; the last resume runs to the end. The run is then checked with :func:`train.rundir.check_run_directory`
+(complete at the requested steps, every model and checkpoint loads with the steps its name says, one
+learning-curve row per scheduled evaluation, no temporary file). It prints per algorithm: the kills (where, at
+which step the next run restarted: the newest complete checkpoint) and the wall time against an unbroken run of
+the same command measured in the same invocation.
+
+This is a script, not a test: it takes minutes (``tests/test_kill_resume.py`` holds the fast variants).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from train.faults import PAUSE_AT_ENV, PAUSE_FILE_ENV, POINTS  # noqa: E402
+from train.rundir import check_run_directory  # noqa: E402
+
+TINY = {"sac": ['net_arch={"pi": [32], "qf": [32]}', "learning_starts=500", "batch_size=128", "buffer_size=100000"],
+        "td3": ['net_arch={"pi": [32], "qf": [32]}', "learning_starts=500", "batch_size=128", "buffer_size=100000"],
+        "ppo": ['net_arch={"pi": [32], "vf": [32]}', "n_steps=50", "batch_size=200", "n_epochs=2"]}
+
+
+def command(algo: str, out: Path, steps: int, n_envs: int, every: int) -> list[str]:
+    args = [sys.executable, "-m", "train", "--algo", algo, "--out", str(out), "--steps", str(steps), "--n-envs",
+            str(n_envs), "--train-duration", "2", "--eval-duration", "2", "--eval-freq", str(every), "--n-eval", "4",
+            "--checkpoint-freq", str(every), "--no-progress", "--verbose", "0", "--sim-threads", "1"]
+    for hp in TINY[algo]:
+        args += ["--hp", hp]
+    return args
+
+
+def start(argv: list[str], log: Path, pause: str | None) -> tuple[subprocess.Popen, Path]:
+    flag = log.with_suffix(".paused")
+    env = {k: v for k, v in os.environ.items() if k not in (PAUSE_AT_ENV, PAUSE_FILE_ENV)}
+    env.update({"PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"})
+    if pause:
+        env.update({PAUSE_AT_ENV: pause, PAUSE_FILE_ENV: str(flag)})
+    with log.open("w") as f:
+        return subprocess.Popen(argv, cwd=ROOT, env=env, stdout=f, stderr=subprocess.STDOUT,
+                                start_new_session=True), flag
+
+
+def kill_once(argv: list[str], log: Path, rng: random.Random, hooked: bool) -> str:
+    """Run ``argv`` and SIGKILL it (at a random hook passage, or after a random delay); returns where."""
+    pause = f"{rng.choice(POINTS)}:{rng.randint(1, 40)}" if hooked else None
+    delay = rng.uniform(12.0, 40.0)
+    proc, flag = start(argv, log, pause)
+    t0 = time.time()
+    while proc.poll() is None:
+        if (pause and flag.exists()) or (not pause and time.time() - t0 > delay):
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            return f"at {pause}" if pause else f"after {delay:.1f} s"
+        if pause and time.time() - t0 > 600:
+            break
+        time.sleep(0.05)
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        return f"after 600 s ({pause} not reached)"
+    return f"not killed: ended with status {proc.returncode} ({pause or 'no hook'})"
+
+
+def resumed_from(log: Path) -> str:
+    for line in log.read_text().splitlines():
+        if line.startswith("resuming ") or "starts again from step 0" in line:
+            return line.rsplit(" at ", 1)[-1] if line.startswith("resuming ") else "0 steps"
+    return "-"
+
+
+def one_algo(algo: str, args: argparse.Namespace, work: Path, rng: random.Random) -> bool:
+    unbroken = work / f"{algo}_unbroken"
+    t0 = time.time()
+    subprocess.run(command(algo, unbroken, args.steps, args.n_envs, args.every), cwd=ROOT, check=True,
+                   stdout=subprocess.DEVNULL, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    wall_unbroken = time.time() - t0
+    out = work / algo
+    t0 = time.time()
+    kills = []
+    for k in range(args.kills):
+        argv = command(algo, out, args.steps, args.n_envs, args.every) + (["--resume"] if k else [])
+        where = kill_once(argv, work / f"{algo}_{k}.log", rng, hooked=k % 2 == 0)
+        kills.append(where)
+    final = work / f"{algo}_final.log"
+    subprocess.run(command(algo, out, args.steps, args.n_envs, args.every) + ["--resume"], cwd=ROOT, check=True,
+                   stdout=final.open("w"), stderr=subprocess.STDOUT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    wall_killed = time.time() - t0
+    cfg = json.loads((out / "config.json").read_text())
+    problems = check_run_directory(out)
+    print(f"\n{algo.upper()}: {args.steps} steps, {args.kills} kills, checkpoint every {args.every} steps")
+    for k, where in enumerate(kills):
+        nxt = work / f"{algo}_{k + 1}.log" if k + 1 < len(kills) else final
+        print(f"  kill {k + 1}: {where}; the next run resumed from {resumed_from(nxt)}")
+    print(f"  segments in config.json: {len(cfg['segments'])} ({sum(bool(s.get('killed')) for s in cfg['segments'])} "
+          "killed; a kill before a segment wrote config.json leaves none)")
+    print(f"  wall time: unbroken {wall_unbroken:.0f} s, killed {args.kills}x and resumed {wall_killed:.0f} s "
+          f"(ratio {wall_killed / wall_unbroken:.2f}, process start-ups and kill delays included)")
+    print("  check_run_directory: " + ("OK" if not problems else "; ".join(problems)))
+    return not problems
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--algos", nargs="+", default=["ppo", "sac"], choices=sorted(TINY))
+    p.add_argument("--kills", type=int, default=6)
+    p.add_argument("--steps", type=int, default=20_000)
+    p.add_argument("--every", type=int, default=2_000, help="steps between checkpoints and validations")
+    p.add_argument("--n-envs", type=int, default=8)
+    p.add_argument("--seed", type=int, default=0, help="seed of the kill moments")
+    p.add_argument("--keep", action="store_true", help="keep the run directories (printed)")
+    args = p.parse_args()
+    rng = random.Random(args.seed)
+    work = Path(tempfile.mkdtemp(prefix="kill_resume_"))
+    print(f"{sys.executable}; runs in {work}; kill seed {args.seed}")
+    try:
+        ok = all([one_algo(algo, args, work, rng) for algo in args.algos])
+    finally:
+        if not args.keep:
+            shutil.rmtree(work, ignore_errors=True)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
