@@ -26,6 +26,8 @@ from pathlib import Path
 
 #: Written last into a run directory: the run finished (step count, time, versions).
 COMPLETE_MARKER = "COMPLETE.json"
+#: Held (``flock``) by the process that writes the run; the kernel releases it when that process dies.
+LOCK_FILE = ".lock"
 #: ``config.json``'s ``run_format`` of runs that write :data:`COMPLETE_MARKER` and checkpoint manifests.
 RUN_FORMAT = 2
 CHECKPOINTS = "checkpoints"
@@ -44,6 +46,24 @@ def checkpoint_manifests(run_dir: str | Path) -> list[tuple[int, Path]]:
         return []
     found = [(int(m.group(1)), p) for p in d.iterdir() if (m := _MANIFEST_RE.match(p.name))]
     return sorted(found)
+
+
+def is_being_written(run_dir: str | Path) -> bool:
+    """Whether a live process holds the run's :data:`LOCK_FILE` (a killed one holds nothing)."""
+    path = Path(run_dir) / LOCK_FILE
+    if not path.is_file():
+        return False
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock is taken either
+        return False
+    with path.open("a") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            return True
+        fcntl.flock(f, fcntl.LOCK_UN)
+    return False
 
 
 def resume_command(run_dir: str | Path) -> str:
@@ -72,8 +92,11 @@ class TrainingRunState:
         got = (f"its newest complete checkpoint is at {self.checkpoint_steps} of {self.steps} steps"
                if self.checkpoint_steps is not None else
                f"it has no complete checkpoint yet (of {self.steps} steps: resuming starts it again)")
-        return (f"{self.path} is an unfinished training run (no {COMPLETE_MARKER}: killed, interrupted or still "
-                f"running); {got}; resume it with: {resume_command(self.path)}")
+        if is_being_written(self.path):
+            return (f"{self.path} is a training run still being written by a live process (no {COMPLETE_MARKER} "
+                    f"yet); {got}")
+        return (f"{self.path} is an unfinished training run (no {COMPLETE_MARKER}: killed or interrupted); {got}; "
+                f"resume it with: {resume_command(self.path)}")
 
 
 def training_run_state(path: str | Path) -> TrainingRunState | None:

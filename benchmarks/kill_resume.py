@@ -1,6 +1,7 @@
 """The long kill-and-resume check: ``python -m train`` runs SIGKILLed many times, at random moments, then resumed.
 
     python benchmarks/kill_resume.py [--algos ppo sac] [--kills 6] [--steps 20000] [--n-envs 8] [--seed 0]
+    python benchmarks/kill_resume.py --sweep        # a killed train.sweep, resumed with --resume
 
 Each run (small networks, 2 s episodes, a checkpoint and a validation every ``--every`` steps) is killed
 ``--kills`` times: half of the kills at a named point of :mod:`train.faults` drawn at random (a step, an atomic
@@ -11,6 +12,11 @@ at all (wherever the process happens to be). After every kill it is resumed with
 learning-curve row per scheduled evaluation, no temporary file). It prints per algorithm: the kills (where, at
 which step the next run restarted: the newest complete checkpoint) and the wall time against an unbroken run of
 the same command measured in the same invocation.
+
+``--sweep`` runs a 2-trial ``python -m train.sweep`` (one trial at a time), SIGKILLs its process group (driver,
+Ray, the trial's training process) inside the first trial's second checkpoint, resumes it with the same command
+plus ``--resume`` (Ray Tune's ``Tuner.restore``) and checks: status ``done``, both trials finished, the killed
+trial's training run resumed from its first checkpoint, and both trial runs pass ``check_run_directory``.
 
 This is a script, not a test: it takes minutes (``tests/test_kill_resume.py`` holds the fast variants).
 """
@@ -119,6 +125,45 @@ def one_algo(algo: str, args: argparse.Namespace, work: Path, rng: random.Random
     return not problems
 
 
+def killed_sweep(work: Path) -> bool:
+    out = work / "sweep"
+    train_args = ["--n-envs", "4", "--train-duration", "1", "--eval-duration", "1", "--eval-freq", "400", "--n-eval",
+                  "2", "--checkpoint-freq", "400", "--verbose", "0", "--hp", 'net_arch={"pi": [16], "vf": [16]}',
+                  "--hp", "n_steps=50", "--hp", "batch_size=100", "--hp", "n_epochs=2"]
+    own = [sys.executable, "-m", "train.sweep", "--algo", "ppo", "--seeds", "0", "1", "--steps", "1200", "--out",
+           str(out), "--select-episodes", "2", "--select-duration", "1", "--which", "final", "--verbose", "0",
+           "--max-concurrent", "1"]
+    t0 = time.time()
+    proc, flag = start([*own, "--", *train_args], work / "sweep_1.log", "checkpoint:2")
+    while not flag.exists():
+        if proc.poll() is not None:
+            print((work / "sweep_1.log").read_text()[-3000:])
+            return False
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    killed_at = time.time() - t0
+    status = json.loads((out / "sweep.json").read_text())["status"]
+    t0 = time.time()
+    res = subprocess.run([*own, "--resume", "--", *train_args], cwd=ROOT, capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+    summary = json.loads((out / "sweep.json").read_text())
+    segments = {t["name"]: json.loads((Path(t["dir"]) / "config.json").read_text())["segments"]
+                for t in summary["trials"]}
+    problems = [p for t in summary["trials"] for p in check_run_directory(t["dir"])]
+    print(f"\nsweep: killed after {killed_at:.0f} s (status then: {status}); --resume exited {res.returncode} after "
+          f"{time.time() - t0:.0f} s: status {summary['status']}, {len(summary['trials'])} finished, "
+          f"{len(summary['unfinished_trials'])} unfinished, {len(summary['failed_trials'])} failed")
+    for name, segs in segments.items():
+        print(f"  trial {name}: segments " + ", ".join(
+            f"from {s['start_timesteps']}" + (f" (killed; resumed from {s.get('resumed_from_timesteps')})"
+                                              if s.get("killed") else "") for s in segs))
+    print("  check_run_directory of the trials: " + ("OK" if not problems else "; ".join(problems)))
+    killed = [s for segs in segments.values() for s in segs if s.get("killed")]
+    return (res.returncode == 0 and summary["status"] == "done" and len(summary["trials"]) == 2 and not problems
+            and [s.get("resumed_from_timesteps") for s in killed] == [400])
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--algos", nargs="+", default=["ppo", "sac"], choices=sorted(TINY))
@@ -128,12 +173,13 @@ def main() -> int:
     p.add_argument("--n-envs", type=int, default=8)
     p.add_argument("--seed", type=int, default=0, help="seed of the kill moments")
     p.add_argument("--keep", action="store_true", help="keep the run directories (printed)")
+    p.add_argument("--sweep", action="store_true", help="the killed-sweep check instead (needs ray)")
     args = p.parse_args()
     rng = random.Random(args.seed)
     work = Path(tempfile.mkdtemp(prefix="kill_resume_"))
     print(f"{sys.executable}; runs in {work}; kill seed {args.seed}")
     try:
-        ok = all([one_algo(algo, args, work, rng) for algo in args.algos])
+        ok = killed_sweep(work) if args.sweep else all([one_algo(algo, args, work, rng) for algo in args.algos])
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)

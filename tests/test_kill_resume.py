@@ -238,3 +238,42 @@ def test_overwrite_builds_beside_the_old_run_and_names_an_unfinished_replacement
     (target.work / COMPLETE_MARKER).write_text("{}")
     target.commit()
     assert json.loads((out / "config.json").read_text()).get("num_timesteps") is None and not target.work.exists()
+
+
+def test_sweep_summary_never_counts_a_killed_trial_as_finished(tmp_path):
+    from types import SimpleNamespace
+
+    from train import sweep
+
+    def trial(seed: int, complete: bool | None) -> dict:
+        d = tmp_path / "trials" / sweep.trial_name(seed, {})
+        if complete is not None:
+            d.mkdir(parents=True)
+            (d / "config.json").write_text(json.dumps({"residual": {}, "steps": 10, "run_format": 2}))
+            if complete:
+                (d / COMPLETE_MARKER).write_text("{}")
+        return {sweep.METRIC: 1.0 + seed, "select_pos_rmse_ss": 1.0, "select_diverged": 0, "num_timesteps": 10,
+                "train_wall_time_s": 1.0, "which": "final", "trial_dir": str(d)}
+
+    results = [SimpleNamespace(config={"seed": 0, "params": {}}, metrics=trial(0, True), error=None),
+               SimpleNamespace(config={"seed": 1, "params": {}}, metrics=trial(1, False), error=None),  # killed run
+               SimpleNamespace(config={"seed": 2, "params": {}}, metrics={}, error=None),  # never started
+               SimpleNamespace(config={"seed": 3, "params": {}}, metrics={}, error=RuntimeError("boom"))]
+    rows, failed, unfinished = sweep._collect_trials(results, tmp_path)
+    assert [r["seed"] for r in rows] == [0] and [f["name"] for f in failed] == ["seed3"]
+    assert [u["name"] for u in unfinished] == ["seed1", "seed2"]
+    assert "python -m train --out" in unfinished[0]["training"] and unfinished[1]["training"] == "not started"
+    assert sweep._status(rows, failed, unfinished) == "incomplete"
+
+
+def test_a_run_being_written_is_locked_against_a_second_writer(tmp_path):
+    from agents.training_run import training_run_state
+    from train.rundir import run_lock
+
+    run = tmp_path / "x"
+    with run_lock(run):
+        (run / "config.json").write_text(json.dumps({"residual": {}, "steps": 10, "run_format": 2}))
+        assert "still being written by a live process" in training_run_state(run).message()
+        with pytest.raises(FileExistsError, match="being written by another live process"), run_lock(run):
+            pass
+    assert "resume it with: python -m train --out" in training_run_state(run).message()

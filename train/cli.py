@@ -194,15 +194,17 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> tuple[dict[s
     in ``<out>.next`` and swaps it in when it is complete. An interrupted run (``SIGTERM``, ``SIGINT``) saves a
     checkpoint at its step and stays unfinished (``config["interrupted"]`` holds the signal).
     """
-    from train.rundir import plan_run
+    from train.rundir import plan_run, run_lock
 
     target = plan_run(args.out, resume=args.resume, overwrite=args.overwrite)
-    config, model = _train(args, argv, target.work, target.resume, replaces=target.out if target.replaces else None)
-    if config.get("interrupted"):
-        print(f"interrupted at {config['num_timesteps']} of {config['steps']} steps; {target.work} holds the "
-              f"checkpoint: resume with: {resume_command(target.out)}", flush=True)
-        return config, model
-    target.commit()
+    with run_lock(target.work):
+        config, model = _train(args, argv, target.work, target.resume,
+                               replaces=target.out if target.replaces else None)
+        if config.get("interrupted"):
+            print(f"interrupted at {config['num_timesteps']} of {config['steps']} steps; {target.work} holds the "
+                  f"checkpoint: resume with: {resume_command(target.out)}", flush=True)
+            return config, model
+        target.commit()
     print(f"saved {args.out} ({config['num_timesteps']} steps, {config['wall_time_s']:.0f} s)", flush=True)
     return config, model
 

@@ -22,6 +22,7 @@ What survives a ``SIGKILL`` (or an OOM kill, or a power loss):
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -31,7 +32,7 @@ import secrets
 import shlex
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,6 +40,7 @@ from typing import Any
 from agents.training_run import (
     CHECKPOINTS,
     COMPLETE_MARKER,
+    LOCK_FILE,
     RUN_FORMAT,
     checkpoint_manifest_name,
     checkpoint_manifests,
@@ -325,6 +327,23 @@ class RunTarget:
             shutil.rmtree(old)
         else:
             self.work.rename(self.out)
+
+
+@contextlib.contextmanager
+def run_lock(run_dir: Path) -> Iterator[None]:
+    """Hold the run's lock while writing it: a second process into the same run is refused (not interleaved)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield
+        return
+    with (run_dir / LOCK_FILE).open("a") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise FileExistsError(f"{run_dir} is being written by another live process") from None
+        yield
 
 
 def plan_run(out: str | Path, *, resume: bool, overwrite: bool) -> RunTarget:
