@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import signal
 import time
 import traceback
 from collections import Counter
@@ -165,7 +166,8 @@ class CrashOnce:
 
     The first time, a marker file ``<marker_dir>/crashed-<task_index>`` is written and the process exits with
     ``os._exit(1)`` (as a worker killed by the OS); later attempts find the marker and run normally. With
-    ``mode="raise"`` it raises ``RuntimeError`` instead. Every call is appended to ``<marker_dir>/calls.log``.
+    ``mode="sigkill"`` the process sends itself ``SIGKILL`` (what the OOM killer sends); with ``mode="raise"``
+    it raises ``RuntimeError`` instead. Every call is appended to ``<marker_dir>/calls.log``.
     """
 
     marker_dir: str
@@ -185,6 +187,8 @@ class CrashOnce:
         marker.write_text(f"{os.getpid()}\n")
         if self.mode == "raise":
             raise RuntimeError(f"injected failure in task {task_index}")
+        if self.mode == "sigkill":
+            os.kill(os.getpid(), signal.SIGKILL)
         os._exit(1)
 
 

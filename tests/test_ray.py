@@ -1,8 +1,9 @@
 """The Ray backend and the Tune sweep on a local two-worker Ray cluster started by the test module.
 
 * the Ray backend gives exactly the local backend's metrics, series and episode fingerprints for the same seeds;
-* a task whose worker is killed mid-run (``os._exit(1)``, once, tracked by a marker file) is retried and the merged
-  table holds every episode exactly once; without retries the failure is reported with the run and its seeds;
+* a task whose worker is killed mid-run (``os._exit(1)`` or ``SIGKILL``, once, tracked by a marker file) is retried
+  and the merged table holds every episode exactly once, equal to a clean run; without retries the failure is
+  reported with the run and its seeds;
 * the robustness command runs end to end on the Ray backend (tiny grid);
 * ``python -m train.sweep`` completes a tiny 2-trial sweep and picks a best trial on held-out seeds.
 """
@@ -101,6 +102,11 @@ def test_killed_task_is_retried_and_every_episode_is_kept_once(cluster, local_re
     for r in got:
         assert Counter(r.seeds) == Counter(int(s) for s in r.spec.seeds) and len(r.seeds) == len(set(r.seeds))
     assert_same(got, local_results)
+    # a worker SIGKILLed mid-task (what the OOM killer does) is retried the same way
+    (tmp_path / "sigkill").mkdir()
+    hook = CrashOnce(str(tmp_path / "sigkill"), task_index=2, when="progress", mode="sigkill")
+    assert_same(run_many_ray(specs(), batch_size=3, progress=False, task_hook=hook, max_retries=1), local_results)
+    assert (tmp_path / "sigkill" / "crashed-2").exists()
     # an exception is retried too (retry_exceptions=True) ...
     hook = CrashOnce(str(tmp_path / "raise"), task_index=0, when="start", mode="raise")
     (tmp_path / "raise").mkdir()

@@ -455,12 +455,13 @@ def _finish(model: Any, config: dict[str, Any], out: Path, saved: Any) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """One training run (``python -m train``; ``--sweep`` is dispatched by :mod:`train.__main__`)."""
+    """One training run (``python -m train``; ``--sweep`` is dispatched by :mod:`train.__main__`). Exit status
+    0 when the run is complete, ``128 + signal`` when a signal interrupted it (a checkpoint was saved)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(argv)
     status = run_checked(parser, lambda: check_arguments(args))  # one line, exit status 2
     if status:
         return status
-    run(args, argv)
-    return 0
+    config, _ = run(args, argv)
+    return 128 + signal.Signals[config["interrupted"]].value if config.get("interrupted") else 0
