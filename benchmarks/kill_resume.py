@@ -38,7 +38,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from train.faults import PAUSE_AT_ENV, PAUSE_FILE_ENV, POINTS  # noqa: E402
+from train.faults import POINTS, start_pausing  # noqa: E402
 from train.rundir import check_run_directory  # noqa: E402
 
 TINY = {"sac": ['net_arch={"pi": [32], "qf": [32]}', "learning_starts=500", "batch_size=128", "buffer_size=100000"],
@@ -55,22 +55,11 @@ def command(algo: str, out: Path, steps: int, n_envs: int, every: int) -> list[s
     return args
 
 
-def start(argv: list[str], log: Path, pause: str | None) -> tuple[subprocess.Popen, Path]:
-    flag = log.with_suffix(".paused")
-    env = {k: v for k, v in os.environ.items() if k not in (PAUSE_AT_ENV, PAUSE_FILE_ENV)}
-    env.update({"PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"})
-    if pause:
-        env.update({PAUSE_AT_ENV: pause, PAUSE_FILE_ENV: str(flag)})
-    with log.open("w") as f:
-        return subprocess.Popen(argv, cwd=ROOT, env=env, stdout=f, stderr=subprocess.STDOUT,
-                                start_new_session=True), flag
-
-
 def kill_once(argv: list[str], log: Path, rng: random.Random, hooked: bool) -> str:
     """Run ``argv`` and SIGKILL it (at a random hook passage, or after a random delay); returns where."""
     pause = f"{rng.choice(POINTS)}:{rng.randint(1, 40)}" if hooked else None
     delay = rng.uniform(12.0, 40.0)
-    proc, flag = start(argv, log, pause)
+    proc, flag = start_pausing(argv, log, pause)
     t0 = time.time()
     while proc.poll() is None:
         if (pause and flag.exists()) or (not pause and time.time() - t0 > delay):
@@ -134,7 +123,7 @@ def killed_sweep(work: Path) -> bool:
            str(out), "--select-episodes", "2", "--select-duration", "1", "--which", "final", "--verbose", "0",
            "--max-concurrent", "1"]
     t0 = time.time()
-    proc, flag = start([*own, "--", *train_args], work / "sweep_1.log", "checkpoint:2")
+    proc, flag = start_pausing([*own, "--", *train_args], work / "sweep_1.log", "checkpoint:2")
     while not flag.exists():
         if proc.poll() is not None:
             print((work / "sweep_1.log").read_text()[-3000:])

@@ -34,11 +34,10 @@ from agents.training_run import COMPLETE_MARKER, checkpoint_manifests, training_
 from train.algos import ALGORITHMS  # noqa: E402
 from train.callbacks import read_eval_csv  # noqa: E402
 from train.envs import make_train_env  # noqa: E402
-from train.faults import PAUSE_AT_ENV, PAUSE_FILE_ENV  # noqa: E402
+from train.faults import start_pausing  # noqa: E402
 from train.rundir import check_run_directory, plan_run  # noqa: E402
 from train.ship import ship  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 EVAL_EVERY = 400
 N_ENVS = 4
 TINY = {
@@ -59,15 +58,7 @@ def train_args(algo: str, out: Path, steps: int | None, *extra: str) -> list[str
 
 
 def spawn(module_args: list[str], log: Path, pause: str | None = None) -> tuple[subprocess.Popen, Path]:
-    flag = log.with_suffix(".paused")
-    env = {k: v for k, v in os.environ.items() if k not in (PAUSE_AT_ENV, PAUSE_FILE_ENV)}
-    env.update({"PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"})
-    if pause:
-        env.update({PAUSE_AT_ENV: pause, PAUSE_FILE_ENV: str(flag)})
-    with log.open("w") as f:
-        proc = subprocess.Popen([sys.executable, "-m", *module_args], cwd=ROOT, env=env, stdout=f,
-                                stderr=subprocess.STDOUT, start_new_session=True)
-    return proc, flag
+    return start_pausing([sys.executable, "-m", *module_args], log, pause)
 
 
 def kill(proc: subprocess.Popen) -> None:

@@ -15,6 +15,7 @@ Without the variable (every normal run), :func:`pause_point` returns at once.
 from __future__ import annotations
 
 import os
+import subprocess
 import time
 from collections import Counter
 from pathlib import Path
@@ -51,3 +52,19 @@ def pause_point(point: str) -> None:
         os.replace(tmp, flag)
     while True:  # until SIGKILL
         time.sleep(3600)
+
+
+def start_pausing(argv: list[str], log: Path, pause: str | None = None) -> tuple[subprocess.Popen, Path]:
+    """Start ``argv`` (from the project's root, in its own process group, output to ``log``) so that it pauses
+    at ``pause`` (``"<point>:<k>"``; ``None``: it never pauses). Returns the process and the file it writes
+    when paused (``log`` with the suffix ``.paused``). Kill it with ``os.killpg(proc.pid, signal.SIGKILL)``."""
+    root = Path(__file__).resolve().parents[1]
+    flag = log.with_suffix(".paused")
+    env = {k: v for k, v in os.environ.items() if k not in (PAUSE_AT_ENV, PAUSE_FILE_ENV)}
+    env.update({"PYTHONPATH": str(root), "PYTHONUNBUFFERED": "1"})
+    if pause:
+        _parse(pause)
+        env.update({PAUSE_AT_ENV: pause, PAUSE_FILE_ENV: str(flag)})
+    with log.open("w") as f:
+        proc = subprocess.Popen(argv, cwd=root, env=env, stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
+    return proc, flag
