@@ -71,6 +71,16 @@ def resume_command(run_dir: str | Path) -> str:
     return f"python -m train --out {shlex.quote(str(run_dir))} --resume"
 
 
+def stranded_run_message(partial: str | Path, out: str | Path, got: str = "") -> str:
+    """Name the hidden partial directory ``partial`` that a killed training run into ``out`` left (the layout
+    that trained in a hidden sibling), with the commands that resume it (moved into place) or remove it."""
+    partial, out = Path(partial), Path(out)
+    dest = out if not out.exists() else out.with_name(out.name + ".recovered")
+    return (f"the work of a killed training run is in {partial}{f' ({got})' if got else ''}: resume it with: "
+            f"mv {shlex.quote(str(partial))} {shlex.quote(str(dest))} && {resume_command(dest)}; or remove it "
+            f"with: rm -r {shlex.quote(str(partial))}")
+
+
 @dataclass(frozen=True)
 class TrainingRunState:
     """Where a training run stands.

@@ -265,7 +265,17 @@ def resolve_policy(spec: str | Mapping[str, Any] | Path | Any, env: Any) -> Reso
         cls_name, sep2, kw_text = tail.partition(":")
         if (_MODULE_RE.match(head) or head.endswith(".py")) and _IDENT_RE.match(cls_name.split(".")[0] or "-"):
             return _resolve_class(head, cls_name, parse_overrides(kw_text) if sep2 else {}, env, text)
-    raise ValueError(f"unknown policy {text!r}; {_policy_forms()}")
+    raise ValueError(f"unknown policy {text!r}; {_stranded_runs(text)}{_policy_forms()}")
+
+
+def _stranded_runs(text: str) -> str:
+    """For a missing directory: the hidden partial directories killed training runs into it left, named."""
+    from agents.training_run import stranded_run_message
+    from evaluate.cli_common import partial_siblings
+
+    found = [stranded_run_message(p, text) for p, alive in partial_siblings(text)
+             if not alive and (p / "config.json").is_file()]
+    return "".join(f"{m}; " for m in found)
 
 
 def _resolve_mapping(spec: Mapping[str, Any], env: Any) -> ResolvedPolicy:

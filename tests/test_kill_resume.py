@@ -209,6 +209,11 @@ def test_stale_partial_training_directory_is_named_with_resume_and_remove_comman
     with pytest.raises(ValueError, match="config.json not found") as err:
         plan_run(out, resume=True, overwrite=False)
     assert str(partial) in str(err.value)
+    from evaluate.policies import resolve_policy  # evaluate --policies DIR names it too
+
+    with pytest.raises(ValueError, match="the work of a killed training run is in") as err:
+        resolve_policy(str(out), None)
+    assert f"rm -r {partial}" in str(err.value)
 
 
 def test_overwrite_builds_beside_the_old_run_and_names_an_unfinished_replacement(tmp_path):

@@ -45,6 +45,7 @@ from agents.training_run import (
     checkpoint_manifest_name,
     checkpoint_manifests,
     resume_command,
+    stranded_run_message,
     training_run_state,
 )
 from evaluate.cli_common import OutputExistsError, partial_siblings, prepare_out_dir
@@ -394,13 +395,9 @@ def killed_training_partials(out: Path) -> list[Path]:
 def _partials_hint(out: Path) -> str:
     parts = []
     for p in killed_training_partials(out):
-        cfg = json.loads((p / "config.json").read_text())
-        ckpt = latest_checkpoint(p, cfg)
+        ckpt = latest_checkpoint(p, json.loads((p / "config.json").read_text()))
         got = f"{ckpt.steps} steps in {ckpt.model.relative_to(p)}" if ckpt else "no readable checkpoint"
-        dest = out if not out.exists() else out.with_name(out.name + ".recovered")
-        parts.append(f"the work of a killed run is in {p} ({got}): resume it with: mv {shlex.quote(str(p))} "
-                     f"{shlex.quote(str(dest))} && {resume_command(dest)}; or remove it with: "
-                     f"rm -r {shlex.quote(str(p))}")
+        parts.append(stranded_run_message(p, out, got))
     return "".join("; " + s for s in parts)
 
 
