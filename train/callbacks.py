@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import csv
 import os
 import time
 from pathlib import Path
@@ -14,7 +13,7 @@ from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 
 from train.faults import pause_point
-from train.rundir import EVAL_CSV, save_best, write_csv_rows
+from train.rundir import EVAL_CSV, read_eval_csv, save_best, write_csv_rows  # noqa: F401 - read_eval_csv re-exported
 
 EVAL_CSV_FIELDS = ("timesteps", "wall_time_s", "mean_reward", "std_reward", "pos_rmse", "pos_rmse_std", "att_rmse",
                    "pos_rmse_tc", "pos_rmse_ss", "att_rmse_tc", "att_rmse_ss", "effort", "saturated_fraction",
@@ -123,14 +122,6 @@ def _mean_or_nan(values: list[float]) -> float:
     """Mean of the finite values (a window that starts after a short episode's end has none): NaN if none."""
     finite = [v for v in values if np.isfinite(v)]
     return float(np.mean(finite)) if finite else float("nan")
-
-
-def read_eval_csv(path: str | os.PathLike) -> list[dict[str, str]]:
-    p = Path(path)
-    if not p.exists():
-        return []
-    with p.open() as f:
-        return list(csv.DictReader(f))
 
 
 class EpisodeMetricsCallback(BaseCallback):

@@ -265,6 +265,15 @@ def _run_format(run_dir: Path) -> int:
         return 1
 
 
+def read_eval_csv(path: str | os.PathLike) -> list[dict[str, str]]:
+    """The rows of a run's ``eval_metrics.csv`` (none when it does not exist)."""
+    p = Path(path)
+    if not p.exists():
+        return []
+    with p.open() as f:
+        return list(csv.DictReader(f))
+
+
 def truncate_csv(path: Path, column: str, steps: int) -> list[str]:
     """Keep the rows of ``path`` whose ``column`` is at most ``steps`` (and that a kill left whole)."""
     if not path.is_file():
@@ -410,7 +419,6 @@ def check_run_directory(run_dir: str | Path) -> list[str]:
     holds other steps than its name says, learning-curve rows other than one per scheduled evaluation, a
     temporary file left behind."""
     from train.algos import ALGORITHMS
-    from train.callbacks import read_eval_csv
 
     run = Path(run_dir)
     problems: list[str] = []
