@@ -55,10 +55,15 @@ def command(algo: str, out: Path, steps: int, n_envs: int, every: int) -> list[s
     return args
 
 
-def kill_once(argv: list[str], log: Path, rng: random.Random, hooked: bool) -> str:
-    """Run ``argv`` and SIGKILL it (at a random hook passage, or after a random delay); returns where."""
-    pause = f"{rng.choice(POINTS)}:{rng.randint(1, 40)}" if hooked else None
-    delay = rng.uniform(12.0, 40.0)
+def kill_once(argv: list[str], log: Path, rng: random.Random, hooked: bool, steps_per_interval: int) -> str:
+    """Run ``argv`` and SIGKILL it (at a random hook passage, or after a random delay); returns where.
+
+    The passage is drawn within a process's first three checkpoint intervals (each process counts its own
+    passages), so that the kill comes before the run ends."""
+    passages = {"step": 3 * steps_per_interval, "write": 12, "checkpoint": 3, "eval": 3}
+    point = rng.choice(POINTS)
+    pause = f"{point}:{rng.randint(1, passages[point])}" if hooked else None
+    delay = rng.uniform(15.0, 40.0)
     proc, flag = start_pausing(argv, log, pause)
     t0 = time.time()
     while proc.poll() is None:
@@ -94,7 +99,8 @@ def one_algo(algo: str, args: argparse.Namespace, work: Path, rng: random.Random
     kills = []
     for k in range(args.kills):
         argv = command(algo, out, args.steps, args.n_envs, args.every) + (["--resume"] if k else [])
-        where = kill_once(argv, work / f"{algo}_{k}.log", rng, hooked=k % 2 == 0)
+        where = kill_once(argv, work / f"{algo}_{k}.log", rng, hooked=k % 2 == 0,
+                          steps_per_interval=args.every // args.n_envs)
         kills.append(where)
     final = work / f"{algo}_final.log"
     subprocess.run(command(algo, out, args.steps, args.n_envs, args.every) + ["--resume"], cwd=ROOT, check=True,
