@@ -85,7 +85,7 @@ def resumed_from(log: Path) -> str:
     for line in log.read_text().splitlines():
         if line.startswith("resuming ") or "starts again from step 0" in line:
             return line.rsplit(" at ", 1)[-1] if line.startswith("resuming ") else "0 steps"
-    return "-"
+    return "- (that run was killed before it loaded a checkpoint)"
 
 
 def one_algo(algo: str, args: argparse.Namespace, work: Path, rng: random.Random) -> bool:
