@@ -196,7 +196,7 @@ def test_training_seed_schedule_continues_after_resume():
     assert [b._seed_list.next() for _ in range(5)] == [a._seed_list.next() for _ in range(5)]
 
 
-def test_stale_partial_training_directory_is_named_with_resume_and_remove_commands(tmp_path):
+def test_stale_partial_training_directory_is_named_with_resume_and_remove_commands(tmp_path, cli_error):
     out = tmp_path / "x"
     partial = tmp_path / ".x.partial-999999999-abcdef"  # a pid no process has
     (partial / "checkpoints").mkdir(parents=True)
@@ -209,11 +209,10 @@ def test_stale_partial_training_directory_is_named_with_resume_and_remove_comman
     with pytest.raises(ValueError, match="config.json not found") as err:
         plan_run(out, resume=True, overwrite=False)
     assert str(partial) in str(err.value)
-    from evaluate.policies import resolve_policy  # evaluate --policies DIR names it too
+    from evaluate.cli import main as evaluate_main  # evaluate --policies DIR names it too
 
-    with pytest.raises(ValueError, match="the work of a killed training run is in") as err:
-        resolve_policy(str(out), None)
-    assert f"rm -r {partial}" in str(err.value)
+    status, line = cli_error(evaluate_main, ["run", "--policies", str(out), "--out", str(tmp_path / "res")])
+    assert status == 2 and "the work of a killed training run is in" in line and f"rm -r {partial}" in line
 
 
 def test_overwrite_builds_beside_the_old_run_and_names_an_unfinished_replacement(tmp_path):
