@@ -30,8 +30,8 @@ from evaluate.cli_common import (
     results_directory,
     run_checked,
     seed_item,
-    stranded_training_runs,
     seed_list,
+    stranded_training_runs,
 )
 from evaluate.engine.policies import named_policies, parse_value, resolve_policy
 
