@@ -7,6 +7,7 @@ to be pickled by value (``cloudpickle.register_pickle_by_value``), so the worker
 from __future__ import annotations
 
 import os
+import signal
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,7 +18,8 @@ class CrashOnce:
 
     The first time, a marker file ``<marker_dir>/crashed-<task_index>`` is written and the process exits with
     ``os._exit(1)`` (as a worker killed by the OS); later attempts find the marker and run normally. With
-    ``mode="raise"`` it raises ``RuntimeError`` instead. Every call is appended to ``<marker_dir>/calls.log``.
+    ``mode="sigkill"`` the process sends itself ``SIGKILL`` (what the OOM killer sends); with ``mode="raise"``
+    it raises ``RuntimeError`` instead. Every call is appended to ``<marker_dir>/calls.log``.
     """
 
     marker_dir: str
@@ -37,4 +39,6 @@ class CrashOnce:
         marker.write_text(f"{os.getpid()}\n")
         if self.mode == "raise":
             raise RuntimeError(f"injected failure in task {task_index}")
+        if self.mode == "sigkill":
+            os.kill(os.getpid(), signal.SIGKILL)
         os._exit(1)

@@ -8,7 +8,7 @@ arrow at run time. The rules:
 * ``agents`` imports neither ``train`` nor ``evaluate``; ``evaluate`` does not import ``train``;
 * inside ``evaluate`` the job layers point one way (:data:`EVALUATE_LAYERS`): ``metrics`` <- ``engine`` <-
   ``cli_common`` <- ``output`` <- ``studies`` <- the command line (``evaluate``, ``evaluate.cli``); a module
-  imports its own layer or lower ones only, and only ``train`` imports the aliases :data:`TRAIN_ALIASES`;
+  imports its own layer or lower ones only;
 * no module imports a private (``_``-prefixed) name of another package;
 * no import cycle between files.
 """
@@ -29,8 +29,6 @@ SB3_ADAPTERS = {"rov_gym.sb3"}
 #: The layers inside ``evaluate``, lowest first (a module prefix each); every other module of ``evaluate`` (the
 #: package, its command line) is above them all. The engine parses no command line: ``cli_common`` is above it.
 EVALUATE_LAYERS = ("evaluate.metrics", "evaluate.engine", "evaluate.cli_common", "evaluate.output", "evaluate.studies")
-#: Old paths of engine modules that ``train/cli.py`` and ``train/sweep.py`` still import; nothing else may.
-TRAIN_ALIASES = {"evaluate.provenance", "evaluate.policies", "evaluate.runner", "evaluate.ray_backend"}
 
 
 def module_name(path: Path, root: Path = ROOT) -> str:
@@ -92,8 +90,6 @@ def evaluate_violations(mod: str, targets: list[str], where: str) -> list[str]:
     """An arrow up the layers inside ``evaluate``, or to an alias from outside ``train``."""
     bad = []
     for target in targets:
-        if target in TRAIN_ALIASES and mod.split(".")[0] != "train":
-            bad.append(f"{where}: the alias {target} is for train only; import the engine's module")
         if mod.split(".")[0] == "evaluate" and target.split(".")[0] == "evaluate" \
                 and evaluate_layer(target) > evaluate_layer(mod):
             bad.append(f"{where}: inside evaluate, {_layer_name(evaluate_layer(mod))} must not import "
@@ -195,7 +191,6 @@ def _scratch(tmp_path: Path, files: dict[str, str]) -> Path:
     ({"evaluate/metrics/tracking.py": "from evaluate.engine.runner import RunSpec\n"},
      "metrics must not import engine"),
     ({"evaluate/studies/paper.py": "from evaluate import cli\n"}, "studies must not import command line"),
-    ({"evaluate/studies/learned.py": "from evaluate.runner import RunSpec\n"}, "alias evaluate.runner is for train"),
 ])
 def test_layer_check_catches_violations(tmp_path: Path, files: dict[str, str], expected: str) -> None:
     root = _scratch(tmp_path, files)
@@ -211,8 +206,8 @@ def test_cycle_check_catches_a_function_local_cycle(tmp_path: Path) -> None:
     assert cycles(import_graph(root)) == [["evaluate.studies.robustness", "evaluate.studies.robustness_report"]]
 
 
-def test_train_may_use_the_aliases_and_same_layer_imports_pass(tmp_path: Path) -> None:
-    root = _scratch(tmp_path, {"train/sweep.py": "from evaluate.runner import RunSpec\n",
+def test_same_layer_imports_pass(tmp_path: Path) -> None:
+    root = _scratch(tmp_path, {"train/sweep.py": "from evaluate.engine.runner import RunSpec\n",
                                "evaluate/studies/learned.py": "from evaluate.output import tables\n"
                                                               "from evaluate.studies import paper\n",
                                "evaluate/output/tables.py": "", "evaluate/studies/paper.py": ""})
