@@ -114,6 +114,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[1024, 4096])
     parser.add_argument("--eval-duration", type=float, default=10.0, help="simulated s of each evaluate run")
     parser.add_argument("--readme", type=Path, help="rewrite the speed table of this file")
+    parser.add_argument("--ocean-only", action="store_true",
+                        help="only the ocean tiers against field (4096 envs and the single env)")
     args = parser.parse_args(argv)
     sec = args.seconds
     load0 = os.getloadavg()
@@ -128,6 +130,12 @@ def main(argv: list[str] | None = None) -> None:
     def add(section: str, name: str, rate: float, cores: int, dt: float, ratio: str) -> None:
         rows.append((section, name, rate, cores, dt, ratio))
         print(f"  {section:12s} {name:52s} {rate:14,.0f} env-steps/s", flush=True)
+
+    # ---------------------------------------------------------------- ocean tiers against field
+    ocean_rows(add, sec, max(args.sizes))
+    if args.ocean_only:
+        print_table(rows, header, args.readme)
+        return
 
     # ---------------------------------------------------------------- env only
     base = steps_per_second(single_loop(ROVTrackEnv(**ENV_KW), None), 200, sec)
@@ -169,6 +177,30 @@ def main(argv: list[str] | None = None) -> None:
         add("evaluate", f"`evaluate.runner.run` M4, {seeds} seed(s) × {args.eval_duration:g} s", rate,
             threads_for(seeds), dt, f"{rate / bare:.2f} × single env")
 
+    print_table(rows, header, args.readme)
+
+
+def ocean_rows(add: Callable[..., None], sec: float, n: int) -> None:
+    """Each ocean tier (every model on in ``ocean-fault``) against ``field``, ``n`` envs and the single env.
+
+    ``field`` is measured before and after the tiers; the ratios are against the mean of the two.
+    """
+    dt = rov_gym.get_scenario("field").dt
+    rates: dict[str, list[float]] = {}
+    singles: dict[str, list[float]] = {}
+    for name in ("field", *rov_gym.TIERS, "field"):
+        venv = ROVTrackVectorEnv(n, name)
+        rates.setdefault(name, []).append(steps_per_second(vector_loop(venv, None), n, sec))
+        singles.setdefault(name, []).append(steps_per_second(single_loop(ROVTrackEnv(name), None), 200, sec))
+    base, base1 = float(np.mean(rates["field"])), float(np.mean(singles["field"]))
+    for name in ("field", *rov_gym.TIERS):
+        rate, single = float(np.mean(rates[name])), float(np.mean(singles[name]))
+        add("ocean", f"native vector env, {n} envs, `{name}`", rate, numba.get_num_threads(), dt,
+            f"{rate / base:.2f} × field")
+        add("ocean", f"single `ROVTrackEnv`, `{name}`", single, 1, dt, f"{single / base1:.2f} × field")
+
+
+def print_table(rows: list, header: str, readme: Path | None) -> None:
     load1 = os.getloadavg()
     print(f"\nload average after: {load1[0]:.2f}\n")
     lines = [f"Measured by `python benchmarks/bench_env.py` ({header}; after: {load1[0]:.2f}).", "",
@@ -179,13 +211,13 @@ def main(argv: list[str] | None = None) -> None:
                      f"{ratio} |")
     table = "\n".join(lines)
     print(table)
-    if args.readme is not None:
-        text = args.readme.read_text()
+    if readme is not None:
+        text = readme.read_text()
         pattern = re.compile(re.escape(TABLE_START) + ".*?" + re.escape(TABLE_END), re.S)
         if not pattern.search(text):
-            raise SystemExit(f"{args.readme} has no {TABLE_START} ... {TABLE_END} markers")
-        args.readme.write_text(pattern.sub(lambda _: f"{TABLE_START}\n{table}\n{TABLE_END}", text))
-        print(f"\nwrote the table into {args.readme}")
+            raise SystemExit(f"{readme} has no {TABLE_START} ... {TABLE_END} markers")
+        readme.write_text(pattern.sub(lambda _: f"{TABLE_START}\n{table}\n{TABLE_END}", text))
+        print(f"\nwrote the table into {readme}")
 
 
 if __name__ == "__main__":

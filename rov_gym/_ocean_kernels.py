@@ -25,6 +25,7 @@ from rov_gym._kernels import (
     NAV_STATES,
     NU0,
     attitude_trig,
+    _trig_shift,
     ssa_scalar,
 )
 from rov_gym.spaces import OBS_ETA, OBS_NU
@@ -33,11 +34,12 @@ _JIT = dict(nogil=True, cache=True, fastmath=False, error_model="numpy")
 
 # ------------------------------------------------------------------ layouts
 # current configuration (cur_cfg)
-CC_ON, CC_A, CC_B, CC_PROFILE, CC_DEPTH, CC_EXPONENT = 0, 1, 4, 7, 8, 9
-CC_SIZE = 10
-# per-environment current data (cur_env): mean, lower bound, upper bound of [V, alpha, beta]
-CE_MEAN, CE_LO, CE_HI = 0, 3, 6
-CE_SIZE = 9
+CC_ON, CC_A, CC_B, CC_PROFILE, CC_DEPTH, CC_EXPONENT, CC_UPDATE_STEPS = 0, 1, 4, 7, 8, 9, 10
+CC_SIZE = 11
+# per-environment current data (cur_env): mean, lower bound, upper bound of [V, alpha, beta]; the NED current
+# held since its last update
+CE_MEAN, CE_LO, CE_HI, CE_HELD = 0, 3, 6, 9
+CE_SIZE = 12
 # wave configuration (wave_cfg) and components (waves: N x n_components x WC_SIZE)
 WV_ON, WV_UPDATE_STEPS = 0, 1
 WV_SIZE = 2
@@ -60,8 +62,8 @@ NC_SIZE = 5
 MODE_TRUE_NOISE, MODE_RAW, MODE_ESTIMATOR = 0, 1, 2
 # estimate (est): position NED, velocity NED, attitude, gyro bias; covariances (est_P): 6 two-state filters
 # (x, y, z position/velocity, then phi, theta, psi angle/gyro bias) as [P00, P01, P11]
-E_POS, E_VEL, E_ATT, E_BIAS = 0, 3, 6, 9
-EST_SIZE = 12
+E_POS, E_VEL, E_ATT, E_BIAS, E_TRIG = 0, 3, 6, 9, 12  # E_TRIG: cos/sin of the estimated attitude (6)
+EST_SIZE = 18
 # estimator history (hist: N x ring x HIST_SIZE): posterior of the position filters and the step's measurements
 # (and the attitude's cosines and sines of that step, which turn the velocity between steps)
 H_X, H_P, H_DVL, H_DVL_OK, H_DEPTH, H_DEPTH_OK, H_TRIG = 0, 6, 15, 18, 19, 20, 21
@@ -172,11 +174,17 @@ def _fluid_range(lo, hi, active, step_count, state, dt, cur_cfg, cur_env, cur_x,
     cur = np.zeros(3)
     kin = np.empty(6)
     upd = int(wave_cfg[WV_UPDATE_STEPS])
+    cur_upd = int(cur_cfg[CC_UPDATE_STEPS])
     for i in range(lo, hi):
         if not active[i]:
             continue
         if cur_cfg[CC_ON] > 0.0:
-            _current_row(i, cur_cfg, cur_env, cur_x, state[i, 2], rng, cur)
+            if step_count[i] % cur_upd == 0:
+                _current_row(i, cur_cfg, cur_env, cur_x, state[i, 2], rng, cur)
+                for j in range(3):
+                    cur_env[i, CE_HELD + j] = cur[j]
+            for j in range(3):
+                cur[j] = cur_env[i, CE_HELD + j]
         t_mid = (step_count[i] + 0.5) * dt
         for j in range(3):
             fluid[i, CUR_VELOCITY + j] = base[i, j] + cur[j]
@@ -205,8 +213,9 @@ def fluid_step_serial(active, step_count, state, dt, cur_cfg, cur_env, cur_x, wa
                       base, fluid, icol, info):
     """Fluid rows ``(N, 6)`` (velocity, acceleration in NED) of the coming control period at each vehicle.
 
-    The current is the Gauss-Markov state at the start of the period, scaled by the depth profile at the
-    vehicle's depth, then stepped over the period (exact discrete equivalent). The waves' orbital
+    Every ``CC_UPDATE_STEPS`` periods the current is set to the Gauss-Markov state, scaled by the depth
+    profile at the vehicle's depth, and the state is stepped over that many periods (exact discrete
+    equivalent); it is held in between. The waves' orbital
     kinematics are evaluated exactly at the vehicle's position every ``WV_UPDATE_STEPS`` periods; the velocity
     is extrapolated to the middle of each period with the acceleration, the acceleration held (zero-order hold
     over the period in the RK4). ``base`` ``(N, 3)``: the scenario's own current (NED), added. ``info`` gets
@@ -472,7 +481,7 @@ def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, trut
     h = nav_cfg[NC_DT]
     q = nav_cfg[NC_ACCEL_PSD]
     n_ring, n_hist = truth.shape[1], hist.shape[1]
-    trig, trig0 = np.empty(6), np.empty(6)
+    trig, trig0, prev = np.empty(6), np.empty(6), np.zeros(6)
     x, P = np.empty(6), np.empty((3, 3))
     z, r_usbl = np.empty(3), np.empty(3)
     new = np.zeros(N_SENSORS, dtype=np.bool_)
@@ -496,9 +505,15 @@ def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, trut
                 _sample(i, s, truth[i, m % n_ring], sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, False)
                 new[s] = valid[i, s] > 0.0
         if mode == MODE_ESTIMATOR:
-            attitude_trig(est[i, E_ATT - 3:E_ATT + 3], trig0)  # reads [3:6] of its argument: the attitude
+            for j in range(6):
+                trig0[j] = est[i, E_TRIG + j]
+            for j in range(3):
+                prev[3 + j] = est[i, E_ATT + j]
             _attitude_filter(i, est, est_P, held, new[S_AHRS], sens_cfg, h, trig0)
-            attitude_trig(est[i, E_ATT - 3:E_ATT + 3], trig)
+            # est[E_ATT - 3:] holds the new attitude at [3:6], as _trig_shift reads it (angle addition: no sin/cos)
+            _trig_shift(prev, trig0, est[i, E_ATT - 3:E_ATT + 3], trig)
+            for j in range(6):
+                est[i, E_TRIG + j] = trig[j]
             for j in range(6):
                 x[j] = est[i, E_POS + j]
             for a in range(3):
@@ -601,6 +616,8 @@ def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, ba
             est_P[i, 3 + a, 1] = 0.0
             est_P[i, 3 + a, 2] = max(g * g, 1e-12)
         attitude_trig(est[i, E_ATT - 3:E_ATT + 3], trig)
+        for j in range(6):
+            est[i, E_TRIG + j] = trig[j]
         vn = _rotate(trig, held[i, S_DVL, 0], held[i, S_DVL, 1], held[i, S_DVL, 2], False)
         for a in range(3):
             x[a] = held[i, S_USBL, a] if a < 2 else held[i, S_DEPTH, 0]

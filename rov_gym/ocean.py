@@ -18,6 +18,7 @@ ones per environment and is tested against them.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -87,6 +88,8 @@ class CurrentModel:
         profile: ``"uniform"``, ``"linear"`` (``f = (d - z) / d``, zero at the seabed) or ``"power"``
             (``f = ((d - z) / d)^exponent`` above the seabed at depth ``d = OceanConditions.water_depth``).
         exponent: Power-law exponent (1/7: the classic turbulent boundary layer).
+        update_period: Time (s) between two steps of the processes (rounded to whole control periods, at least
+            one); the current is held in between. The exact discretisation keeps the statistics for any step.
     """
 
     speed_mean: float = 0.2
@@ -103,12 +106,13 @@ class CurrentModel:
     vertical_max: float = 0.1
     profile: str = "uniform"
     exponent: float = 1.0 / 7.0
+    update_period: float = 0.1
 
     def __post_init__(self) -> None:
         p = "conditions.current"
         for key in ("speed_std", "heading_std", "vertical_std", "speed_min"):
             _number(self, key, p, minimum=0.0)
-        for key in ("speed_tau", "heading_tau", "vertical_tau", "exponent"):
+        for key in ("speed_tau", "heading_tau", "vertical_tau", "exponent", "update_period"):
             _number(self, key, p, minimum=0.0, strict_minimum=True)
         _number(self, "speed_max", p, minimum=self.speed_min)
         _number(self, "speed_mean", p, minimum=self.speed_min, maximum=self.speed_max)
@@ -211,19 +215,26 @@ def wave_spectrum(omega: np.ndarray, hs: float, tp: float, gamma: float = 3.3) -
     ``alpha`` from the integral (evaluated numerically on a fine grid).
     """
     wp = 2.0 * np.pi / tp
+    m0 = _unscaled_zeroth_moment(float(wp), float(gamma))
+    return hs**2 / 16.0 / m0 * _spectrum_shape(omega, wp, gamma)
 
-    def shape(w: np.ndarray) -> np.ndarray:
-        w = np.asarray(w, dtype=float)
-        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-            sigma = np.where(w <= wp, 0.07, 0.09)
-            r = np.exp(-((w - wp) ** 2) / (2.0 * sigma**2 * wp**2))
-            s = GRAVITY**2 * w**-5.0 * np.exp(-1.25 * (wp / w) ** 4) * gamma**r
-        return np.where(w > 0, s, 0.0)
 
+def _spectrum_shape(omega: np.ndarray, wp: float, gamma: float) -> np.ndarray:
+    """``g^2 omega^-5 exp(-1.25 (omega_p / omega)^4) gamma^r`` (JONSWAP without ``alpha``)."""
+    w = np.asarray(omega, dtype=float)
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        sigma = np.where(w <= wp, 0.07, 0.09)
+        r = np.exp(-((w - wp) ** 2) / (2.0 * sigma**2 * wp**2))
+        s = GRAVITY**2 * w**-5.0 * np.exp(-1.25 * (wp / w) ** 4) * gamma**r
+    return np.where(w > 0, s, 0.0)
+
+
+@functools.lru_cache(maxsize=64)
+def _unscaled_zeroth_moment(wp: float, gamma: float) -> float:
+    """``int S d omega`` of :func:`_spectrum_shape` (trapezoid on a fine grid; cached: every reset draws waves)."""
     grid = np.linspace(0.05 * wp, 40.0 * wp, 200_001)
-    values = shape(grid)
-    m0 = float(np.sum(0.5 * (values[1:] + values[:-1]) * np.diff(grid)))
-    return hs**2 / 16.0 / m0 * shape(omega) if m0 > 0 else np.zeros_like(np.asarray(omega, dtype=float))
+    values = _spectrum_shape(grid, wp, gamma)
+    return float(np.sum(0.5 * (values[1:] + values[:-1]) * np.diff(grid)))
 
 
 def draw_wave_components(model: WaveModel, rng: np.random.Generator) -> np.ndarray:

@@ -83,14 +83,18 @@ class OceanRuntime:
         self.rng = np.zeros(n, dtype=np.uint64)
         # current
         self.cur_cfg = np.zeros(ok.CC_SIZE)
+        self.cur_cfg[ok.CC_UPDATE_STEPS] = 1
         self.cur_env = np.zeros((n, ok.CE_SIZE))
         self.cur_x = np.zeros((n, 3))
         if c.current is not None:
             m = c.current
             self.cur_cfg[ok.CC_ON] = 1.0
+            steps = max(1, _steps(m.update_period, dt))
+            self.cur_cfg[ok.CC_UPDATE_STEPS] = steps
             for j, (tau, std) in enumerate(((m.speed_tau, m.speed_std), (m.vertical_tau, m.vertical_std),
                                             (m.heading_tau, m.heading_std))):
-                self.cur_cfg[ok.CC_A + j], self.cur_cfg[ok.CC_B + j] = gauss_markov_coefficients(tau, std, dt)
+                self.cur_cfg[ok.CC_A + j], self.cur_cfg[ok.CC_B + j] = gauss_markov_coefficients(tau, std,
+                                                                                                 steps * dt)
             self.cur_cfg[ok.CC_PROFILE] = CURRENT_PROFILES.index(m.profile)
             self.cur_cfg[ok.CC_DEPTH], self.cur_cfg[ok.CC_EXPONENT] = c.water_depth, m.exponent
         # waves
@@ -193,7 +197,7 @@ class OceanRuntime:
         lo = np.array([m.speed_min, -m.vertical_max, heading - m.heading_max_deviation])
         hi = np.array([m.speed_max, m.vertical_max, heading + m.heading_max_deviation])
         std = np.array([m.speed_std, m.vertical_std, m.heading_std])
-        self.cur_env[i] = np.concatenate([mean, lo, hi])
+        self.cur_env[i] = np.concatenate([mean, lo, hi, np.zeros(3)])
         self.cur_x[i] = np.clip(mean + std * rng.standard_normal(3), lo, hi)  # stationary start, saturated
 
     def _reset_fault(self, i: int, rng: np.random.Generator) -> None:
