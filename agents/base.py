@@ -29,7 +29,7 @@ import inspect
 import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
-from typing import Any, Self
+from typing import Any, Protocol, Self, runtime_checkable
 
 import numpy as np
 
@@ -197,6 +197,17 @@ def env_parameters(env: Any) -> dict[str, Any]:
     return out
 
 
+@runtime_checkable
+class PredefinedTimePolicy(Protocol):
+    """A policy that may state the time by which it converges (:class:`Controller`, the residual policy)."""
+
+    def predefined_time(self) -> float | None:
+        """The predefined time (s), or ``None``: the scenario's ``Tc`` applies."""
+
+    def predefined_time_source(self) -> str:
+        """Where the predefined time comes from (``"policy M4 (tcs=5, tcr=5)"``)."""
+
+
 class Controller(ABC):
     """Base class of the model-based controllers: nominal model, tracking errors, ``predict``.
 
@@ -271,6 +282,35 @@ class Controller(ABC):
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name}, vehicle={self.vehicle.name!r}, dt={self.dt:g}, tc={self.tc:g})"
 
+    # ------------------------------------------------------------------ predefined time
+    def predefined_time(self) -> float | None:
+        """The time (s) by which the design makes every DOF converge, or ``None`` when it names none (M1, M2):
+        the scenario's ``Tc`` applies then. M3: ``tc``; M4: ``max(tcs, tcr)``."""
+        return None
+
+    def predefined_time_source(self) -> str:
+        """Where :meth:`predefined_time` comes from, for the results (``"policy M3 (tc=5)"``)."""
+        return f"policy {self.name} (tc={self.tc:g})"
+
+    def settling_time_bound(self) -> float | None:
+        """Upper bound (s) on the settling time of every DOF the design guarantees (``None``: no bound)."""
+        return None
+
+    def sliding_phase_bound(self) -> float | None:
+        """Upper bound (s) on the sliding phase (``None``: the design states none)."""
+        return None
+
+    def reaching_phase_bound(self) -> float | None:
+        """Upper bound (s) on the reaching phase (``None``: the design states none)."""
+        return None
+
+    def time_bounds(self) -> dict[str, float]:
+        """The stated bounds among :meth:`settling_time_bound`, :meth:`sliding_phase_bound` and
+        :meth:`reaching_phase_bound`, by method name (recorded with the results)."""
+        bounds = {"settling_time_bound": self.settling_time_bound(), "sliding_phase_bound": self.sliding_phase_bound(),
+                  "reaching_phase_bound": self.reaching_phase_bound()}
+        return {k: float(v) for k, v in bounds.items() if v is not None}
+
     # ------------------------------------------------------------------ errors
     #: The batch :meth:`predict` has checked, while it runs (the inner calls need not check it again).
     _checked_batch: np.ndarray | None = None
@@ -297,12 +337,15 @@ class Controller(ABC):
         return parts
 
     # ------------------------------------------------------------------ control
-    @abstractmethod
     def compute_wrench(self, observation: np.ndarray) -> np.ndarray:
         """Requested body wrench ``tau`` ``(n, 6)`` (N, N·m) for observations ``(31,)`` or ``(n, 31)``.
 
-        One call is one control period (M4 advances its adaptation by ``dt``).
+        One call is one control period. A memoryless law (M1-M3) is the compiled kernel's, or
+        :meth:`control_terms`' ``tau`` with ``backend="numpy"``; M4 also advances its adaptation by ``dt``.
         """
+        if self.backend == "numba":
+            return self._compiled(self.as_batch(observation))[0]
+        return self.control_terms(observation)["tau"]
 
     def control_terms(self, observation: np.ndarray) -> dict[str, np.ndarray]:
         """The intermediate quantities of the control law (``s``, ``tau``, ...), without changing any state."""
@@ -319,9 +362,9 @@ class Controller(ABC):
         """Hook: make room for ``n_envs`` environments (M4 allocates its weights); nothing in the base."""
         return None
 
+    @abstractmethod
     def _law_arguments(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, int, int]:
         """The law for :mod:`agents._kernels`: ``(law, gains (G, 6), scalars, centres, rules, switching)``."""
-        raise NotImplementedError
 
     def _weights_for_kernel(self) -> np.ndarray:
         """The adaptive weights the kernel reads and updates in place (none in the base controllers)."""
@@ -349,7 +392,8 @@ class Controller(ABC):
                           self._weights_for_kernel(), self.nominal.packed, self.nominal.mass_matrix, gains, scalars,
                           centres, rules, switching, tau, action, scale)
         if not ok:
-            kinematic_terms(obs[:, 0:6], obs[:, 6:12])  # raises the reference's KinematicSingularityError
+            # raises the reference's KinematicSingularityError
+            kinematic_terms(obs[:, OBS_SLICES["eta"]], obs[:, OBS_SLICES["nu"]])
         return tau, (action if with_action else None)
 
     def _missing_action_scale(self) -> None:

@@ -75,11 +75,6 @@ class _TerminalSurfaceController(Controller):
         tau = self.nominal.wrench_for_pose_acceleration(t["eta"], t["nu"], eta_ddot, t["jdot_nu"])
         return {**t, "s": s, "reaching": reach, "eta_ddot_command": eta_ddot, "tau": tau}
 
-    def compute_wrench(self, observation: np.ndarray) -> np.ndarray:
-        if self.backend == "numba":
-            return self._compiled(self.as_batch(observation))[0]
-        return self.control_terms(observation)["tau"]
-
     def _surface_gains(self) -> list[np.ndarray]:
         return [self._w, self._b, self._p, self._q]
 
@@ -167,6 +162,10 @@ class PredefinedTimeNFTSMC(_TerminalSurfaceController):
     def reaching_law(self, s: np.ndarray) -> np.ndarray:
         """``(C_v / Tc) (k31 sig(s)^(2 p32 - 1) + k32 sig(s)^(2 q32 - 1))``."""
         return (self.cv / self.tc) * (self.k31 * sig(s, 2.0 * self.p32 - 1.0) + self.k32 * sig(s, 2.0 * self.q32 - 1.0))
+
+    def predefined_time(self) -> float:
+        """``tc``: the reaching law's predefined time."""
+        return float(self.tc)
 
     def reaching_time_bound(self) -> float:
         """Upper bound on the reaching time of every DOF (s): ``Tc`` with the conservative ``C_v``."""
