@@ -24,8 +24,8 @@ from rov_gym._kernels import (
     FAULT_STUCK,
     NAV_STATES,
     NU0,
-    attitude_trig,
     _trig_shift,
+    attitude_trig,
     ssa_scalar,
 )
 from rov_gym.spaces import OBS_ETA, OBS_NU
