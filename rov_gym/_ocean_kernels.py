@@ -24,6 +24,8 @@ from rov_gym._kernels import (
     FAULT_STUCK,
     NAV_STATES,
     NU0,
+    _rotation,
+    _to_body,
     _trig_shift,
     attitude_trig,
     ssa_scalar,
@@ -62,8 +64,12 @@ NC_SIZE = 5
 MODE_TRUE_NOISE, MODE_RAW, MODE_ESTIMATOR = 0, 1, 2
 # estimate (est): position NED, velocity NED, attitude, gyro bias; covariances (est_P): 6 two-state filters
 # (x, y, z position/velocity, then phi, theta, psi angle/gyro bias) as [P00, P01, P11]
-E_POS, E_VEL, E_ATT, E_BIAS, E_TRIG = 0, 3, 6, 9, 12  # E_TRIG: cos/sin of the estimated attitude (6)
-EST_SIZE = 18
+# E_TRIG: cos/sin of the estimated attitude (6); E_REJECTED: USBL fixes rejected in a row
+E_POS, E_VEL, E_ATT, E_BIAS, E_TRIG, E_REJECTED = 0, 3, 6, 9, 12, 18
+EST_SIZE = 19
+#: After this many USBL fixes in a row fail the gate, the next one is applied ungated (the gate must not lock
+#: out a filter that has drifted away).
+MAX_REJECTED = 3
 # estimator history (hist: N x ring x HIST_SIZE): posterior of the position filters and the step's measurements
 # (and the attitude's cosines and sines of that step, which turn the velocity between steps)
 H_X, H_P, H_DVL, H_DVL_OK, H_DEPTH, H_DEPTH_OK, H_TRIG = 0, 6, 15, 18, 19, 20, 21
@@ -192,7 +198,11 @@ def _fluid_range(lo, hi, active, step_count, state, dt, cur_cfg, cur_env, cur_x,
         if icol[IC_CURRENT] >= 0:
             for j in range(3):
                 info[i, icol[IC_CURRENT] + j] = cur[j]
-        if wave_cfg[WV_ON] > 0.0:
+        if wave_cfg[WV_ON] <= 0.0:
+            if icol[IC_WAVE] >= 0:  # every column of a (recycled) info row is written on every step
+                for j in range(3):
+                    info[i, icol[IC_WAVE] + j] = 0.0
+        else:
             if step_count[i] % upd == 0:
                 t0 = step_count[i] * dt
                 _orbital_row(waves[i], state[i, 0], state[i, 1], state[i, 2], t0, kin)
@@ -415,13 +425,11 @@ def _attitude_filter(i, est, est_P, held, new_ahrs, sens_cfg, h, trig):
 
 @nb.njit(inline="always", **_JIT)
 def _rotate(trig, v0, v1, v2, transpose):
-    """``R v`` (or ``R^T v``) with ``R = Rz Ry Rx`` of ``trig``."""
-    cf, sf, ct, st, cp, sp = trig[0], trig[1], trig[2], trig[3], trig[4], trig[5]
-    r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
-    r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
-    r20, r21, r22 = -st, ct * sf, ct * cf
+    """``R v`` (or ``R^T v``) with ``R = Rz Ry Rx`` of ``trig`` (the vehicle kernel's rotation)."""
+    rot = _rotation(trig)
     if transpose:
-        return (r00 * v0 + r10 * v1 + r20 * v2, r01 * v0 + r11 * v1 + r21 * v2, r02 * v0 + r12 * v1 + r22 * v2)
+        return _to_body(rot, v0, v1, v2)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
     return (r00 * v0 + r01 * v1 + r02 * v2, r10 * v0 + r11 * v1 + r12 * v2, r20 * v0 + r21 * v1 + r22 * v2)
 
 
@@ -544,7 +552,9 @@ def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, trut
                 for a in range(3):
                     z[a] = held[i, S_USBL, a]
                     r_usbl[a] = u[SC_NOISE + a] ** 2 + rr * rr
-                if _usbl_update(x, P, z, r_usbl, nav_cfg[NC_GATE]):
+                gate = nav_cfg[NC_GATE] if est[i, E_REJECTED] < MAX_REJECTED else np.inf
+                if _usbl_update(x, P, z, r_usbl, gate):
+                    est[i, E_REJECTED] = 0.0
                     _store(hist[i], t_fix % n_hist, x, P)
                     for step in range(t_fix + 1, k + 1):
                         _predict_position(x, P, h, q, hist[i, (step - 1) % n_hist, H_TRIG:H_TRIG + 6],
@@ -552,6 +562,7 @@ def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, trut
                         _position_measurements(x, P, hist[i, step % n_hist], r_dvl, r_depth, var_psi)
                         _store(hist[i], step % n_hist, x, P)
                 else:
+                    est[i, E_REJECTED] += 1.0
                     _load(hist[i], hk, x, P)
             for j in range(6):
                 est[i, E_POS + j] = x[j]
@@ -608,6 +619,7 @@ def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, ba
                 valid[i, s] = 0.0
         u = sens_cfg[S_USBL]
         rr = u[SC_RANGE_NOISE] * np.sqrt(state[i, 0] ** 2 + state[i, 1] ** 2 + state[i, 2] ** 2)
+        est[i, E_REJECTED] = 0.0
         for a in range(3):
             est[i, E_ATT + a] = held[i, S_AHRS, a]
             est[i, E_BIAS + a] = 0.0

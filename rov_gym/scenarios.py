@@ -243,7 +243,8 @@ class Scenario:
         ``reward`` and ``randomization`` given as dicts change only the keys they name:
         ``field.replace(randomization={"noise_position": 0.05})`` keeps ``field``'s other noise and
         plant randomisation (a :class:`Randomization` object replaces the whole configuration,
-        ``randomization=None`` switches it off).
+        ``randomization=None`` switches it off). ``conditions`` as a dict likewise changes only the parts it
+        names of the scenario's conditions (``get_scenario("ocean-nav", conditions={"waves": None})``).
         """
         names = {f.name for f in dataclasses.fields(self)}
         unknown = sorted(set(changes) - names)
@@ -251,6 +252,8 @@ class Scenario:
             raise ValueError(f"unknown scenario field(s) {unknown}; valid fields: {sorted(names)}")
         if "reward" in changes:
             changes["reward"] = _as_config(RewardConfig, changes["reward"], "reward", self.reward)
+        if isinstance(changes.get("conditions"), Mapping) and self.conditions is not None:
+            changes["conditions"] = _as_config(OceanConditions, changes["conditions"], "conditions", self.conditions)
         if changes.get("randomization") is not None:
             changes["randomization"] = _as_config(Randomization, changes["randomization"], "randomization",
                                                   self.randomization)

@@ -267,3 +267,23 @@ def test_every_new_parameter_has_a_named_error(conditions, error, text):
 def test_sensor_spec_is_validated_where_it_is_used():
     with pytest.raises(ValueError, match="conditions.navigation.usbl.rate"):
         Navigation(usbl=SensorSpec(rate=-1.0))
+
+
+def test_a_conditions_dict_changes_only_the_parts_it_names():
+    sc = get_scenario("ocean-nav", conditions={"waves": None})
+    assert sc.conditions.waves is None and sc.conditions.navigation == TIERS["ocean-nav"].navigation
+    assert get_scenario("field", conditions={"waves": {"hs": 1.0}}).conditions.current is None
+
+
+@pytest.mark.parametrize("tier", sorted(TIERS))
+def test_every_info_array_is_written_on_every_step(tier):
+    """The info rows are recycled arrays: a column a model does not write would leak stale memory."""
+    venv = ROVTrackVectorEnv(2, tier, duration=1.0)
+    venv.reset(seed=0)
+    for _ in range(5):
+        _, _, _, _, info = venv.step(np.zeros((2, 6)))
+        for key, value in info.items():
+            if isinstance(value, np.ndarray) and value.dtype.kind == "f":
+                assert np.isfinite(value).all(), key
+    if TIERS[tier].waves is None:
+        assert np.all(info["wave_velocity"] == 0.0)
