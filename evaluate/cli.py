@@ -42,7 +42,7 @@ STUDIES = {
     "compare": ("evaluate.studies.compare", "a learned policy against its base on identical held-out episodes"),
     "ablation": ("evaluate.studies.ablation", "why the residual on M4 is hard: M4's terms removed one by one"),
     "benchmark": ("evaluate.studies.benchmark", "policies across the reference suite's tasks: a leaderboard"),
-    "ocean": ("evaluate.studies.ocean", "M1-M4 and the shipped learned policies on each ocean tier; one episode per tier"),
+    "ocean": ("evaluate.studies.ocean", "M1-M4 and the learned policies on each ocean tier, one episode per tier"),
 }
 SUBCOMMANDS = ("run", "paper", "list", *STUDIES)
 
