@@ -1,6 +1,6 @@
 """Speed of every workflow, in one run: env only, env + controller, evaluate end to end.
 
-    python benchmarks/bench_env.py [--seconds 1.0] [--sizes 1024 4096] [--readme README.md]
+    python benchmarks/bench_env.py [--seconds 1.0] [--sizes 1024 4096] [--readme README.md] [--only suite]
 
 Every figure is measured in this run, in env-steps per second (one control period of one vehicle),
 per core (divided by the threads the configuration uses) and as a real-time factor (simulated
@@ -9,7 +9,8 @@ the same run: the bare single ``ROVTrackEnv.step``, and for the vector env also 
 ``SyncVectorEnv`` over the same single env. ``--readme`` rewrites the table between the
 ``<!-- speed-table -->`` markers of that file. Set-up of the env rows: ``paper-example-1``, 1 ms
 control period, ``ideal`` actuator, RK4; controller and evaluate rows: ``paper-example-2`` (von
-Benzon's thrusters, helix).
+Benzon's thrusters, helix); suite rows: every ``suite-*`` task against ``field`` (T200, 10 ms), without a
+controller, each paired with ``field`` in alternating rounds.
 
 On a shared machine take the ratios (measured minutes apart at most) rather than the absolute
 figures; the load average is printed before and after.
@@ -40,7 +41,9 @@ from rov_gym.kernel_dispatch import PARALLEL_THRESHOLD  # noqa: E402
 ENV_KW = {"scenario": "paper-example-1", "actuator": "ideal", "dt": 1e-3, "wrench_limit": (200, 200, 200, 50, 50, 50)}
 CTRL_SCENARIO = "paper-example-2"
 #: The reference-suite rows: per-episode families (batched NumPy per step) against field's shared table.
-SUITE_TASKS = ("suite-helix", "suite-survey", "suite-station", "suite-mixed")
+SUITE_TASKS = ("suite-helix", "suite-lemniscate", "suite-lissajous", "suite-waypoints", "suite-survey", "suite-station",
+               "suite-mixed")
+SUITE_ROUNDS = 5
 TABLE_START, TABLE_END = "<!-- speed-table:start -->", "<!-- speed-table:end -->"
 
 
@@ -168,16 +171,29 @@ def main(argv: list[str] | None = None) -> None:
                 threads_for(n, venv.sim._step_kernel, m4._kernel), dt_ctrl, f"{rate / bare_n:.2f} × no controller")
 
     # ---------------------------------------------------------------- reference suite against field
+    # field and each task measured back to back, SUITE_ROUNDS times, with the serial kernel for both (the
+    # dispatcher's choice would add its own noise); the ratio is the median of the rounds' ratios.
     for n in args.sizes:
         field_env = ROVTrackVectorEnv(n, "field")
-        field_rate = steps_per_second(vector_loop(field_env, None), n, sec)
-        add("suite", f"native vector env, {n} envs, `field` (shared helix table)", field_rate,
-            threads_for(n, field_env.sim._step_kernel), field_env.dt, "1.0 (baseline)")
+        field_env.sim._step_kernel.force = "serial"
+        field_loop = vector_loop(field_env, None)
+        field_rates = []
         for task in SUITE_TASKS:
             suite_env = ROVTrackVectorEnv(n, task)
-            rate = steps_per_second(vector_loop(suite_env, None), n, sec)
-            add("suite", f"native vector env, {n} envs, `{task}`", rate, threads_for(n, suite_env.sim._step_kernel),
-                suite_env.dt, f"{field_rate / rate:.2f} × field's time per step")
+            suite_env.sim._step_kernel.force = "serial"
+            suite_loop = vector_loop(suite_env, None)
+            rates, ratios = [], []
+            for _ in range(SUITE_ROUNDS):
+                f = steps_per_second(field_loop, n, sec / SUITE_ROUNDS)
+                r = steps_per_second(suite_loop, n, sec / SUITE_ROUNDS)
+                field_rates.append(f)
+                rates.append(r)
+                ratios.append(f / r)
+            add("suite", f"native vector env, {n} envs, `{task}` (serial kernel)", float(np.median(rates)), 1,
+                suite_env.dt, f"{np.median(ratios):.2f} × field's time per step (median of {SUITE_ROUNDS} paired "
+                              f"rounds, {min(ratios):.2f}–{max(ratios):.2f})")
+        add("suite", f"native vector env, {n} envs, `field` (serial kernel, shared helix table)",
+            float(np.median(field_rates)), 1, field_env.dt, "1.0 (baseline)")
 
     # ---------------------------------------------------------------- evaluate end to end
     if args.only is None:

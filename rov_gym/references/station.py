@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from rov_gym import validation
@@ -101,37 +102,12 @@ class StationKeepingFamily(ReferenceFamily):
         """``[r_c, x_d, x_d', x_d'']`` ``(n, 4, 6)`` at rest at the origin."""
         return np.zeros((n, 4, 6))
 
-    def setpoint(self, params: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """The setpoint ``r`` ``(N, 6)`` at times ``t``: the last pose stepped to by ``t`` (origin before)."""
-        k = self.ranges.n_steps
-        j = (params[:, 4:4 + k] <= t[:, None]).sum(axis=1)  # steps taken by t
-        n = params.shape[0]
-        pose = params[:, 4 + k:].reshape(n, k, 6)[np.arange(n), np.maximum(j - 1, 0)]
-        return np.where((j > 0)[:, None], pose, 0.0)
-
-    @staticmethod
-    def _rate(gains: tuple[np.ndarray, ...], r: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """``d/dt [r_c, x, v, a]`` with the setpoint ``r`` held; ``gains = (w^3, 3 w^2, 3 w, 1/tau_c, V)``."""
-        w3, w2, w1, inv_tau, limit = gains
-        rc, pos, vel, acc = x[:, 0], x[:, 1], x[:, 2], x[:, 3]
-        out = np.empty_like(x)
-        out[:, 0] = np.clip((r - rc) * inv_tau, -limit, limit)
-        out[:, 1], out[:, 2] = vel, acc
-        out[:, 3] = w3 * (rc - pos) - w2 * vel - w1 * acc
-        return out
-
     def advance(self, params: np.ndarray, state: np.ndarray, t: np.ndarray, dt: float) -> np.ndarray:
         """The state one control period ``dt`` after ``state`` at times ``t`` (RK4, the setpoint at ``t`` held)."""
-        r = self.setpoint(params, t)
-        w, inv_tau = params[:, 0, None], 1.0 / params[:, 1, None]
-        limit = np.empty_like(r)
-        limit[:, :3], limit[:, 3:] = params[:, 2, None], params[:, 3, None]
-        gains = (w * w * w, 3.0 * w * w, 3.0 * w, inv_tau, limit)
-        k1 = self._rate(gains, r, state)
-        k2 = self._rate(gains, r, state + 0.5 * dt * k1)
-        k3 = self._rate(gains, r, state + 0.5 * dt * k2)
-        k4 = self._rate(gains, r, state + dt * k3)
-        return state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        out = np.empty_like(state)
+        _advance_model(np.ascontiguousarray(params), np.ascontiguousarray(state), np.ascontiguousarray(t, dtype=float),
+                       float(dt), self.ranges.n_steps, out)
+        return out
 
     @staticmethod
     def output(state: np.ndarray) -> TrajectoryOutput:
@@ -150,3 +126,35 @@ class StationKeepingFamily(ReferenceFamily):
             out[:, k] = self.output(state)
             state = self.advance(params, state, np.full(params.shape[0], k * dt), dt)
         return out[0], out[1], out[2]
+
+
+@nb.njit(inline="always", cache=True, fastmath=False, error_model="numpy")
+def _rate(r: float, inv_tau: float, limit: float, w: float, rc: float, x: float, v: float, a: float
+          ) -> tuple[float, float, float, float]:
+    """``d/dt [r_c, x, v, a]`` of one DOF with the setpoint ``r`` held."""
+    return (min(max((r - rc) * inv_tau, -limit), limit), v, a, w * w * w * (rc - x) - 3.0 * w * w * v - 3.0 * w * a)
+
+
+@nb.njit(cache=True, fastmath=False, error_model="numpy")
+def _advance_model(params, state, t, dt, k, out):  # pragma: no cover - compiled
+    """One RK4 step of every row's reference model (DOFs are independent: one scalar RK4 per DOF)."""
+    for i in range(state.shape[0]):
+        w, inv_tau = params[i, 0], 1.0 / params[i, 1]
+        taken = 0
+        for j in range(k):
+            if params[i, 4 + j] <= t[i]:
+                taken += 1
+        for d in range(6):
+            r = 0.0 if taken == 0 else params[i, 4 + k + 6 * (taken - 1) + d]
+            limit = params[i, 2] if d < 3 else params[i, 3]
+            x0, x1, x2, x3 = state[i, 0, d], state[i, 1, d], state[i, 2, d], state[i, 3, d]
+            a0, a1, a2, a3 = _rate(r, inv_tau, limit, w, x0, x1, x2, x3)
+            b0, b1, b2, b3 = _rate(r, inv_tau, limit, w, x0 + 0.5 * dt * a0, x1 + 0.5 * dt * a1, x2 + 0.5 * dt * a2,
+                                   x3 + 0.5 * dt * a3)
+            c0, c1, c2, c3 = _rate(r, inv_tau, limit, w, x0 + 0.5 * dt * b0, x1 + 0.5 * dt * b1, x2 + 0.5 * dt * b2,
+                                   x3 + 0.5 * dt * b3)
+            d0, d1, d2, d3 = _rate(r, inv_tau, limit, w, x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x3 + dt * c3)
+            out[i, 0, d] = x0 + dt / 6.0 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+            out[i, 1, d] = x1 + dt / 6.0 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+            out[i, 2, d] = x2 + dt / 6.0 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+            out[i, 3, d] = x3 + dt / 6.0 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
