@@ -1,0 +1,72 @@
+site_name: ROVTrack
+site_description: A Gymnasium BlueROV2 tracking environment, the predefined-time fuzzy SMC of Vo et al. (2025), its baselines and learned policies
+repo_url: https://github.com/rovtrack/rovtrack
+docs_dir: docs
+site_dir: site
+strict: true
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - toc.follow
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - footnotes
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.arithmatex:
+      generic: true
+  - pymdownx.details
+  - pymdownx.highlight
+  - pymdownx.superfences
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
+
+extra_javascript:
+  - javascripts/mathjax.js
+  - https://unpkg.com/mathjax@3/es5/tex-mml-chtml.js
+
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: ["."]
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            show_submodules: false
+            members_order: source
+            separate_signature: true
+            filters: ["!^_"]
+
+# One entry per page; a helper adding a page adds one line in its section.
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Tutorial: tutorials/quickstart.md
+  - User guide:
+      - Environment: environment.md
+      - Model: model.md
+      - Controllers: controllers.md
+      - Learned policies: learned.md
+      - Evaluation and benchmark: evaluation.md
+      - Errors and limits: errors.md
+      - Performance: performance.md
+  - Results:
+      - results/index.md
+  - Design:
+      - Architecture: architecture.md
+  - API reference:
+      - rov_gym: api/rov_gym.md
+      - agents: api/agents.md
+      - evaluate: api/evaluate.md
+      - train: api/train.md
