@@ -1,6 +1,7 @@
 # ROVTrack: the two commands a user needs.
 #   make demo  -- set up .venv and run the paper reproduction (Examples 1 and 2) into results/
 #   make test  -- set up .venv and run the linter and the whole test suite
+#   make docs  -- add the docs extra to .venv and build the site (mkdocs build --strict) into site/
 # torch is pinned to the CPU build 2.13.0 in the install step (any other spelling pulls a
 # multi-GB CUDA build); the package metadata keeps a sane range.
 
@@ -8,10 +9,11 @@ PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-rovtrack
+DOCS_STAMP := $(VENV)/.installed-rovtrack-docs
 TORCH  := torch==2.13.0
 RESULTS ?= results/paper-$(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: test demo bench robustness learned lint venv clean
+.PHONY: test demo docs bench robustness learned lint venv clean
 
 venv: $(STAMP)
 
@@ -28,6 +30,13 @@ lint: $(STAMP)
 test: lint
 	$(PY) -m pytest tests
 
+$(DOCS_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e ".[docs]" $(TORCH)
+	touch $(DOCS_STAMP)
+
+docs: $(DOCS_STAMP)
+	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict
+
 demo: $(STAMP)
 	$(PY) -m evaluate paper --out $(RESULTS)
 
@@ -43,4 +52,4 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_train.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache
+	rm -rf $(VENV) .pytest_cache .ruff_cache site

@@ -1,6 +1,5 @@
 site_name: ROVTrack
 site_description: A Gymnasium BlueROV2 tracking environment, the predefined-time fuzzy SMC of Vo et al. (2025), its baselines and learned policies
-repo_url: https://github.com/rovtrack/rovtrack
 docs_dir: docs
 site_dir: site
 strict: true
@@ -20,8 +19,6 @@ markdown_extensions:
   - tables
   - toc:
       permalink: true
-  - pymdownx.arithmatex:
-      generic: true
   - pymdownx.details
   - pymdownx.highlight
   - pymdownx.superfences
@@ -29,9 +26,11 @@ markdown_extensions:
       base_path: ["."]
       check_paths: true
 
-extra_javascript:
-  - javascripts/mathjax.js
-  - https://unpkg.com/mathjax@3/es5/tex-mml-chtml.js
+hooks:
+  - docs/hooks.py
+
+exclude_docs: |
+  hooks.py
 
 plugins:
   - search
@@ -41,6 +40,11 @@ plugins:
           paths: ["."]
           options:
             docstring_style: google
+            # The docstrings group parameters that share a meaning ("tcs, tcr: ..."); griffe reads the group
+            # as one name and would warn.
+            docstring_options:
+              warn_unknown_params: false
+              warn_missing_types: false
             show_source: false
             show_root_heading: true
             show_submodules: false

@@ -83,8 +83,8 @@ class ResidualConfig:
         hold: Control steps per RL step (the residual is held over them), >= 1.
         base_state: Append the base controller's state (:data:`BASE_STATE_NAMES`, M4's fuzzy term and
             surface) to the features.
-        pos_scale, att_scale, lin_vel_scale, ang_vel_scale, ref_lin_vel_scale, ref_ang_vel_scale,
-        ref_lin_acc_scale, ref_ang_acc_scale, surface_scale: Scales ``s`` of the symlog features.
+        pos_scale, att_scale, lin_vel_scale, ang_vel_scale, surface_scale: Scales ``s`` of the symlog features;
+            likewise ``ref_lin_vel_scale``, ``ref_ang_vel_scale``, ``ref_lin_acc_scale``, ``ref_ang_acc_scale``.
         obs_clip: Features are clipped to ``[-obs_clip, obs_clip]``.
     """
 

@@ -1,12 +1,12 @@
 """Speed of every workflow, in one run: env only, env + controller, evaluate end to end.
 
-    python benchmarks/bench_env.py [--seconds 1.0] [--sizes 1024 4096] [--readme README.md]
+    python benchmarks/bench_env.py [--seconds 1.0] [--sizes 1024 4096] [--docs docs/performance.md]
 
 Every figure is measured in this run, in env-steps per second (one control period of one vehicle),
 per core (divided by the threads the configuration uses) and as a real-time factor (simulated
 seconds per wall second, summed over the vehicles). Ratios are against the baseline measured in
 the same run: the bare single ``ROVTrackEnv.step``, and for the vector env also Gymnasium's
-``SyncVectorEnv`` over the same single env. ``--readme`` rewrites the table between the
+``SyncVectorEnv`` over the same single env. ``--docs`` rewrites the table between the
 ``<!-- speed-table -->`` markers of that file. Set-up of the env rows: ``paper-example-1``, 1 ms
 control period, ``ideal`` actuator, RK4; controller and evaluate rows: ``paper-example-2`` (von
 Benzon's thrusters, helix).
@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seconds", type=float, default=1.5, help="measuring time per figure")
     parser.add_argument("--sizes", type=int, nargs="+", default=[1024, 4096])
     parser.add_argument("--eval-duration", type=float, default=10.0, help="simulated s of each evaluate run")
-    parser.add_argument("--readme", type=Path, help="rewrite the speed table of this file")
+    parser.add_argument("--docs", type=Path, help="rewrite the speed table of this page (docs/performance.md)")
     args = parser.parse_args(argv)
     sec = args.seconds
     load0 = os.getloadavg()
@@ -179,13 +179,13 @@ def main(argv: list[str] | None = None) -> None:
                      f"{ratio} |")
     table = "\n".join(lines)
     print(table)
-    if args.readme is not None:
-        text = args.readme.read_text()
+    if args.docs is not None:
+        text = args.docs.read_text()
         pattern = re.compile(re.escape(TABLE_START) + ".*?" + re.escape(TABLE_END), re.S)
         if not pattern.search(text):
-            raise SystemExit(f"{args.readme} has no {TABLE_START} ... {TABLE_END} markers")
-        args.readme.write_text(pattern.sub(lambda _: f"{TABLE_START}\n{table}\n{TABLE_END}", text))
-        print(f"\nwrote the table into {args.readme}")
+            raise SystemExit(f"{args.docs} has no {TABLE_START} ... {TABLE_END} markers")
+        args.docs.write_text(pattern.sub(lambda _: f"{TABLE_START}\n{table}\n{TABLE_END}", text))
+        print(f"\nwrote the table into {args.docs}")
 
 
 if __name__ == "__main__":

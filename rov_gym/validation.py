@@ -144,8 +144,9 @@ def finite_vector(value: Any, name: str, size: int, *, broadcast_scalar: bool = 
     """``size`` finite real values (a scalar broadcast when ``broadcast_scalar``), optionally ``>= minimum``.
 
     Raises:
-        TypeError / ValueError: see :func:`real_array`; ``ValueError`` for a wrong count, NaN/inf or a value
-        below ``minimum``, naming ``name``.
+        TypeError: see :func:`real_array`.
+        ValueError: see :func:`real_array`; also for a wrong count, NaN/inf or a value below ``minimum``,
+            naming ``name``.
     """
     arr = real_array(value, name)
     if broadcast_scalar and arr.ndim == 0:

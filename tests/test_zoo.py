@@ -1,6 +1,6 @@
 """RL Baselines3 Zoo end to end: train a few thousand steps through ``rl_zoo3.train`` with the shipped
-``train/zoo/ppo.yml`` on a 1 s ``field`` episode, then score the run directory with ``python -m evaluate``:
-the run's statistics must be found, named and applied. Also the README's note on ``TimeLimit``."""
+``ppo.yml`` (``train.zoo.config_file("ppo")``) on a 1 s ``field`` episode, then score the run directory with ``python -m evaluate``:
+the run's statistics must be found, named and applied. Also the note on ``TimeLimit`` (docs/learned.md)."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ sb3 = pytest.importorskip("stable_baselines3")
 
 from evaluate.policies import resolve_policy  # noqa: E402
 from rov_gym import ENV_ID, ROVTrackEnv  # noqa: E402
+from train.zoo import config_file  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DURATION = 1.0
@@ -33,10 +34,10 @@ def _run(args: list[str], cwd: Path, timeout: float) -> subprocess.CompletedProc
 
 @pytest.fixture(scope="module")
 def zoo_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """``python -m rl_zoo3.train`` as the README gives it, shortened (-n 2048, 1 s episodes)."""
+    """``python -m rl_zoo3.train`` as docs/learned.md gives it, shortened (-n 2048, 1 s episodes)."""
     logs = tmp_path_factory.mktemp("zoo") / "logs"
     _run(["-m", "rl_zoo3.train", "--algo", "ppo", "--env", ENV_ID, "--gym-packages", "rov_gym",
-          "--conf-file", str(ROOT / "train" / "zoo" / "ppo.yml"),
+          "--conf-file", str(config_file("ppo")),
           "--env-kwargs", "scenario:'field'", f"duration:{DURATION}", "-n", "2048", "--eval-freq", "1024",
           "--eval-episodes", "2", "--seed", "0", "--num-threads", "1", "-f", str(logs)], logs.parent, timeout=150)
     run = logs / "ppo" / f"{ENV_ID}_1"
@@ -78,7 +79,7 @@ def test_the_zoo_statistics_change_what_the_model_sees(zoo_run: Path) -> None:
 
 
 def test_timelimit_outside_monitor_never_ends_an_episode_for_sb3() -> None:
-    """The README's note: rl_zoo3 builds envs with ``make_vec_env(wrapper_class=env_wrapper)``, which puts the
+    """The note of docs/learned.md: rl_zoo3 builds envs with ``make_vec_env(wrapper_class=env_wrapper)``, which puts the
     wrapper outside SB3's ``Monitor``; a ``TimeLimit`` there resets the env before ``Monitor`` sees an episode
     end, so no ``info["episode"]`` ever appears and ``evaluate_policy`` (which counts those) never returns.
     The ``duration`` env kwarg ends episodes inside the env, where ``Monitor`` sees them."""

@@ -1,12 +1,12 @@
-# rl_zoo3 hyper-parameters for ROVTrack-v0 (SAC). See README, "RL Baselines3 Zoo":
-#   python -m rl_zoo3.train --algo sac --env ROVTrack-v0 --gym-packages rov_gym --conf-file train/zoo/sac.yml \
+# rl_zoo3 hyper-parameters for ROVTrack-v0 (SAC). See docs/learned.md, "Training with rl_zoo3":
+#   python -m rl_zoo3.train --algo sac --env ROVTrack-v0 --gym-packages rov_gym --conf-file "$(python -m train.zoo sac)" \
 #       --env-kwargs scenario:"'field'" duration:4.0 --seed 0 --num-threads 1 -f logs
 # The scenario goes on the command line (--env-kwargs), not here: rl_zoo3 2.x builds its evaluation env
 # from the command line's kwargs only (see ppo.yml). Shorten episodes with the duration kwarg, never with
-# a TimeLimit env_wrapper (README). Observations are normalised, rewards are not (an off-policy replay
+# a TimeLimit env_wrapper (docs/learned.md). Observations are normalised, rewards are not (an off-policy replay
 # buffer would hold rewards scaled by a running statistic that keeps changing).
 ROVTrack-v0:
-  # reward-only: staying in the episode must be worth more than diverging (README, ppo.yml)
+  # reward-only: staying in the episode must be worth more than diverging (docs/learned.md, ppo.yml)
   env_wrapper:
     - rov_gym.wrappers.SurvivalBonus:
         bonus: 5.0
