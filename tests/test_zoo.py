@@ -1,6 +1,7 @@
 """RL Baselines3 Zoo end to end: train a few thousand steps through ``rl_zoo3.train`` with the shipped
-``ppo.yml`` (``train.zoo.config_file("ppo")``) on a 1 s ``field`` episode, then score the run directory with ``python -m evaluate``:
-the run's statistics must be found, named and applied. Also the note on ``TimeLimit`` (docs/learned.md)."""
+``ppo.yml`` (``train.zoo.config_file("ppo")``) on a 1 s ``field`` episode, then score the run directory with
+``python -m evaluate``: the run's statistics must be found, named and applied. Also the note on ``TimeLimit``
+(docs/learned.md)."""
 
 from __future__ import annotations
 
