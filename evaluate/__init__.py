@@ -10,9 +10,13 @@
 
 from __future__ import annotations
 
-from evaluate.policies import ResolvedPolicy, resolve_policy
-from evaluate.runner import RunResult, RunSpec, check_identical_episodes, run, run_group
-from evaluate.tasks import run_many
+from evaluate._name_clash import check_name_clash
+
+check_name_clash()  # before anything else: Hugging Face's distribution ``evaluate`` claims this name too
+
+from evaluate.policies import ResolvedPolicy, resolve_policy  # noqa: E402
+from evaluate.runner import RunResult, RunSpec, check_identical_episodes, run, run_group  # noqa: E402
+from evaluate.tasks import run_many  # noqa: E402
 
 __all__ = ["ResolvedPolicy", "RunResult", "RunSpec", "check_identical_episodes", "resolve_policy", "run",
            "run_group", "run_many"]
