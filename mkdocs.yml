@@ -67,6 +67,9 @@ nav:
       - Performance: performance.md
   - Results:
       - results/index.md
+      - Paper reproduction: results/paper.md
+      - Learned policies: results/learned.md
+      - Robustness: results/robustness.md
   - Design:
       - Architecture: architecture.md
   - API reference:
