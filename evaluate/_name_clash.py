@@ -43,9 +43,9 @@ def clash_message(dist: importlib.metadata.Distribution) -> str:
             f"(ROVTrack's evaluation package, imported from {here}) and {CLASHING_DISTRIBUTION!r} {dist.version} "
             f"({summary}; installed in {location}; Hugging Face's metrics library has this name). They overwrite "
             f"each other's files. Install ROVTrack in a virtual environment of its own (python -m venv "
-            f"~/.venvs/rovtrack && ~/.venvs/rovtrack/bin/pip install rovtrack) and Hugging Face's evaluate in "
-            f"another; where both are installed already, remove both (pip uninstall evaluate rovtrack) and "
-            f"reinstall ROVTrack alone ({DOCS}). To run anyway, set {IGNORE_VARIABLE}=1.")
+            f"~/.venvs/rovtrack, then ~/.venvs/rovtrack/bin/pip install <ROVTrack's source directory or wheel>) and "
+            f"Hugging Face's evaluate in another; where both are installed already, remove both (pip uninstall "
+            f"evaluate rovtrack) and reinstall ROVTrack alone ({DOCS}). To run anyway, set {IGNORE_VARIABLE}=1.")
 
 
 def check_name_clash() -> None:
