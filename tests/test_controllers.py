@@ -28,7 +28,7 @@ from agents import (
 )
 from agents.base import env_parameters
 from agents.m4 import joint_fuzzy_basis, joint_log_firing, normalized_basis, per_dof_fuzzy_basis
-from evaluate.metrics import convergence_times
+from evaluate.metrics.tracking import convergence_times
 from rov_gym import ROVTrackEnv, ROVTrackVectorEnv, load_vehicle
 from rov_gym.kinematics import eta_dot, jacobian, jacobian_dot_nu, ssa
 from rov_gym.kinetics import restoring_forces, state_derivative
@@ -93,7 +93,7 @@ def closed_loop(policies: list, vehicle, eta0: np.ndarray, nu0: np.ndarray, dura
                 surfaces: bool = False) -> dict[str, np.ndarray]:
     """Run ``len(policies)`` equal groups of ``ROVTrackVectorEnv`` environments, group ``g`` under ``policies[g]``.
 
-    Returns ``e1`` ``(n, T, 6)`` (time axis -2, as :mod:`evaluate.metrics` wants), ``t`` ``(T,)`` and,
+    Returns ``e1`` ``(n, T, 6)`` (time axis -2, as :mod:`evaluate.metrics.tracking` wants), ``t`` ``(T,)`` and,
     with ``surfaces``, each group's ``s`` from its own surface.
     """
     n_group = eta0.shape[0]
@@ -410,7 +410,7 @@ def test_invalid_parameters_raise_errors_that_name_them(name: str, kwargs: dict,
 def test_registry_and_make_policy() -> None:
     assert set(POLICIES) == {"M1", "M2", "M3", "M4"}
     assert isinstance(make_policy("m4"), PredefinedTimeFuzzySMC)
-    with pytest.raises(ValueError, match=r"unknown policy 'M5'.*\['M1', 'M2', 'M3', 'M4'\]"):
+    with pytest.raises(ValueError, match=r"unknown policy 'M5'.*\['M1', 'M2', 'M3', 'M4', 'M4\+residual'"):
         make_policy("M5")
     m4 = make_policy("M4", gamma=2.0, tcs=3.0)
     assert m4.tcs == 3.0 and m4.tcr == 5.0 and np.all(m4.gamma == 2.0)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from evaluate.docs_pages import MARKER, main, write_page
+from evaluate.output.docs_pages import MARKER, main, write_page
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"

@@ -79,7 +79,7 @@ def test_the_packages_come_from_the_wheel(installed: tuple[Path, Path, dict[str,
 def test_list_and_a_short_run(installed: tuple[Path, Path, dict[str, str]]) -> None:
     python, work, env = installed
     listing = _run([str(python), "-m", "evaluate", "list"], work, env)
-    for name in ("paper-example-2", "field", "M4", "bluerov2_heavy"):
+    for name in ("paper-example-2", "field", "M4", "M4+residual", "PPO", "SAC", "bluerov2_heavy"):
         assert name in listing, f"{name} missing from `python -m evaluate list`:\n{listing}"
     out = work / "run"
     _run([str(python), "-m", "evaluate", "run", "--scenario", "field", "--set", "duration=0.5", "--policies", "M4",

@@ -78,15 +78,13 @@ assert np.isfinite(rmse_m4) and rmse_m4 < 0.5
 #
 # `M4+residual` is a shipped learned policy: a small actor (NumPy only) adds a correction to M4's
 # command on the `field` scenario (T200 thrusters, randomised plant, current, sensor noise). It is
-# resolved by name like the controllers; `evaluate.resolve_policy` accepts every name that
-# `python -m evaluate list` prints.
+# built by name like the controllers: `make_policy` knows every name that `python -m evaluate list`
+# prints (`PPO` and `SAC` are the shipped policies trained from scratch).
 
 # %%
-from evaluate import resolve_policy
-
 field = gym.make("ROVTrack-v0", scenario="field", duration=3.0)
-residual = resolve_policy("M4+residual", field.unwrapped)
-print(residual.label, "-", residual.kind)
+residual = make_policy("M4+residual", field)
+print(type(residual).__name__, "on", type(residual.base).__name__)
 rmse_residual = rollout(residual, field, seed=300000)
 rmse_base = rollout(make_policy("M4", field), field, seed=300000)
 print(f"field, seed 300000: M4 {rmse_base:.4f} m, M4+residual {rmse_residual:.4f} m")

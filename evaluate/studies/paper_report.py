@@ -1,7 +1,7 @@
-"""``report.md``: the measured tables beside the paper's, and which of the paper's claims hold.
+"""The paper reproduction's ``report.md``: the measured tables beside the paper's, and which of its claims hold.
 
 Every sentence is generated from measured numbers; the only literals are the paper's published
-Table 4 (:data:`evaluate.paper.PAPER_TABLE4`). A claim "holds" on a window when the measured numbers
+Table 4 (:data:`evaluate.studies.paper.PAPER_TABLE4`). A claim "holds" on a window when the measured numbers
 satisfy it there; windows are never chosen per method.
 """
 
@@ -14,10 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from evaluate import paper as P
-from evaluate import tables
-from evaluate.metrics import summarize
-from evaluate.runner import RunResult
+from evaluate.engine.runner import RunResult
+from evaluate.metrics.tracking import summarize
+from evaluate.output import tables
+from evaluate.output.report import figure_link as _fig
+from evaluate.output.writer import FigureJob, group_figures, write_outputs
+from evaluate.studies import paper as P
 from rov_gym.spaces import DOF_NAMES as DOF
 
 ROLES = ("whole", "tc", "ss")
@@ -51,12 +53,6 @@ def _join(items: Sequence[str]) -> str:
 
 def _md(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return tables.markdown_table(header, rows)
-
-
-def _fig(path: Path | None, out_dir: Path, caption: str) -> str:
-    if path is None:
-        return ""
-    return f"![{caption}]({path.relative_to(out_dir).as_posix()})"
 
 
 # --------------------------------------------------------------------------------------------------
@@ -224,6 +220,105 @@ def _compare(cases: Sequence[tuple[Mapping[str, Any], int, float]]) -> str:
     return "; ".join(f"{d} ({', '.join(items)})" for d, items in by.items())
 
 
+def _in_time(v: Mapping[str, Any] | None, row: Mapping[str, Any], j: int) -> tuple[bool | None, float]:
+    """Whether DOF ``j`` converges within Tc in variant ``v`` at ``row``'s Tc (``None``: not measured), and when."""
+    other = _row_at(v, row["tc"])
+    if other is None:
+        return None, math.nan
+    return bool(not other["late_tc"][j]), float(other["settling"][j])
+
+
+def _timing_lines(v: Mapping[str, Any]) -> tuple[list[str], list[tuple[Mapping[str, Any], int]]]:
+    """The convergence times against Tc and the analytical bound; returns the lines and the late (Tc, DOF) cases."""
+    lines: list[str] = []
+    frac = [np.nanmax(row["settling"]) / row["tc"] for row in v["rows"] if np.isfinite(row["settling"]).all()]
+    n_unsettled = sum(1 for row in v["rows"] if not np.isfinite(row["settling"]).all())
+    if frac:
+        span = f"{min(frac):.2f}" if len(frac) == 1 else f"{min(frac):.2f}–{max(frac):.2f}"
+        where = (f"{len(frac)} of the {len(v['rows'])} values of Tc" if n_unsettled
+                 else f"all {len(frac)} values of Tc")
+        lines.append(f"Convergence time of the slowest DOF / Tc: {span}, over {where} where every DOF "
+                     "settles within the record (the paper: the actual time \"closely follows\" Tc).")
+    late = [(row, j) for row in v["rows"] for j in range(6) if row["late_tc"][j]]
+    if not late:
+        lines.append(f"Every DOF converges within Tc for all {len(v['rows'])} values of Tc.")
+        return lines, late
+    lines.append(f"Convergence time above Tc in {len(late)} of {6 * len(v['rows'])} (Tc, DOF) cases: "
+                 f"{_by_dof(late)}.")
+    over = [(row, j) for row, j in late if row["late_bound"][j]]
+    within = [(row, j) for row, j in late if not row["late_bound"][j] and not row["bound_beyond_record"][j]]
+    if within:
+        lines.append(f"{len(within)} of them stay within the analytical bound T*(Tcs) + T*(Tcr) "
+                     f"(reaching plus sliding phase, larger than Tc): {_by_dof(within)}.")
+    if over:
+        lines.append(f"{len(over)} exceed the bound as well (marked †).")
+    beyond = [(row, j) for row, j in late if row["bound_beyond_record"][j]]
+    if beyond:
+        lines.append(f"{len(beyond)} are not settled by the end of the record ({v['scenario']['duration']:g} s) "
+                     f"while the bound lies beyond it, so whether they meet the bound is not measured: "
+                     f"{_by_dof(beyond)}.")
+    return lines, late
+
+
+def _classify_late(variant: str, late: Sequence[tuple[Mapping[str, Any], int]], a: Mapping[str, Any]
+                   ) -> dict[str, list]:
+    """The late cases by the one-respect comparison that explains them (``cg``, ``restoring``, ``sat_alone``,
+    ``sat_and_cg``) or ``unexplained``."""
+    ideal, cg0, restoring = a.get("bluerov2"), a.get("bluerov2_cg0"), a.get("bluerov2+restoring")
+    cases: dict[str, list] = {"cg": [], "restoring": [], "sat_alone": [], "sat_and_cg": [], "unexplained": []}
+    for row, j in late:
+        explained = False
+        if variant == "bluerov2":
+            ok, t_other = _in_time(cg0, row, j)
+            if ok:
+                cases["cg"].append((row, j, t_other))
+                explained = True
+            ok, t_other = _in_time(restoring, row, j)
+            if ok:
+                cases["restoring"].append((row, j, t_other))
+                explained = True
+        elif variant == "benzon" and row["sat_before_tc"] > 0:
+            ok_ideal, t_ideal = _in_time(ideal, row, j)
+            ok_cg0, _ = _in_time(cg0, row, j)
+            if ok_ideal:
+                cases["sat_alone"].append((row, j, t_ideal))
+                explained = True
+            elif ok_ideal is False and ok_cg0:
+                cases["sat_and_cg"].append((row, j, t_ideal))
+                explained = True
+        if not explained:
+            cases["unexplained"].append((row, j))
+    return cases
+
+
+def _cause_lines(cases: Mapping[str, list], v: Mapping[str, Any]) -> list[str]:
+    """The sentences of :func:`_classify_late`'s cases."""
+    lines: list[str] = []
+    if cases["cg"]:
+        lines.append("CG offset: the same controller on the vehicle without CG offset (`bluerov2_cg0`) converges "
+                     f"in time: {_compare(cases['cg'])}. The restoring moment of the offset r_g is not in the "
+                     "nominal model, so the fuzzy system has to learn it while the error converges.")
+    if cases["restoring"]:
+        lines.append("Restoring forces: M4 with g(eta) in its nominal model (`bluerov2+restoring`, beyond the "
+                     f"paper) converges in time: {_compare(cases['restoring'])}.")
+    sat_alone, sat_and_cg = cases["sat_alone"], cases["sat_and_cg"]
+    if sat_alone or sat_and_cg:
+        fr = sorted({row["tc"]: row["sat_before_tc"] for row, _, _ in sat_alone + sat_and_cg}.items())
+        sat_text = ", ".join(f"{_pct(x)} at Tc = {tc:g} s" for tc, x in fr)
+        lines.append(f"Thrust limits: the thrusters saturate in {sat_text} of the control periods before Tc "
+                     "(the guarantee assumes unbounded control).")
+        if sat_alone:
+            lines.append(f"With the ideal actuator (`bluerov2`) these converge in time: {_compare(sat_alone)}.")
+        if sat_and_cg:
+            lines.append("These are late with the ideal actuator too (`bluerov2`), where the CG offset explains "
+                         f"them (see above): {_by_dof([(r, j) for r, j, _ in sat_and_cg])}.")
+    if cases["unexplained"]:
+        lines.append(f"Not explained by the CG offset, the restoring forces or saturation in these runs: "
+                     f"{_by_dof(cases['unexplained'])}. Theorem 3 requires the fuzzy approximation error to stay "
+                     f"below chi = {_chi_text(v)}, which the adaptive law does not enforce during the transient.")
+    return lines
+
+
 def explain_example1(a: Mapping[str, Any]) -> dict[str, list[str]]:
     """Sentences per variant: which DOF exceed Tc (and the bound) for which Tc, and the measured evidence of why.
 
@@ -234,87 +329,10 @@ def explain_example1(a: Mapping[str, Any]) -> dict[str, list[str]]:
     variant). Cases none of them explains are reported as such.
     """
     out: dict[str, list[str]] = {}
-    ideal, cg0, restoring = a.get("bluerov2"), a.get("bluerov2_cg0"), a.get("bluerov2+restoring")
-
-    def in_time(v: Mapping[str, Any] | None, row: Mapping[str, Any], j: int) -> tuple[bool | None, float]:
-        other = _row_at(v, row["tc"])
-        if other is None:
-            return None, math.nan
-        return bool(not other["late_tc"][j]), float(other["settling"][j])
-
     for variant, v in a.items():
-        lines: list[str] = []
-        frac = [np.nanmax(row["settling"]) / row["tc"] for row in v["rows"] if np.isfinite(row["settling"]).all()]
-        n_unsettled = sum(1 for row in v["rows"] if not np.isfinite(row["settling"]).all())
-        if frac:
-            span = f"{min(frac):.2f}" if len(frac) == 1 else f"{min(frac):.2f}–{max(frac):.2f}"
-            where = (f"{len(frac)} of the {len(v['rows'])} values of Tc" if n_unsettled
-                     else f"all {len(frac)} values of Tc")
-            lines.append(f"Convergence time of the slowest DOF / Tc: {span}, over {where} where every DOF "
-                         "settles within the record (the paper: the actual time \"closely follows\" Tc).")
-        late = [(row, j) for row in v["rows"] for j in range(6) if row["late_tc"][j]]
-        if not late:
-            lines.append(f"Every DOF converges within Tc for all {len(v['rows'])} values of Tc.")
-            out[variant] = lines
-            continue
-        lines.append(f"Convergence time above Tc in {len(late)} of {6 * len(v['rows'])} (Tc, DOF) cases: "
-                     f"{_by_dof(late)}.")
-        over = [(row, j) for row, j in late if row["late_bound"][j]]
-        within = [(row, j) for row, j in late if not row["late_bound"][j] and not row["bound_beyond_record"][j]]
-        if within:
-            lines.append(f"{len(within)} of them stay within the analytical bound T*(Tcs) + T*(Tcr) "
-                         f"(reaching plus sliding phase, larger than Tc): {_by_dof(within)}.")
-        if over:
-            lines.append(f"{len(over)} exceed the bound as well (marked †).")
-        beyond = [(row, j) for row, j in late if row["bound_beyond_record"][j]]
-        if beyond:
-            lines.append(f"{len(beyond)} are not settled by the end of the record ({v['scenario']['duration']:g} s) "
-                         f"while the bound lies beyond it, so whether they meet the bound is not measured: "
-                         f"{_by_dof(beyond)}.")
-        cg_cases, rest_cases, sat_alone, sat_and_cg, unexplained = [], [], [], [], []
-        for row, j in late:
-            explained = False
-            if variant == "bluerov2":
-                ok, t_other = in_time(cg0, row, j)
-                if ok:
-                    cg_cases.append((row, j, t_other))
-                    explained = True
-                ok, t_other = in_time(restoring, row, j)
-                if ok:
-                    rest_cases.append((row, j, t_other))
-                    explained = True
-            elif variant == "benzon" and row["sat_before_tc"] > 0:
-                ok_ideal, t_ideal = in_time(ideal, row, j)
-                ok_cg0, _ = in_time(cg0, row, j)
-                if ok_ideal:
-                    sat_alone.append((row, j, t_ideal))
-                    explained = True
-                elif ok_ideal is False and ok_cg0:
-                    sat_and_cg.append((row, j, t_ideal))
-                    explained = True
-            if not explained:
-                unexplained.append((row, j))
-        if cg_cases:
-            lines.append("CG offset: the same controller on the vehicle without CG offset (`bluerov2_cg0`) converges "
-                         f"in time: {_compare(cg_cases)}. The restoring moment of the offset r_g is not in the "
-                         "nominal model, so the fuzzy system has to learn it while the error converges.")
-        if rest_cases:
-            lines.append("Restoring forces: M4 with g(eta) in its nominal model (`bluerov2+restoring`, beyond the "
-                         f"paper) converges in time: {_compare(rest_cases)}.")
-        if sat_alone or sat_and_cg:
-            fr = sorted({row["tc"]: row["sat_before_tc"] for row, _, _ in sat_alone + sat_and_cg}.items())
-            sat_text = ", ".join(f"{_pct(x)} at Tc = {tc:g} s" for tc, x in fr)
-            lines.append(f"Thrust limits: the thrusters saturate in {sat_text} of the control periods before Tc "
-                         "(the guarantee assumes unbounded control).")
-            if sat_alone:
-                lines.append(f"With the ideal actuator (`bluerov2`) these converge in time: {_compare(sat_alone)}.")
-            if sat_and_cg:
-                lines.append("These are late with the ideal actuator too (`bluerov2`), where the CG offset explains "
-                             f"them (see above): {_by_dof([(r, j) for r, j, _ in sat_and_cg])}.")
-        if unexplained:
-            lines.append(f"Not explained by the CG offset, the restoring forces or saturation in these runs: "
-                         f"{_by_dof(unexplained)}. Theorem 3 requires the fuzzy approximation error to stay below "
-                         f"chi = {_chi_text(v)}, which the adaptive law does not enforce during the transient.")
+        lines, late = _timing_lines(v)
+        if late:
+            lines += _cause_lines(_classify_late(variant, late, a), v)
         out[variant] = lines
     return out
 
@@ -464,34 +482,27 @@ def paper_report(results: Sequence[RunResult], figures: Mapping[tuple[str, str],
     return "\n\n".join(parts) + "\n", analysis
 
 
-def saved_models_section(results: Sequence[RunResult]) -> str:
-    """Which model file and which normalisation statistics each saved SB3 model ran with (or that none was
-    found), and the warnings its loader raised (``agents.sb3_policy``); ``""`` without saved models."""
-    lines = []
-    for r in results:
-        if r.policy.get("kind") != "sb3":
-            continue
-        p = r.policy.get("params", {})
-        lines.append(f"- **{r.label}** ({r.spec.variant_name}): {p.get('algorithm', '?')} model "
-                     f"`{p.get('model_file')}` ({p.get('layout')} layout"
-                     + (f", which={p['which']}" if p.get("which") else "") + f"); statistics: {p.get('statistics')}.")
-        lines += [f"  - **Warning:** {w}" for w in p.get("warnings", [])]
-    if not lines:
-        return ""
-    return "## Saved models\n\n" + "\n".join(lines)
+# --------------------------------------------------------------------------------------------------
+# the paper's results directory
+# --------------------------------------------------------------------------------------------------
+def paper_figures(exp: str, var: str, rs: Sequence[RunResult], d: Path, stem: str) -> list[FigureJob]:
+    """Example 1: M4's convergence for each Tc; Example 2: the generic figures, with the published Table 4
+    beside the measured RMSE in the paper's setting."""
+    if exp == P.EX1:
+        title = f"Example 1, {var}: M4 tracking error per DOF for each Tc"
+        return [((exp, var), "convergence", "convergence_sweep", (rs, d / f"{stem}_convergence.png", title), {})]
+    paper = ({k: v for k, v in P.PAPER_TABLE4.items() if k in {r.label for r in rs}}
+             if exp == P.EX2 and var == P.EX2_PAPER_VARIANT else None)
+    return group_figures(exp, var, rs, d, stem, paper=paper)
 
 
-def run_report(results: Sequence[RunResult], figures: Mapping[tuple[str, str], dict[str, Path]], out_dir: Path,
-               header: str) -> str:
-    """Report of an ordinary run: the saved models' files, the tables of every group and its figures."""
-    parts = [header]
-    models = saved_models_section(results)
-    if models:
-        parts.append(models)
-    for (exp, var), rs in tables.groups(results).items():
-        parts.append(f"## {exp} / {var}\n\n" + tables.markdown_group(rs, 3))
-        figs = figures.get((exp, var), {})
-        shown = [_fig(p, out_dir, f"{var} {k}") for k, p in figs.items()]
-        if shown:
-            parts.append("\n\n".join(shown))
-    return "\n\n".join(parts) + "\n"
+def _paper_report_writer(results: Sequence[RunResult], figures: Mapping[tuple[str, str], dict[str, Path]],
+                         out_dir: Path, header: str) -> tuple[str, dict[str, Any]]:
+    text, analysis = paper_report(results, figures, out_dir, header)
+    return text, {"paper_analysis": analysis}
+
+
+def write_paper_outputs(results: Sequence[RunResult], out: Path, **kwargs: Any) -> dict[str, Path]:
+    """:func:`evaluate.output.writer.write_outputs` with the paper's title, report and figures."""
+    return write_outputs(results, out, title="ROVTrack: reproduction of Vo et al. (2025), Examples 1 and 2",
+                         report=_paper_report_writer, figure_plan=paper_figures, **kwargs)
