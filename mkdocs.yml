@@ -63,6 +63,7 @@ nav:
       - Controllers: controllers.md
       - Learned policies: learned.md
       - Evaluation and benchmark: evaluation.md
+      - Reference suite: reference-suite.md
       - Errors and limits: errors.md
       - Performance: performance.md
   - Results:

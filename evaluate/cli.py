@@ -7,7 +7,7 @@ Subcommands (``run`` is the default when none is given)::
         --seeds 100000-100009 --set tc=7 --out results/field --latex
     python -m evaluate paper --out results/paper [--overwrite]
     python -m evaluate list
-    python -m evaluate robustness|learned|compare|ablation ...   # the studies (evaluate.studies)
+    python -m evaluate robustness|learned|compare|ablation|benchmark ...   # the studies (evaluate.studies)
 """
 
 from __future__ import annotations
@@ -19,20 +19,21 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 from evaluate.cli_common import (
     BAD_INPUT,
     add_backend_arguments,
     integer_type,
+    parse_sets,
     prepare_out_dir,
     real_type,
     results_directory,
     run_checked,
     seed_item,
     seed_list,
+    validate_runs,
 )
-from evaluate.engine.policies import named_policies, parse_value, resolve_policy
+from evaluate.engine.policies import named_policies
 
 #: The studies with their own command line: ``python -m evaluate <name> -h``.
 STUDIES = {
@@ -40,21 +41,11 @@ STUDIES = {
     "robustness": ("evaluate.studies.robustness", "Monte Carlo on field and M4 under current and parameter error"),
     "compare": ("evaluate.studies.compare", "a learned policy against its base on identical held-out episodes"),
     "ablation": ("evaluate.studies.ablation", "why the residual on M4 is hard: M4's terms removed one by one"),
+    "benchmark": ("evaluate.studies.benchmark", "policies across the reference suite's tasks: a leaderboard"),
     # not a study, but a command with its own options too: the docs' Results pages from studies' outputs
     "docs": ("evaluate.output.docs_pages", "write docs/results/NAME.md from the output directory of a command"),
 }
 SUBCOMMANDS = ("run", "paper", "list", *STUDIES)
-
-
-def parse_sets(items: Sequence[str] | None) -> dict[str, Any]:
-    """``["tc=7", "current_ned=(0.1,0.05,0)"] -> {"tc": 7, "current_ned": (0.1, 0.05, 0)}``."""
-    out: dict[str, Any] = {}
-    for item in items or ():
-        key, eq, value = item.partition("=")
-        if not eq or not key.strip():
-            raise ValueError(f"bad --set {item!r}: expected field=value (a Scenario field)")
-        out[key.strip()] = parse_value(value)
-    return out
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -103,25 +94,6 @@ def build_parser() -> argparse.ArgumentParser:
     for name, (_, text) in STUDIES.items():
         sub.add_parser(name, help=f"{text} (python -m evaluate {name} -h)", add_help=False)
     return parser
-
-
-def _validate(scenarios: Sequence[str], policies: Sequence[str], sets: dict[str, Any]) -> None:
-    """Fail before any simulation: unknown scenario or field, unknown policy (messages list the valid ones)."""
-    from rov_gym import ROVTrackEnv, get_scenario
-
-    for sc in scenarios:
-        get_scenario(sc, **sets)
-    env = ROVTrackEnv(scenarios[0], **sets)
-    labels: dict[str, str] = {}
-    for p in policies:
-        rp = resolve_policy(p, env)
-        for w in rp.params.get("warnings", []) if rp.kind == "sb3" else ():  # also in report.md
-            print(f"warning: {rp.label}: {w}", file=sys.stderr)
-        if rp.label in labels:
-            raise ValueError(f"--policies {labels[rp.label]!r} and {p!r} both run as {rp.label!r}: give each "
-                             "policy once (a run's label names what ran)")
-        labels[rp.label] = p
-    env.close()
 
 
 def _workers(n: int | None) -> int:
@@ -177,13 +149,13 @@ def _evaluate(args: argparse.Namespace, command: list[str]) -> int:
         from evaluate.studies.paper import EX1_SCENARIO, EX2_SCENARIO, paper_specs
         from evaluate.studies.paper_report import write_paper_outputs as write
 
-        _validate([EX2_SCENARIO, EX1_SCENARIO], ["M4"], sets)
+        validate_runs([EX2_SCENARIO, EX1_SCENARIO], ["M4"], sets)
         specs = paper_specs(seeds=seeds or (0,), decimate=args.decimate, beyond=not args.no_beyond,
                             overrides=sets, rel_band=args.band_rel, abs_band=args.band_abs)
     else:
         from rov_gym import get_scenario
 
-        _validate(args.scenarios, args.policies, sets)
+        validate_runs(args.scenarios, args.policies, sets)
         specs = []
         for sc in args.scenarios:
             scenario = get_scenario(sc, **sets)

@@ -26,6 +26,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from evaluate.engine.policies import parse_value, resolve_policy
 from rov_gym import validation
 
 #: Exceptions that mean "bad input" (named by the project's checks): one line, exit status 2.
@@ -193,3 +194,34 @@ def backend_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     """The :func:`evaluate.engine.ray_backend.run_specs` keyword arguments of :func:`add_backend_arguments`' options."""
     return {"backend": args.backend, "address": args.ray_address, "batch_size": args.batch_size,
             "max_retries": args.max_retries}
+
+
+# ------------------------------------------------------------------ what the run commands share
+def parse_sets(items: Sequence[str] | None) -> dict[str, Any]:
+    """``["tc=7", "current_ned=(0.1,0.05,0)"] -> {"tc": 7, "current_ned": (0.1, 0.05, 0)}``."""
+    out: dict[str, Any] = {}
+    for item in items or ():
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise ValueError(f"bad --set {item!r}: expected field=value (a Scenario field)")
+        out[key.strip()] = parse_value(value)
+    return out
+
+
+def validate_runs(scenarios: Sequence[str], policies: Sequence[str], sets: dict[str, Any]) -> None:
+    """Fail before any simulation: unknown scenario or field, unknown policy (messages list the valid ones)."""
+    from rov_gym import ROVTrackEnv, get_scenario
+
+    for sc in scenarios:
+        get_scenario(sc, **sets)
+    env = ROVTrackEnv(scenarios[0], **sets)
+    labels: dict[str, str] = {}
+    for p in policies:
+        rp = resolve_policy(p, env)
+        for w in rp.params.get("warnings", []) if rp.kind == "sb3" else ():  # also in report.md
+            print(f"warning: {rp.label}: {w}", file=sys.stderr)
+        if rp.label in labels:
+            raise ValueError(f"--policies {labels[rp.label]!r} and {p!r} both run as {rp.label!r}: give each "
+                             "policy once (a run's label names what ran)")
+        labels[rp.label] = p
+    env.close()

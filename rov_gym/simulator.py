@@ -15,6 +15,7 @@ environments are batched.
 from __future__ import annotations
 
 import sys
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -23,10 +24,23 @@ from rov_gym import _kernels, validation
 from rov_gym.actuators import Actuator, make_actuator
 from rov_gym.kernel_dispatch import SerialOrThreaded
 from rov_gym.kinetics import pack_params
+from rov_gym.ocean_sim import OceanRuntime
 from rov_gym.params import VehicleParams, load_vehicle
+from rov_gym.references import (
+    FAMILIES,
+    MIXED,
+    ReferenceFamily,
+    ReferenceRows,
+    TableRows,
+    check_feasible,
+    is_family_name,
+    make_rows,
+    rows_for,
+)
+from rov_gym.references.user import is_import_name, load_reference
 from rov_gym.scenarios import Randomization, Scenario
 from rov_gym.spaces import OBS_DIM
-from rov_gym.trajectories import Trajectory, make_trajectory
+from rov_gym.trajectories import TRAJECTORIES, Trajectory, make_trajectory
 
 NOISE_BLOCK = 256
 #: The arrays of an ``info`` dict in a row of :attr:`BatchSimulator.last_info`.
@@ -64,13 +78,63 @@ def _check_randomization(rnd: Randomization, vehicle: VehicleParams) -> None:
                          f"{rnd.weight_minus_buoyancy:g}: a larger shift can make the buoyancy negative")
 
 
+def make_reference_rows(scenario: Scenario, trajectory: Trajectory | ReferenceFamily | str | None, n: int,
+                        vehicle: VehicleParams, actuator: Actuator) -> ReferenceRows:
+    """The reference source of ``n`` environments: the given trajectory or family, else the scenario's.
+
+    ``trajectory`` (or, when ``None``, ``scenario.trajectory``) is a reference object, a pose callable, or a name:
+    a bundled trajectory (``"helix"``), a family (``"survey"``, ``"mixed"``) or ``"module:Name"`` to import.
+    A user's reference (an object or an imported one) is checked with :func:`rov_gym.check_feasible` (a warning).
+
+    A reference of time alone is tabulated once on the episode grid (``n_steps + 1`` rows for all
+    environments); a family draws a parameter row per environment at reset (:mod:`rov_gym.references`).
+    """
+    n_steps, dt = scenario.n_steps, float(scenario.dt)
+    kwargs = scenario.trajectory_kwargs if trajectory is None else {}
+    if trajectory is None:
+        trajectory = scenario.trajectory
+    user = not isinstance(trajectory, str) or is_import_name(trajectory)
+    if isinstance(trajectory, str) and is_import_name(trajectory):
+        trajectory, kwargs = load_reference(trajectory, kwargs), {}
+    if isinstance(trajectory, str) and is_family_name(trajectory):
+        return make_rows(trajectory, kwargs, n, n_steps, dt)
+    if isinstance(trajectory, ReferenceFamily):
+        return rows_for(trajectory, n, n_steps, dt)
+    if isinstance(trajectory, str) and trajectory not in TRAJECTORIES:
+        raise ValueError(f"unknown trajectory {trajectory!r}; valid names: {sorted(TRAJECTORIES)}, the families "
+                         f"{sorted(FAMILIES)}, {MIXED!r}, or 'module:Name' of your own")
+    traj = make_trajectory(trajectory, **kwargs)
+    # The reference depends on time only, and time is step * dt: tabulate it once.
+    table = np.ascontiguousarray(np.concatenate(traj.evaluate(np.arange(n_steps + 1) * dt), axis=-1))
+    if table.shape != (n_steps + 1, 18) or not np.all(np.isfinite(table)):
+        raise ValueError("the trajectory must return finite values of shape (T, 6) within the scenario's duration")
+    if user:
+        warn_if_infeasible(scenario, vehicle, actuator, (table[:, :6], table[:, 6:12], table[:, 12:]))
+    return TableRows(table, n, n_steps, dt)
+
+
+def warn_if_infeasible(scenario: Scenario, vehicle: VehicleParams, actuator: Actuator,
+                       samples: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    """Warn (once per simulator) when a user's reference asks more than the scenario's vehicle and actuator give
+    (:func:`rov_gym.check_feasible`, with the scenario's largest current as the margin)."""
+    rnd = scenario.randomization
+    current = float(np.linalg.norm(scenario.current_ned[:2]))
+    if rnd is not None:
+        current += rnd.current_speed_max * (1.0 + rnd.current_variation)
+    report = check_feasible(samples, vehicle, actuator, current_speed=current)
+    if not report.ok:
+        warnings.warn(f"the reference of scenario {scenario.name!r} asks more than the vehicle can give: "
+                      + "; ".join(report.violations()), stacklevel=3)
+
+
 class BatchSimulator:
     """N BlueROV2s on one scenario: state, actuator, reference, disturbances, reward.
 
     Args:
         scenario: The scenario (see :mod:`rov_gym.scenarios`).
         num_envs: Number of vehicles N.
-        trajectory: Optional trajectory (object or pose callable) overriding ``scenario.trajectory``.
+        trajectory: Optional trajectory (object or pose callable) or
+            :class:`~rov_gym.references.ReferenceFamily` overriding ``scenario.trajectory``.
         vehicle: Optional :class:`VehicleParams` overriding ``scenario.vehicle``.
     """
 
@@ -83,8 +147,6 @@ class BatchSimulator:
             _check_randomization(scenario.randomization, self.vehicle)
         self.actuator: Actuator = make_actuator(
             scenario.actuator, **({"wrench_limit": scenario.wrench_limit} if scenario.actuator == "ideal" else {}))
-        self.trajectory = make_trajectory(trajectory) if trajectory is not None else make_trajectory(
-            scenario.trajectory, **scenario.trajectory_kwargs)
         self.dt = float(scenario.dt)
         self.n_steps = scenario.n_steps
         # Refuse before allocating: per env the noise block and a few copies of state and observation.
@@ -95,14 +157,13 @@ class BatchSimulator:
                               validation.MAX_ALLOCATION_BYTES, "bytes of simulator state",
                               f"use fewer environments than {self.n} or shorter episodes")
         self.action_scale = self.actuator.wrench_limits
-        # The reference depends on time only, and time is step * dt: tabulate it once.
-        ref = self.trajectory.evaluate(np.arange(self.n_steps + 1) * self.dt)
-        self.reference_table = np.ascontiguousarray(np.concatenate(ref, axis=-1))  # (n_steps+1, 18)
-        if not np.all(np.isfinite(self.reference_table)):
-            raise ValueError("the trajectory returned non-finite values within the scenario's duration")
+        #: Each environment's reference, one (N, 18) block per step (rov_gym.references.rows).
+        self.reference_rows = make_reference_rows(scenario, trajectory, self.n, self.vehicle, self.actuator)
         rnd = scenario.randomization
         self._randomized = rnd is not None
-        self._noise = rnd is not None and rnd.has_noise
+        cond = scenario.conditions
+        # Sensors (raw samples or the estimate) replace the observation noise of the randomisation.
+        self._noise = rnd is not None and rnd.has_noise and not (cond is not None and cond.replaces_observation)
         self._noise_std = rnd.noise_std if self._noise else None
         self._varying_current = rnd is not None and rnd.current_speed_max > 0
         n, n_act = self.n, self.actuator.n_states
@@ -116,6 +177,10 @@ class BatchSimulator:
         self._flags = np.zeros((4, n), dtype=bool)  # saturated, diverged, pitch_singular, truncated
         self.saturated, self.diverged, self.pitch_singular = self._flags[0], self._flags[1], self._flags[2]
         self.current_base = np.broadcast_to(np.asarray(scenario.current_ned, dtype=float), (n, 3)).copy()
+        # The fluid at each vehicle, held over a control period: velocity and acceleration in NED (_kernels.CUR_*).
+        self.fluid = np.zeros((n, _kernels.CURRENT_SIZE))
+        self.fluid[:, _kernels.CUR_VELOCITY:_kernels.CUR_VELOCITY + 3] = self.current_base
+        self.faults = _kernels.healthy_faults(n, self.actuator.n_actuators)
         self.current_params = np.zeros((n, 4))  # mean speed, heading, phase of speed, phase of heading
         self.noise_block = np.zeros((n, NOISE_BLOCK, 12)) if self._noise else None
         self._step_kernel = SerialOrThreaded(_kernels.control_step_serial, _kernels.control_step_parallel)
@@ -124,8 +189,16 @@ class BatchSimulator:
         # The last observation and info rows (true eta, nu, eta_d, requested and applied wrench; INFO_SLICES).
         # Every step writes them into fresh arrays, which the environments hand out without copying; a
         # handed-out array is never written again (writers go through _writable_outputs: copy on write).
+        self.ocean = None if cond is None else OceanRuntime(cond, n, self.dt, self.actuator.n_actuators,
+                                                            _kernels.INFO_SIZE)
+        #: The arrays of an ``info`` dict in a row of :attr:`last_info` (:data:`INFO_SLICES` and the ocean's).
+        self.info_slices: dict[str, slice | int] = dict(INFO_SLICES)
+        info_size = _kernels.INFO_SIZE
+        if self.ocean is not None:
+            self.info_slices.update(self.ocean.info_slices)
+            info_size = self.ocean.info_end
         self.last_obs = np.zeros((n, OBS_DIM))
-        self.last_info = np.zeros((n, _kernels.INFO_SIZE))
+        self.last_info = np.zeros((n, info_size))
         self._outputs_handed_out = False
         self._spare_outputs: tuple[np.ndarray, np.ndarray] | None = None
         # The kernel's static arguments, packed (fewer arguments: a cheaper call, which a single env feels).
@@ -133,7 +206,8 @@ class BatchSimulator:
         self._cfg = _kernels.pack_step_config(
             self.dt, scenario.substeps, float(act.D),
             [scenario.max_position_error, scenario.max_speed, scenario.max_pitch],
-            [w.w_position, w.w_attitude, w.w_effort, w.divergence_penalty], self.action_scale, self._noise_std)
+            [w.w_position, w.w_attitude, w.w_effort, w.divergence_penalty], self.action_scale, self._noise_std,
+            self.n_steps)
         self._mats = np.ascontiguousarray(np.stack([act.pseudo_inverse_T, act.allocation]))
         self._u_lim = np.ascontiguousarray(np.stack([act.u_min, act.u_max]))
         self._act_k = np.ascontiguousarray(np.concatenate([act.A, act.B.reshape(-1, 1), act.C.reshape(-1, 1)], axis=1))
@@ -173,10 +247,14 @@ class BatchSimulator:
         self.saturated[idx] = False
         self._flags[3, idx] = False  # not truncated
         self.step_count[idx] = 0
+        idx = np.asarray(idx, dtype=np.int64)
+        self.reference_rows.reset(idx, rngs)  # the reference's draws come after the plant's, current's, noise's
         self._writable_outputs()
+        if self.ocean is not None:
+            self.ocean.reset(idx, rngs, self.state, self.faults, self.last_info)
         self.last_info[idx, INFO_SLICES["eta"]] = self.state[idx, :6]
         self.last_info[idx, INFO_SLICES["nu"]] = self.state[idx, 6:12]
-        self.last_info[idx, INFO_SLICES["eta_d"]] = self.reference_table[0, :6]
+        self.last_info[idx, INFO_SLICES["eta_d"]] = self.reference_rows.rows(idx, self.step_count[idx])[:, :6]
         self.last_info[idx, INFO_SLICES["tau_request"]] = 0.0  # no wrench requested or applied yet
         self.last_info[idx, INFO_SLICES["tau_applied"]] = 0.0
 
@@ -278,15 +356,25 @@ class BatchSimulator:
                 if rngs is None:
                     raise ValueError("rngs are required to draw sensor noise in this scenario")
                 self.noise_block[i] = rngs[i].standard_normal((NOISE_BLOCK, 12))
-        cur = self.current(self.step_count * self.dt + 0.5 * self.dt) if self._varying_current else self.current_base
+        if self._varying_current and self.ocean is None:
+            self.fluid[:, _kernels.CUR_VELOCITY:_kernels.CUR_VELOCITY + 3] = self.current(
+                self.step_count * self.dt + 0.5 * self.dt)
         obs, info = self._fresh_outputs()
         if active is not self._all_active:  # the environments not stepped keep their outputs
             idle = ~active
             obs[idle], info[idle] = self.last_obs[idle], self.last_info[idle]
+        if self.ocean is not None:
+            base = self.current(self.step_count * self.dt + 0.5 * self.dt) if self._varying_current \
+                else self.current_base
+            self.ocean.before_step(active, self.step_count, self.state, base, self.fluid, self.faults, self.u, info)
+        ref = self.reference_rows.next_rows(self.step_count)  # every environment's reference after this step
         if not self._step_kernel(self.n, active, action, self._cfg, self._mats, self._u_lim, self._act_k, self.state,
-                                 self.u, self.params, cur, self.step_count, self.reference_table, self._noise_block_k,
-                                 self._taus, self._flags, self.last_reward, obs, info):
+                                 self.u, self.faults, self.params, self.fluid, self.step_count, ref,
+                                 self._noise_block_k, self._taus, self._flags, self.last_reward, obs, info):
             _non_finite_action()
+        self.reference_rows.commit(active)
+        if self.ocean is not None:
+            self.ocean.after_step(active, self.step_count, self.state, self.faults, obs, info)
         self._spare_outputs = (self.last_obs, self.last_info)
         self.last_obs, self.last_info, self._outputs_handed_out = obs, info, False
         return self.diverged, self.pitch_singular
@@ -294,7 +382,7 @@ class BatchSimulator:
     # ------------------------------------------------------------------ outputs
     def reference(self) -> np.ndarray:
         """``[eta_d, eta_d_dot, eta_d_ddot]`` (N, 18) at each environment's current time."""
-        return self.reference_table[np.minimum(self.step_count, self.n_steps)]
+        return self.reference_rows.rows(np.arange(self.n), self.step_count)
 
     @property
     def time(self) -> np.ndarray:
@@ -309,8 +397,10 @@ class BatchSimulator:
             rows = np.arange(self.n)[idx]
             nav = nav + self._noise_std * self.noise_block[rows, k]
         obs[:, :12] = nav
-        obs[:, 12:30] = self.reference_table[np.minimum(self.step_count[idx], self.n_steps)]
+        obs[:, 12:30] = self.reference_rows.rows(np.arange(self.n)[idx], self.step_count[idx])
         obs[:, 30] = self.step_count[idx] * self.dt
+        if self.ocean is not None:
+            self.ocean.observe(np.arange(self.n)[idx], obs)
         return obs
 
     def truncated(self) -> np.ndarray:
