@@ -70,7 +70,6 @@ nav:
       - results/index.md
       - Paper reproduction: results/paper.md
       - Learned policies: results/learned.md
-      - Robustness: results/robustness.md
   - Design:
       - Architecture: architecture.md
   - API reference:

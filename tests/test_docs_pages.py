@@ -59,7 +59,7 @@ def test_bad_arguments_are_named(tmp_path: Path, capsys: pytest.CaptureFixture[s
 
 def test_the_committed_results_pages_are_generated() -> None:
     pages = sorted(p for p in RESULTS.glob("*.md") if p.name != "index.md")
-    assert {p.stem for p in pages} >= {"paper", "learned", "robustness"}
+    assert {p.stem for p in pages} >= {"paper", "learned"}
     for page in pages:
         assert page.read_text(encoding="utf-8").splitlines()[0] == MARKER, f"{page} was not written by evaluate docs"
         for target in re.findall(r"!\[[^\]]*\]\(([^)\s]+)\)", page.read_text(encoding="utf-8")):
