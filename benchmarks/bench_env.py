@@ -1,12 +1,12 @@
 """Speed of every workflow, in one run: env only, env + controller, evaluate end to end.
 
-    python benchmarks/bench_env.py [--seconds 1.0] [--sizes 1024 4096] [--readme README.md] [--only suite]
+    python benchmarks/bench_env.py [--seconds 1.0] [--sizes 1024 4096] [--docs docs/performance.md] [--only suite|ocean]
 
 Every figure is measured in this run, in env-steps per second (one control period of one vehicle),
 per core (divided by the threads the configuration uses) and as a real-time factor (simulated
 seconds per wall second, summed over the vehicles). Ratios are against the baseline measured in
 the same run: the bare single ``ROVTrackEnv.step``, and for the vector env also Gymnasium's
-``SyncVectorEnv`` over the same single env. ``--readme`` rewrites the table between the
+``SyncVectorEnv`` over the same single env. ``--docs`` rewrites the table between the
 ``<!-- speed-table -->`` markers of that file. Set-up of the env rows: ``paper-example-1``, 1 ms
 control period, ``ideal`` actuator, RK4; controller and evaluate rows: ``paper-example-2`` (von
 Benzon's thrusters, helix); suite rows: every ``suite-*`` task against ``field`` (T200, 10 ms), without a
@@ -118,7 +118,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seconds", type=float, default=1.5, help="measuring time per figure")
     parser.add_argument("--sizes", type=int, nargs="+", default=[1024, 4096])
     parser.add_argument("--eval-duration", type=float, default=10.0, help="simulated s of each evaluate run")
-    parser.add_argument("--readme", type=Path, help="rewrite the speed table of this file")
+    parser.add_argument("--docs", type=Path, help="rewrite the speed table of this page (docs/performance.md)")
     parser.add_argument("--only", choices=("suite", "ocean"), help="measure only this section")
     args = parser.parse_args(argv)
     sec = args.seconds
@@ -139,7 +139,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.only in (None, "ocean"):
         ocean_rows(add, sec, max(args.sizes))
     if args.only == "ocean":
-        print_table(rows, header, args.readme)
+        print_table(rows, header, args.docs)
         return
 
     # ---------------------------------------------------------------- env only
@@ -209,7 +209,7 @@ def main(argv: list[str] | None = None) -> None:
             add("evaluate", f"`evaluate.engine.runner.run` M4, {seeds} seed(s) × {args.eval_duration:g} s", rate,
                 threads_for(seeds), dt, f"{rate / bare:.2f} × single env")
 
-    print_table(rows, header, args.readme)
+    print_table(rows, header, args.docs)
 
 
 def ocean_rows(add: Callable[..., None], sec: float, n: int) -> None:
@@ -232,7 +232,7 @@ def ocean_rows(add: Callable[..., None], sec: float, n: int) -> None:
         add("ocean", f"single `ROVTrackEnv`, `{name}`", single, 1, dt, f"{single / base1:.2f} × field")
 
 
-def print_table(rows: list, header: str, readme: Path | None) -> None:
+def print_table(rows: list, header: str, docs: Path | None) -> None:
     load1 = os.getloadavg()
     print(f"\nload average after: {load1[0]:.2f}\n")
     lines = [f"Measured by `python benchmarks/bench_env.py` ({header}; after: {load1[0]:.2f}).", "",
@@ -243,13 +243,13 @@ def print_table(rows: list, header: str, readme: Path | None) -> None:
                      f"{ratio} |")
     table = "\n".join(lines)
     print(table)
-    if readme is not None:
-        text = readme.read_text()
+    if docs is not None:
+        text = docs.read_text()
         pattern = re.compile(re.escape(TABLE_START) + ".*?" + re.escape(TABLE_END), re.S)
         if not pattern.search(text):
-            raise SystemExit(f"{readme} has no {TABLE_START} ... {TABLE_END} markers")
-        readme.write_text(pattern.sub(lambda _: f"{TABLE_START}\n{table}\n{TABLE_END}", text))
-        print(f"\nwrote the table into {readme}")
+            raise SystemExit(f"{docs} has no {TABLE_START} ... {TABLE_END} markers")
+        docs.write_text(pattern.sub(lambda _: f"{TABLE_START}\n{table}\n{TABLE_END}", text))
+        print(f"\nwrote the table into {docs}")
 
 
 if __name__ == "__main__":

@@ -43,6 +43,8 @@ STUDIES = {
     "ablation": ("evaluate.studies.ablation", "why the residual on M4 is hard: M4's terms removed one by one"),
     "benchmark": ("evaluate.studies.benchmark", "policies across the reference suite's tasks: a leaderboard"),
     "ocean": ("evaluate.studies.ocean", "M1-M4 and the learned policies on each ocean tier, one episode per tier"),
+    # not a study, but a command with its own options too: the docs' Results pages from studies' outputs
+    "docs": ("evaluate.output.docs_pages", "write docs/results/NAME.md from the output directory of a command"),
 }
 SUBCOMMANDS = ("run", "paper", "list", *STUDIES)
 
