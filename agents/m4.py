@@ -1,4 +1,4 @@
-"""M4: the paper's predefined-time SMC with an adaptive fuzzy logic system (SPEC.md §4, Vo et al. 2025 §4).
+"""M4: the paper's predefined-time SMC with an adaptive fuzzy logic system (docs/model.md#m4, Vo et al. 2025 §4).
 
 With ``ell`` of Lemma 1 (:func:`agents.predefined_time.ell`), for each DOF:
 
@@ -18,7 +18,7 @@ With ``ell`` of Lemma 1 (:func:`agents.predefined_time.ell`), for each DOF:
   ``Psi_j = prod_i mu_j(x_i) / sum_j prod_i mu_j(x_i)``, computed in the log domain (log-sum-exp):
   the plain product underflows to 0/0 for errors of a metre.
 
-Decisions (SPEC.md §4), each an option:
+Decisions (docs/model.md, D6–D9), each an option:
 
 * ``sigma21_variant``: ``"proof"`` (default) takes ``sigma21 = sigma22 = sigma2 n^((1 - alpha)/2)`` (n = 6), the
   gain the power-mean step of the paper's proof needs; ``"printed"`` takes the printed

@@ -1,6 +1,6 @@
 """M2 (nonsingular fast terminal SMC, Ali et al. 2020) and M3 (its predefined-time version, Yu et al. 2022).
 
-Both use the surface ``s = e1 + (1/w) sig(e1)^p + (1/b) sig(e1_dot)^q`` (SPEC.md §4) and the control
+Both use the surface ``s = e1 + (1/w) sig(e1)^p + (1/b) sig(e1_dot)^q`` (docs/model.md#m2) and the control
 
     tau = C_o nu + D_o nu + M_o J^{-1} (-J_dot nu + eta_d_ddot
           - (b/q) |e1_dot|^(1-q) ⊙ (R(s) + e1_dot + (p/w) |e1|^(p-1) ⊙ e1_dot))
@@ -41,7 +41,7 @@ from agents.base import Controller, as_gain, check_switching, pack_law, sig, swi
 
 def conservative_cv(k31: float | np.ndarray, k32: float | np.ndarray, p32: float | np.ndarray,
                     q32: float | np.ndarray) -> np.ndarray:
-    """M3's ``C_v = 1/2 (1 / (k31 (1 - p32)) + 1 / (k32 (q32 - 1)))`` (SPEC.md §4 Decision); 5.625 for Table 3."""
+    """M3's ``C_v = 1/2 (1 / (k31 (1 - p32)) + 1 / (k32 (q32 - 1)))`` (docs/model.md#d5); 5.625 for Table 3."""
     k31, k32 = as_gain(k31, "k31"), as_gain(k32, "k32")
     p32 = as_gain(p32, "p32", minimum=0.5, maximum=1.0)
     q32 = as_gain(q32, "q32", minimum=1.0)

@@ -1,4 +1,4 @@
-"""The controllers' nominal model of the vehicle (SPEC.md §4), built once from :class:`VehicleParams`.
+"""The controllers' nominal model of the vehicle (docs/model.md#nominal-model), built once from :class:`VehicleParams`.
 
     M_o nu_dot + C_o(nu) nu + D_o(nu) nu = tau
 

@@ -1,4 +1,4 @@
-"""The predefined-time mathematics of the paper's Lemma 1 (SPEC.md §4, "M4").
+"""The predefined-time mathematics of the paper's Lemma 1 (docs/model.md#lemma-1, "M4").
 
 Lemma 1 (Vo et al. 2025): if a positive definite ``V`` satisfies
 

@@ -1,4 +1,4 @@
-"""M1: conventional sliding-mode control (von Benzon et al. 2022; the paper's §5.1), SPEC.md §4.
+"""M1: conventional sliding-mode control (von Benzon et al. 2022; the paper's §5.1), docs/model.md#m1.
 
     s   = k10 e1 + e1_dot
     tau = C_o nu + D_o nu + M_o J^{-1} (-J_dot nu + eta_d_ddot - k10 e1_dot - k11 s - k12 sign(s))

@@ -141,7 +141,7 @@ def _trig_shift(x0, trig0, x, trig):
 
 
 # ---------------------------------------------------------------------------------------------
-# The equations of motion, one term per function (Fossen 2021; SPEC.md §2), inlined into _derivative.
+# The equations of motion, one term per function (Fossen 2021; docs/model.md#kinetics), inlined into _derivative.
 
 
 @nb.njit(inline="always", **_JIT)
@@ -589,7 +589,7 @@ def control_step_parallel(active, action, cfg, mats, u_lim, act, state, u, fault
 
 @nb.njit(inline="always", **_JIT)
 def kinematic_terms_row(trig, nu, eta_dot_out, jdot_nu_out):
-    """``J(eta) nu`` and the analytic ``J_dot(eta, nu) nu`` (SPEC.md §2) of one row; ``trig`` of ``eta``."""
+    """``J(eta) nu`` and the analytic ``J_dot(eta, nu) nu`` (docs/model.md#kinematics) of one row; ``trig`` of ``eta``."""
     cf, sf, ct, st, cp, sp = trig[0], trig[1], trig[2], trig[3], trig[4], trig[5]
     tt = st / ct
     r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
@@ -677,7 +677,7 @@ def restoring_force_row(trig, weight, buoyancy, r_g, r_b, out):
 
 @nb.njit(**_JIT)
 def kinematic_terms(eta, nu, eta_dot_out, jdot_nu_out):
-    """Rows of ``J(eta) nu`` and the analytic ``J_dot(eta, nu) nu`` (SPEC.md §2)."""
+    """Rows of ``J(eta) nu`` and the analytic ``J_dot(eta, nu) nu`` (docs/model.md#kinematics)."""
     trig = np.empty(6)
     for i in range(eta.shape[0]):
         attitude_trig(eta[i], trig)

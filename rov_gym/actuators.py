@@ -1,6 +1,6 @@
 """Actuator models: from a requested body wrench to thruster commands and the applied wrench.
 
-Three models (SPEC.md §2, "Actuators"):
+Three models (docs/model.md#actuators):
 
 * ``ideal``  -- the request is applied directly, clipped to a per-DOF box.
 * ``benzon`` -- von Benzon et al.'s BlueROV2 simulator: 8 thrusters (Heavy layout),
@@ -21,7 +21,7 @@ import numpy as np
 
 from rov_gym import validation
 
-#: BlueROV2 Heavy thruster allocation (rows X, Y, Z, K, M, N; columns T1..T8), SPEC.md §2.
+#: BlueROV2 Heavy thruster allocation (rows X, Y, Z, K, M, N; columns T1..T8), docs/model.md#actuators.
 HEAVY_ALLOCATION = np.array([
     [0.7071, 0.7071, -0.7071, -0.7071, 0.0, 0.0, 0.0, 0.0],
     [-0.7071, 0.7071, -0.7071, 0.7071, 0.0, 0.0, 0.0, 0.0],

@@ -1,4 +1,4 @@
-"""Ocean and navigation conditions beyond the paper (SPEC.md §8), as data: current, waves, faults, sensors.
+"""Ocean and navigation conditions beyond the paper (docs/ocean.md), as data: current, waves, faults, sensors.
 
 An :class:`OceanConditions` is attached to a :class:`~rov_gym.scenarios.Scenario` as its ``conditions``;
 ``None`` (every paper scenario and ``field``) switches every model here off. Each part is optional:
@@ -150,7 +150,7 @@ def depth_factor(z: np.ndarray, profile: str, water_depth: float, exponent: floa
 
 
 def current_ned(speed: np.ndarray, alpha: np.ndarray, beta: np.ndarray) -> np.ndarray:
-    """``V [cos alpha cos beta, sin beta, sin alpha cos beta]`` (SPEC.md §8), shape ``(..., 3)``."""
+    """``V [cos alpha cos beta, sin beta, sin alpha cos beta]`` (docs/ocean.md), shape ``(..., 3)``."""
     return np.stack([speed * np.cos(alpha) * np.cos(beta), speed * np.sin(beta),
                      speed * np.sin(alpha) * np.cos(beta)], axis=-1)
 
@@ -273,7 +273,7 @@ def orbital_kinematics(components: np.ndarray, x: float, y: float, z: float, t: 
     """Orbital velocity and its time derivative (NED, m/s and m/s^2) at ``(x, y, z)``, ``z >= 0`` down.
 
     Per component: horizontal ``omega a e^{-kz} cos(theta)`` along ``chi``, vertical ``-omega a e^{-kz} sin(theta)``
-    (SPEC.md §8); the acceleration is the derivative in ``t`` at the fixed point. Above the surface
+    (docs/ocean.md); the acceleration is the derivative in ``t`` at the fixed point. Above the surface
     (``z < 0``) the surface values are taken.
     """
     a, w, k, chi, phi = components.T

@@ -1,4 +1,4 @@
-"""The ocean tiers: named :class:`~rov_gym.ocean.OceanConditions` and their scenarios (SPEC.md §8).
+"""The ocean tiers: named :class:`~rov_gym.ocean.OceanConditions` and their scenarios (docs/ocean.md).
 
 Each tier adds one model to the one before; every tier scenario is ``field`` (T200 thrusters, randomised
 plant, random initial pose, 10 ms control period, 40 s helix) with its slowly varying sinusoidal current

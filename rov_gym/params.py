@@ -2,7 +2,7 @@
 
 Every number that describes a vehicle lives in one data file with its source;
 this module only reads, validates and derives from them. Added mass and damping
-are stored as **positive magnitudes** (SPEC.md §2).
+are stored as **positive magnitudes** (docs/model.md#d2).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Named, documented scenarios (SPEC.md §5): vehicle, actuator, reference, timing, disturbances.
+"""Named, documented scenarios (docs/model.md#scenarios): vehicle, actuator, reference, timing, disturbances.
 
 A :class:`Scenario` is plain data. ``gym.make("ROVTrack-v0", scenario=NAME, **overrides)``
 takes one by name and lets any field be overridden (``dt=0.01``, ``tc=7.0``, ...).

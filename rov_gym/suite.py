@@ -1,4 +1,4 @@
-"""The reference-suite scenarios (SPEC.md §7): one task per family, a mixed training task, under ``field``.
+"""The reference-suite scenarios (docs/reference-suite.md): one task per family, a mixed training task, under ``field``.
 
 Every task is ``field`` (T200 thrusters, randomised plant, current up to 0.3 m/s, sensor noise, random initial
 pose, 10 ms, 40 s) with another reference, and its own published seed sets, disjoint from each other's and

@@ -1,4 +1,4 @@
-"""Reference trajectories with analytic first and second derivatives (SPEC.md §3).
+"""Reference trajectories with analytic first and second derivatives (docs/model.md#reference-trajectories).
 
 A trajectory is any object with ``evaluate(t) -> (eta_d, eta_d_dot, eta_d_ddot)``,
 each of shape ``t.shape + (6,)``. :class:`FunctionTrajectory` wraps a user's
@@ -29,7 +29,7 @@ class Helix:
     """The paper's helix: ``x = 5 + x_sign 5 cos(0.05 t)``, ``y = 5 sin(0.05 t)``, ``z = 0.1 t``,
     ``phi = theta = 0``, ``psi = 2 pi t / 100``.
 
-    ``x_sign = -1`` (default) starts at the origin (SPEC.md §3 Decision); ``+1`` is the
+    ``x_sign = -1`` (default) starts at the origin (docs/model.md#d3); ``+1`` is the
     extracted text read literally.
     """
 

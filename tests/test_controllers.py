@@ -185,7 +185,7 @@ def test_m4_surface_rate_is_fuzzy_error_minus_reaching_control_on_the_nominal_pl
         s, s_dot = surface_rate_on_plant(m4, obs, NOMINAL)
         t = m4.tracking_errors(obs)
         e1, e1_dot = t["e1"], t["e1_dot"]
-        # Lemma 1 / eq. 19 / eq. 27c written out here from SPEC.md, not taken from the controller
+        # Lemma 1 / eq. 19 / eq. 27c written out here from docs/model.md#lemma-1, not taken from the controller
         ell = 1.0 / (0.2 * np.sqrt(3.0))
         sigma2x = 6.0 ** (0.1 if m4.sigma21_variant == "proof" else -0.1)
         q_term = np.pi * ell / m4.tcs * 0.8 * np.abs(e1) ** -0.2 * e1_dot
@@ -267,7 +267,7 @@ def m4_nominal_runs(m4_initial_states) -> dict[str, np.ndarray]:
 
 
 def assert_settled_before(run: dict[str, np.ndarray], bound: float) -> None:
-    first, settled = convergence_times(run["e1"], run["t"])  # band |e| <= max(0.02 |e0|, 1e-3), SPEC §6
+    first, settled = convergence_times(run["e1"], run["t"])  # band |e| <= max(0.02 |e0|, 1e-3), docs/model.md#metrics
     assert np.all(np.isfinite(settled)), "some DOF never settled in the band"
     assert settled.max() <= bound, f"settling times per DOF {np.nanmax(settled, axis=0)} exceed {bound:.3f} s"
     assert np.all(first <= settled)

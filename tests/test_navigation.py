@@ -1,4 +1,4 @@
-"""Navigation sensors and the estimator (SPEC.md §8); the ocean tiers as environments (check_env, batching,
+"""Navigation sensors and the estimator (docs/ocean.md); the ocean tiers as environments (check_env, batching,
 bad input, finiteness)."""
 
 from __future__ import annotations

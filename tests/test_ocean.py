@@ -1,4 +1,4 @@
-"""Ocean models (SPEC.md §8): Gauss-Markov current statistics, depth profile, Galilean invariance, waves, faults."""
+"""Ocean models (docs/ocean.md): Gauss-Markov current statistics, depth profile, Galilean invariance, waves, faults."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Lemma 1 and the sliding phase of M4, checked by direct numerical integration (SPEC.md §4).
+"""Lemma 1 and the sliding phase of M4, checked by direct numerical integration (docs/model.md#lemma-1).
 
 The closed forms of :mod:`agents.predefined_time` are checked against integrations that use only
 the differential equations, so a wrong ``ell``, a wrong ``T*`` or a wrong surface gain fails here.

@@ -1,4 +1,4 @@
-"""Run a policy on a scenario over seeds and measure it (SPEC.md §6).
+"""Run a policy on a scenario over seeds and measure it (docs/model.md#metrics).
 
 One :class:`RunSpec` is one (scenario variant, policy) pair over a list of seeds. :func:`run` builds a
 native :class:`rov_gym.ROVTrackVectorEnv` with one environment per seed (autoreset disabled),

@@ -1,4 +1,4 @@
-"""Tracking and control metrics on recorded time series (SPEC §6).
+"""Tracking and control metrics on recorded time series (docs/model.md#metrics).
 
 The one metrics module of the project: ``evaluate``'s runner and reports, the robustness study,
 ``evaluate.studies.compare`` and the residual environment's episode statistics all use it. Pure NumPy (plus
@@ -7,7 +7,7 @@ The one metrics module of the project: ``evaluate``'s runner and reports, the ro
 Conventions
 -----------
 * ``t``: sample times, shape ``(T,)``, strictly increasing, shared by all episodes of a batch.
-* ``e``: per-DOF tracking error, shape ``(T, 6)`` or batched ``(n_episodes, T, 6)``. SPEC §6 writes
+* ``e``: per-DOF tracking error, shape ``(T, 6)`` or batched ``(n_episodes, T, 6)``. docs/model.md#metrics writes
   ``eta_d - eta``; the controllers' ``e1 = eta - eta_d`` works as well, since every metric here uses
   ``e**2`` or ``|e|`` only.
   The time axis is always ``-2``. **Angle errors (phi, theta, psi) must already be wrapped to the
@@ -348,7 +348,7 @@ def paired_difference_ci(a: np.ndarray, b: np.ndarray, confidence: float = 0.95)
 # one episode batch: the tracking error, the windows, every metric
 # --------------------------------------------------------------------------------------------------
 def tracking_error(eta: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
-    """``e = eta - eta_d`` with the angle errors as smallest signed angles (SPEC §1, :func:`rov_gym.kinematics.ssa`)."""
+    """``e = eta - eta_d`` with the angle errors as smallest signed angles (docs/model.md#conventions, :func:`rov_gym.kinematics.ssa`)."""
     e = np.asarray(eta, dtype=float) - np.asarray(eta_d, dtype=float)
     e[..., 3:] = ssa(e[..., 3:])
     return e
@@ -376,7 +376,7 @@ def metric_windows(duration: float, tc: float, t_ss: float,
 def episode_metrics(t: np.ndarray, e: np.ndarray, tau_request: np.ndarray, tau_applied: np.ndarray,
                     saturated: np.ndarray, windows: Mapping[str, float], rel_band: float = 0.02,
                     abs_band: float = 1e-3) -> dict[str, np.ndarray]:
-    """Every SPEC §6 metric of a batch of full-rate records.
+    """Every docs/model.md#metrics metric of a batch of full-rate records.
 
     Sample alignment (control period ``dt``): sample ``k`` is ``t_k``; ``tau_request[k]`` is the request
     held over ``[t_k, t_k+1)`` (the last row starts no interval and is ignored); ``tau_applied[k]`` the

@@ -1,6 +1,6 @@
-"""The paper reproduction (SPEC.md §5): Example 1 (M4, Tc = 4...9 s) and Example 2 (M1-M4, 70 s) with variants.
+"""The paper reproduction (docs/model.md#scenarios): Example 1 (M4, Tc = 4...9 s) and Example 2 (M1-M4, 70 s) with variants.
 
-The only literal results here are the paper's published Table 4 (SPEC.md §6); everything the report
+The only literal results here are the paper's published Table 4 (docs/model.md#metrics); everything the report
 says about them comes from :mod:`evaluate.output.report` comparing measured numbers.
 """
 
@@ -11,7 +11,7 @@ from typing import Any
 
 from evaluate.engine.runner import RunSpec
 
-#: Vo et al. (2025), Table 4 (RMSE; m for x, y, z and rad for phi, theta, psi), as transcribed in SPEC.md §6.
+#: Vo et al. (2025), Table 4 (RMSE; m for x, y, z and rad for phi, theta, psi), as transcribed in docs/model.md#metrics.
 PAPER_TABLE4: dict[str, tuple[float, ...]] = {
     "M1": (1.8044e-2, 7.157e-3, 1.6382e-2, 1.768e-4, 2.190e-4, 1.777e-4),
     "M2": (2.0615e-2, 8.193e-3, 5.789e-3, 6.606e-4, 3.716e-4, 4.1323e-3),
@@ -25,7 +25,7 @@ EX1_SCENARIO = "paper-example-1"
 EX2_SCENARIO = "paper-example-2"
 #: Example 1's predefined times (s).
 EX1_TCS: tuple[float, ...] = (4.0, 5.0, 6.0, 7.0, 8.0, 9.0)
-#: Example 1's variants: the two CG readings of SPEC.md §2 with the unsaturating ideal actuator, and the
+#: Example 1's variants: the two CG readings of docs/model.md#d1 with the unsaturating ideal actuator, and the
 #: benzon thrusters (the scenario's own wide box applies only to the ideal actuator).
 EX1_VARIANTS: dict[str, dict[str, Any]] = {
     "bluerov2": {"vehicle": "bluerov2"},

@@ -410,7 +410,7 @@ def render_example1(a: Mapping[str, Any], figures: Mapping[tuple[str, str], dict
                     ) -> str:
     parts = ["## Example 1: predefined-time convergence (paper-example-1, M4)",
              "Convergence time = last exit from the band |e| ≤ max(2 % |e(0)|, 1e-3) per DOF, in s. "
-             "Bound = T*(Tcs) + T*(Tcr) with Tcs = Tcr = Tc (SPEC.md §4), the controller's own analytical "
+             "Bound = T*(Tcs) + T*(Tcr) with Tcs = Tcr = Tc (docs/model.md#d7), the controller's own analytical "
              "worst case; the paper claims every time is at most Tc. Cells above Tc are marked **bold**, "
              "above the bound with a †."]
     why = explain_example1(a)

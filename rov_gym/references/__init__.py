@@ -1,4 +1,4 @@
-"""The reference suite (SPEC.md §7): families of references with per-episode parameters.
+"""The reference suite (docs/reference-suite.md): families of references with per-episode parameters.
 
 ==================  ====================================================================================
 ``helix-family``    helix of random radius, rate, climb, direction, heading and yaw mode (rate/path/fixed)
