@@ -589,7 +589,7 @@ def control_step_parallel(active, action, cfg, mats, u_lim, act, state, u, fault
 
 @nb.njit(inline="always", **_JIT)
 def kinematic_terms_row(trig, nu, eta_dot_out, jdot_nu_out):
-    """``J(eta) nu`` and the analytic ``J_dot(eta, nu) nu`` (docs/model.md#kinematics) of one row; ``trig`` of ``eta``."""
+    """``J(eta) nu`` and the analytic ``J_dot(eta, nu) nu`` of one row (docs/model.md#kinematics); ``trig``: of eta."""
     cf, sf, ct, st, cp, sp = trig[0], trig[1], trig[2], trig[3], trig[4], trig[5]
     tt = st / ct
     r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st

@@ -115,7 +115,7 @@ def eta_dot(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
 
 
 def jacobian_dot_nu(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
-    """Analytic ``J_dot(eta, nu) nu`` (docs/model.md#kinematics): ``R_dot = R S(omega)`` and ``T_dot`` by rows; batched."""
+    """Analytic ``J_dot(eta, nu) nu`` (docs/model.md#kinematics): ``R_dot = R S(omega)``, ``T_dot`` by rows; batched."""
     return kinematic_terms(eta, nu)[1]
 
 

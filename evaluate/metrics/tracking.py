@@ -348,7 +348,10 @@ def paired_difference_ci(a: np.ndarray, b: np.ndarray, confidence: float = 0.95)
 # one episode batch: the tracking error, the windows, every metric
 # --------------------------------------------------------------------------------------------------
 def tracking_error(eta: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
-    """``e = eta - eta_d`` with the angle errors as smallest signed angles (docs/model.md#conventions, :func:`rov_gym.kinematics.ssa`)."""
+    """``e = eta - eta_d``, the angle errors as smallest signed angles.
+
+    See docs/model.md#conventions and :func:`rov_gym.kinematics.ssa`.
+    """
     e = np.asarray(eta, dtype=float) - np.asarray(eta_d, dtype=float)
     e[..., 3:] = ssa(e[..., 3:])
     return e

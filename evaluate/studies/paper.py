@@ -1,4 +1,4 @@
-"""The paper reproduction (docs/model.md#scenarios): Example 1 (M4, Tc = 4...9 s) and Example 2 (M1-M4, 70 s) with variants.
+"""The paper reproduction (docs/model.md#scenarios): Example 1 (M4, Tc = 4...9 s), Example 2 (M1-M4, 70 s), variants.
 
 The only literal results here are the paper's published Table 4 (docs/model.md#metrics); everything the report
 says about them comes from :mod:`evaluate.output.report` comparing measured numbers.
