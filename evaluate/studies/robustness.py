@@ -4,12 +4,13 @@
 
 Two parts (every number measured in the run; the defaults are the published study):
 
-**A. field Monte Carlo** -- M1, M2, M3, M4 and M4 + residual (``agents.residual:ResidualPolicy``, the shipped
-policy ``agents/pretrained/m4_residual.json``) on the ``field`` scenario (docs/model.md#scenarios: randomised plant,
-slowly varying current up to 0.3 m/s, sensor noise, random initial pose, T200 thrusters, 40 s, 10 ms), one
-episode per seed of **200000..200999** (1,000 episodes). This range is disjoint from the scenario's ``train_seeds`` (0..999) and from
-its held-out ``eval_seeds`` (100000..100099) on which the residual policy was selected, so no policy has seen
-these episodes. Every policy runs the same episodes (checked with the runner's episode fingerprints).
+**A. field Monte Carlo** -- M1, M2, M3, M4 and M4 + residual (``agents.residual:ResidualPolicy``, the shipped policy
+``agents/pretrained/m4_residual.json``) on the ``field`` scenario (docs/model.md#scenarios: randomised plant, slowly
+varying current up to 0.3 m/s, sensor noise, random initial pose, T200 thrusters, 40 s, 10 ms), one episode per seed
+of **200000..200999** (1,000 episodes). This range is disjoint from the scenario's ``train_seeds`` (0..999) and from
+its held-out ``eval_seeds`` (100000..100099) on which the residual policy was selected, so no policy has seen these
+episodes.
+Every policy runs the same episodes (checked with the runner's episode fingerprints).
 
 **B. paper-example-2 sweep** -- M4 on ``paper-example-2`` (helix, benzon thrusters, 70 s, 1 ms, Tc = 5 s) under
 a constant current of speed ``v`` in {0, 0.1, ..., 0.5} m/s x a **plant** parameter error ``eps`` in
