@@ -15,6 +15,9 @@ Packed arguments (built by the controllers, :meth:`agents.base.Controller._compi
 * ``model`` (:data:`MODEL_SIZE`): the nominal model, layout ``M_*`` below.
 * ``gains`` ``(G, 6)``: per-DOF gains, one row each, in the order of :data:`GAIN_ROWS` for the law.
 * ``scalars``: M4's scalar parameters, order :data:`M4_SCALARS`.
+* ``modulation`` ``(n, 4, 6)`` or ``(0, 4, 6)`` (none): M4's per-environment, per-DOF
+  parameter multipliers of :meth:`agents.m4.PredefinedTimeFuzzySMC.set_modulation`, rows :data:`MODULATION_NAMES`.
+  Absent, the law runs exactly as without it; the identity rows ``(1, 0, 1, 1)`` give the same bits.
 """
 
 from __future__ import annotations
@@ -46,6 +49,11 @@ GAIN_ROWS = {
 #: M4's scalar parameters (the order of ``scalars``).
 M4_SCALARS = ("surface_gain", "reaching_gain", "sigma1", "sigma21", "sigma22", "sigma3", "alpha", "width",
               "use_leakage")
+#: M4's online modulation rows (the order of ``modulation``): adaptation-rate scale, added leakage, surface-gain
+#: scale, reaching-gain scale; identity ``MODULATION_IDENTITY``.
+MODULATION_NAMES = ("gamma_scale", "leakage", "surface_scale", "reaching_scale")
+MODULATION_IDENTITY = (1.0, 0.0, 1.0, 1.0)
+MOD_GAMMA, MOD_LEAKAGE, MOD_SURFACE, MOD_REACHING = 0, 1, 2, 3
 #: Switching functions (:data:`agents.base.SWITCHING_FUNCTIONS`) and M4's rule structures.
 SWITCH_SIGN, SWITCH_BOUNDARY = 0, 1
 RULES_JOINT, RULES_PER_DOF = 0, 1
@@ -116,12 +124,13 @@ def _any_singular(lo, hi, obs):
 
 @nb.njit(**_JIT)
 def _control_range(lo, hi, law, obs, reset, weights, model, mass_matrix, gains, scalars, centres, rules, switching,
-                   tau, action, scale):
+                   tau, action, scale, modulation):
     """Rows ``lo..hi-1``: ``tau[i]`` (and ``action[i]`` if ``scale`` is not empty), M4's weights updated."""
     trig, eta_rate, jdot_nu = np.empty(6), np.empty(6), np.empty(6)
     e1, e1_dot, s, cmd, nu_dot, bias, g = (np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6),
                                            np.empty(6), np.empty(6))
-    e_pow = np.empty(6)
+    e_pow, gs_row, gr_row = np.empty(6), np.empty(6), np.empty(6)
+    modulated = modulation.shape[0] > 0
     n_sets = centres.shape[0]
     n_rules = weights.shape[1]
     psi = np.empty(n_rules * 6)  # psi[k * 6 + dof]
@@ -165,11 +174,14 @@ def _control_range(lo, hi, law, obs, reset, weights, model, mass_matrix, gains, 
                 for k in range(n_rules):
                     for j in range(6):
                         weights[i, k, j] = 0.0
+            for j in range(6):  # the surface and reaching gains of this row (modulated or M4's own)
+                gs_row[j] = gs * modulation[i, MOD_SURFACE, j] if modulated else gs
+                gr_row[j] = gr * modulation[i, MOD_REACHING, j] if modulated else gr
             # one power per input: with t = |x|^(1-alpha), sig(x)^(2-alpha) = x t and sig(x)^alpha = x / t
             for j in range(6):
                 te = abs(e1[j]) ** (1.0 - alpha)
                 e_pow[j] = te
-                s[j] = e1_dot[j] + gs * (sigma1 * e1[j] + sigma21 * (e1[j] * te)
+                s[j] = e1_dot[j] + gs_row[j] * (sigma1 * e1[j] + sigma21 * (e1[j] * te)
                                          + sigma3 * (_ratio(e1[j], te) * _sign(e1[j])))
             # fuzzy basis Psi (agents.m4.PredefinedTimeFuzzySMC.fuzzy_basis)
             if rules == RULES_JOINT:
@@ -203,16 +215,20 @@ def _control_range(lo, hi, law, obs, reset, weights, model, mass_matrix, gains, 
                 estimate = 0.0
                 for k in range(n_rules):
                     estimate += weights[i, k, j] * psi[k * 6 + j]
-                p_term = gs * (sigma1 * e1_dot[j] + sigma21 * a2 * e_pow[j] * e1_dot[j])
+                p_term = gs_row[j] * (sigma1 * e1_dot[j] + sigma21 * a2 * e_pow[j] * e1_dot[j])
                 sj = s[j]
                 ts = abs(sj) ** (1.0 - alpha)
-                tau_r = (gr * (sigma1 * sj + sigma22 * (sj * ts) + sigma3 * (_ratio(sj, ts) * _sign(sj)))
+                tau_r = (gr_row[j] * (sigma1 * sj + sigma22 * (sj * ts) + sigma3 * (_ratio(sj, ts) * _sign(sj)))
                          + gains[0, j] * _switch(sj, switching, gains[3, j]))
                 cmd[j] = o[24 + j] - estimate - p_term - tau_r
             # adaptive law, forward Euler: What += dt gamma (s Psi - leakage What), after the wrench used What
             for k in range(n_rules):
                 for j in range(6):
                     update = s[j] * psi[k * 6 + j]
+                    if modulated:
+                        update = update - (gains[2, j] + modulation[i, MOD_LEAKAGE, j]) * weights[i, k, j]
+                        weights[i, k, j] += (gains[1, j] * modulation[i, MOD_GAMMA, j]) * update
+                        continue
                     if scalars[8] > 0.0:
                         update = update - gains[2, j] * weights[i, k, j]
                     weights[i, k, j] += gains[1, j] * update
@@ -241,19 +257,19 @@ def _control_range(lo, hi, law, obs, reset, weights, model, mass_matrix, gains, 
 
 @nb.njit(**_JIT)
 def control_serial(law, obs, reset, weights, model, mass_matrix, gains, scalars, centres, rules, switching, tau,
-                   action, scale):
+                   action, scale, modulation):
     """The law on every row; ``False`` (nothing computed) if a row is at the pitch singularity."""
     n = obs.shape[0]
     if _any_singular(0, n, obs):
         return False
     _control_range(0, n, law, obs, reset, weights, model, mass_matrix, gains, scalars, centres, rules, switching,
-                   tau, action, scale)
+                   tau, action, scale, modulation)
     return True
 
 
 @nb.njit(parallel=True, **_JIT)
 def control_parallel(law, obs, reset, weights, model, mass_matrix, gains, scalars, centres, rules, switching, tau,
-                     action, scale):
+                     action, scale, modulation):
     """As :func:`control_serial`, rows split in chunks across threads."""
     n = obs.shape[0]
     n_chunks = min(n, 64)
@@ -263,5 +279,5 @@ def control_parallel(law, obs, reset, weights, model, mass_matrix, gains, scalar
         return False
     for c in nb.prange(n_chunks):
         _control_range(c * n // n_chunks, (c + 1) * n // n_chunks, law, obs, reset, weights, model, mass_matrix,
-                       gains, scalars, centres, rules, switching, tau, action, scale)
+                       gains, scalars, centres, rules, switching, tau, action, scale, modulation)
     return True

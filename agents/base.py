@@ -58,6 +58,7 @@ _NO_MASK = np.zeros(0, dtype=bool)
 _NO_SCALE = np.zeros(0)
 _NO_WEIGHTS = np.zeros((0, 1, 6))
 _NO_ACTION = np.zeros((0, 6), dtype=np.float32)
+_NO_MODULATION = np.zeros((0, len(_kernels.MODULATION_NAMES), 6))
 
 
 def pack_law(law: int, gains: list[np.ndarray], *, scalars: list[float] | None = None,
@@ -327,6 +328,10 @@ class Controller(ABC):
         """The adaptive weights the kernel reads and updates in place (none in the base controllers)."""
         return _NO_WEIGHTS
 
+    def _modulation_for_kernel(self) -> np.ndarray:
+        """Per-environment parameter multipliers the kernel reads (none: only M4 has them, :mod:`agents.m4`)."""
+        return _NO_MODULATION
+
     def _compiled(self, obs: np.ndarray, mask: np.ndarray | None = None, *,
                   with_action: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         """``(tau, action)`` of a batch in one compiled call (``action`` ``None`` unless ``with_action``).
@@ -347,7 +352,7 @@ class Controller(ABC):
         tau = np.empty((n, 6))
         ok = self._kernel(n, law, np.ascontiguousarray(obs), _NO_MASK if mask is None else mask,
                           self._weights_for_kernel(), self.nominal.packed, self.nominal.mass_matrix, gains, scalars,
-                          centres, rules, switching, tau, action, scale)
+                          centres, rules, switching, tau, action, scale, self._modulation_for_kernel())
         if not ok:
             kinematic_terms(obs[:, 0:6], obs[:, 6:12])  # raises the reference's KinematicSingularityError
         return tau, (action if with_action else None)

@@ -29,6 +29,14 @@ Decisions (SPEC.md §4), each an option:
   the inputs ``(e1_i, e1_dot_i)``).
 * ``switching``: ``"sign"`` (the paper's) or ``"boundary_layer"`` (``sat(s / boundary_width)``).
 
+Online modulation (beyond the paper; what ``M4+RL`` acts on, :mod:`agents.residual_features`):
+:meth:`PredefinedTimeFuzzySMC.set_modulation` takes per-environment, per-DOF multipliers of M4's own parameters,
+``(n, 4, 6)`` in the order of :data:`MODULATION_NAMES`: the adaptation-rate scale (``gamma_i -> g_i gamma_i``), an
+added leakage (``leakage_i -> leakage_i + l_i``), the surface-gain scale (``pi ell / Tcs`` of eq. 17 and of ``P``
+times ``c_i``) and the reaching-gain scale (``pi ell / Tcr`` of eq. 27c times ``r_i``). They hold for every
+following control step until set again. Without them (the default, ``None``) M4 is the paper's law; the identity
+multipliers :data:`MODULATION_IDENTITY` give the same actions and weights bit for bit (tested).
+
 Theorem 3 holds only while the fuzzy approximation error stays below ``chi``; the restoring moments
 of a vehicle with a CG offset are not in the nominal model, so M4's rotational errors converge
 later on ``bluerov2`` than on ``bluerov2_cg0``. Even with ``Delta = 0`` the adaptive law integrates
@@ -46,6 +54,7 @@ from typing import Any
 import numpy as np
 
 from agents import _kernels
+from agents._kernels import MODULATION_IDENTITY, MODULATION_NAMES
 from agents.base import Controller, as_gain, check_switching, pack_law, sig, switching_function, warn_reallocation
 from agents.predefined_time import ell, m4_bound, settling_time, settling_time_bound, validate_lemma1
 from rov_gym import validation
@@ -171,6 +180,7 @@ class PredefinedTimeFuzzySMC(Controller):
         self._surface_gain = math.pi * self.ell / self.tcs
         self._reaching_gain = math.pi * self.ell / self.tcr
         self._weights: np.ndarray | None = None
+        self._modulation: np.ndarray | None = None
 
     def config(self) -> dict[str, Any]:
         return {**super().config(), "alpha": self.alpha, "sigma1": self.sigma1, "sigma2": self.sigma2,
@@ -200,10 +210,14 @@ class PredefinedTimeFuzzySMC(Controller):
                              ell_value=self.ell)
 
     # ------------------------------------------------------------------ the law, one function per equation
-    def surface(self, e1: np.ndarray, e1_dot: np.ndarray) -> np.ndarray:
-        """Eq. 17: ``s = e1_dot + (pi ell / Tcs)(sigma1 e1 + sigma21 sig(e1)^(2-alpha) + sigma3 sig(e1)^alpha)``."""
+    def surface(self, e1: np.ndarray, e1_dot: np.ndarray, gain: Any = None) -> np.ndarray:
+        """Eq. 17: ``s = e1_dot + (pi ell / Tcs)(sigma1 e1 + sigma21 sig(e1)^(2-alpha) + sigma3 sig(e1)^alpha)``.
+
+        ``gain`` replaces ``pi ell / Tcs`` (a modulated gain, broadcast against ``e1``).
+        """
         a = self.alpha
-        return e1_dot + self._surface_gain * (self.sigma1 * e1 + self.sigma21 * sig(e1, 2.0 - a)
+        gain = self._surface_gain if gain is None else gain
+        return e1_dot + gain * (self.sigma1 * e1 + self.sigma21 * sig(e1, 2.0 - a)
                                               + self.sigma3 * sig(e1, a))
 
     def sliding_phase_error_rate(self, e1: np.ndarray) -> np.ndarray:
@@ -214,9 +228,11 @@ class PredefinedTimeFuzzySMC(Controller):
         e1 = np.asarray(e1, dtype=float)
         return -self.surface(e1, np.zeros_like(e1))
 
-    def surface_rate_known_part(self, e1: np.ndarray, e1_dot: np.ndarray) -> np.ndarray:
-        """Eq. 19's ``P = (pi ell / Tcs)(sigma1 e1_dot + sigma21 (2 - alpha) |e1|^(1-alpha) ⊙ e1_dot)``."""
-        return self._surface_gain * (self.sigma1 * e1_dot
+    def surface_rate_known_part(self, e1: np.ndarray, e1_dot: np.ndarray, gain: Any = None) -> np.ndarray:
+        """Eq. 19's ``P = (pi ell / Tcs)(sigma1 e1_dot + sigma21 (2 - alpha) |e1|^(1-alpha) ⊙ e1_dot)``
+        (``gain`` replaces ``pi ell / Tcs``)."""
+        gain = self._surface_gain if gain is None else gain
+        return gain * (self.sigma1 * e1_dot
                                      + self.sigma21 * (2.0 - self.alpha) * np.abs(e1) ** (1.0 - self.alpha) * e1_dot)
 
     def surface_rate_singular_part(self, e1: np.ndarray, e1_dot: np.ndarray) -> np.ndarray:
@@ -227,13 +243,15 @@ class PredefinedTimeFuzzySMC(Controller):
         with np.errstate(divide="ignore", invalid="ignore"):
             return self._surface_gain * self.sigma3 * self.alpha * np.abs(e1) ** (self.alpha - 1.0) * e1_dot
 
-    def reaching_control(self, s: np.ndarray) -> np.ndarray:
+    def reaching_control(self, s: np.ndarray, gain: Any = None) -> np.ndarray:
         """Eq. 27c, the reaching control.
 
-        ``tau_r = (pi ell / Tcr)(sigma1 s + sigma22 sig(s)^(2-alpha) + sigma3 sig(s)^alpha) + (phibar + chi) sign(s)``.
+        ``tau_r = (pi ell / Tcr)(sigma1 s + sigma22 sig(s)^(2-alpha) + sigma3 sig(s)^alpha) + (phibar + chi) sign(s)``
+        (``gain`` replaces ``pi ell / Tcr``).
         """
         a = self.alpha
-        smooth = self._reaching_gain * (self.sigma1 * s + self.sigma22 * sig(s, 2.0 - a) + self.sigma3 * sig(s, a))
+        gain = self._reaching_gain if gain is None else gain
+        smooth = gain * (self.sigma1 * s + self.sigma22 * sig(s, 2.0 - a) + self.sigma3 * sig(s, a))
         return smooth + (self.phibar + self.chi) * switching_function(s, self.switching, self.boundary_width)
 
     def fuzzy_basis(self, e1: np.ndarray, e1_dot: np.ndarray) -> np.ndarray:
@@ -276,6 +294,57 @@ class PredefinedTimeFuzzySMC(Controller):
     def _weights_for_kernel(self) -> np.ndarray:
         return self._weights
 
+    # ------------------------------------------------------------------ online modulation
+    @property
+    def modulation(self) -> np.ndarray | None:
+        """A copy of the multipliers set by :meth:`set_modulation` ``(n_envs, 4, 6)``, or ``None`` (the paper's law)."""
+        return None if self._modulation is None else self._modulation.copy()
+
+    def set_modulation(self, modulation: np.ndarray | None) -> None:
+        """Per-environment, per-DOF multipliers of M4's parameters for the following control steps (module docstring).
+
+        Args:
+            modulation: ``(n_envs, 4, 6)`` (rows :data:`MODULATION_NAMES`: ``gamma_scale >= 0``, ``leakage >= 0``,
+                ``surface_scale > 0``, ``reaching_scale > 0``), or ``None`` to run the paper's law. ``n_envs`` must
+                be the batch of the following calls.
+
+        Raises:
+            ValueError: naming the row, for a wrong shape, a non-finite value or one out of its range.
+        """
+        if modulation is None:
+            self._modulation = None
+            return
+        m = validation.real_array(modulation, "modulation")
+        if m.ndim != 3 or m.shape[1:] != (len(MODULATION_NAMES), N_DOF) or m.shape[0] == 0:
+            raise ValueError(f"modulation must have shape (n_envs, {len(MODULATION_NAMES)}, {N_DOF}) (rows "
+                             f"{MODULATION_NAMES}), got {m.shape}")
+        for row, name in enumerate(MODULATION_NAMES):
+            values = m[:, row]
+            strict = name in ("surface_scale", "reaching_scale")
+            ok = np.isfinite(values) & ((values > 0) if strict else (values >= 0))
+            if not ok.all():
+                raise ValueError(f"modulation {name} must be finite and {'>' if strict else '>='} 0, got "
+                                 f"{values[~ok][:5].tolist()}")
+        self._modulation = np.ascontiguousarray(m, dtype=float)
+
+    @staticmethod
+    def identity_modulation(n_envs: int) -> np.ndarray:
+        """The multipliers that leave M4 unchanged, ``(n_envs, 4, 6)``."""
+        return np.broadcast_to(np.asarray(MODULATION_IDENTITY, dtype=float)[None, :, None],
+                               (int(n_envs), len(MODULATION_NAMES), N_DOF)).copy()
+
+    def _modulation_rows(self, n_envs: int) -> np.ndarray | None:
+        """The modulation for a batch of ``n_envs`` (``None`` if not set); refuses a batch it was not set for."""
+        m = self._modulation
+        if m is not None and m.shape[0] != n_envs:
+            raise ValueError(f"M4's modulation was set for {m.shape[0]} environments, the batch has {n_envs}: call "
+                             "set_modulation for this batch (or with None)")
+        return m
+
+    def _modulation_for_kernel(self) -> np.ndarray:
+        m = self._modulation_rows(self._weights.shape[0])
+        return super()._modulation_for_kernel() if m is None else m
+
     def _prepare_batch(self, n_envs: int) -> None:
         if self._weights is None or self._weights.shape[0] != n_envs:
             if self._weights is not None and np.any(self._weights):
@@ -295,19 +364,27 @@ class PredefinedTimeFuzzySMC(Controller):
         self._weights[mask] = 0.0
 
     # ------------------------------------------------------------------ control
-    def control_terms(self, observation: np.ndarray, weights: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """All terms of eq. 27 for a batch, with ``weights`` (default: the current ``What``); no state change."""
+    def control_terms(self, observation: np.ndarray, weights: np.ndarray | None = None,
+                      modulation: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """All terms of eq. 27 for a batch, with ``weights`` (default: the current ``What``) and ``modulation``
+        (default: the one set by :meth:`set_modulation`, if any); no state change."""
         t = self.tracking_errors(observation)
         n = t["e1"].shape[0]
         if weights is None:
             weights = self._weights if self._weights is not None and self._weights.shape[0] == n else \
                 np.zeros((n, self.n_rules, N_DOF))
+        if modulation is None:
+            modulation = self._modulation_rows(n)
+        gs = gr = None
+        if modulation is not None:
+            gs = self._surface_gain * modulation[:, MODULATION_NAMES.index("surface_scale")]
+            gr = self._reaching_gain * modulation[:, MODULATION_NAMES.index("reaching_scale")]
         e1, e1_dot = t["e1"], t["e1_dot"]
-        s = self.surface(e1, e1_dot)
+        s = self.surface(e1, e1_dot, gs)
         psi = self.fuzzy_basis(e1, e1_dot)
         estimate = self.fuzzy_estimate(weights, psi)
-        p_term = self.surface_rate_known_part(e1, e1_dot)
-        tau_r = self.reaching_control(s)
+        p_term = self.surface_rate_known_part(e1, e1_dot, gs)
+        tau_r = self.reaching_control(s, gr)
         eta_ddot = t["eta_d_ddot"] - estimate - p_term - tau_r
         tau = self.nominal.wrench_for_pose_acceleration(t["eta"], t["nu"], eta_ddot, t["jdot_nu"])
         return {**t, "s": s, "psi": psi, "fuzzy_estimate": estimate, "P": p_term, "tau_r": tau_r,
@@ -325,6 +402,12 @@ class PredefinedTimeFuzzySMC(Controller):
             return self._compiled(obs)[0]
         terms = self.control_terms(obs, self._weights)
         update = terms["s"][:, None, :] * terms["psi"]
+        modulation = self._modulation_rows(obs.shape[0])
+        if modulation is not None:
+            leakage = self.leakage + modulation[:, None, MODULATION_NAMES.index("leakage")]
+            rate = (self.dt * self.gamma) * modulation[:, None, MODULATION_NAMES.index("gamma_scale")]
+            self._weights += rate * (update - leakage * self._weights)
+            return terms["tau"]
         if np.any(self.leakage):
             update = update - self.leakage * self._weights
         self._weights += (self.dt * self.gamma) * update

@@ -40,6 +40,19 @@ feature is finally clipped to ``[-obs_clip, obs_clip]``. The scales are fixed (i
 :class:`ResidualConfig`) rather than running statistics, so a saved policy needs nothing else.
 Features are built from the (noisy) measured observation the base controller sees, and the base
 command in them is the one the next control step applies.
+
+Online modulation of M4 (``ResidualConfig.modulation``; the ``M4+RL`` action mode)
+---------------------------------------------------------------------------------
+With ``modulation`` naming some of :data:`MODULATED_PARAMETERS`, the learner's action also holds 6 values per
+named parameter (after the wrench residual of the DOFs with authority > 0), mapped per DOF to the multipliers of
+:meth:`agents.m4.PredefinedTimeFuzzySMC.set_modulation` (:func:`modulation_multipliers`): ``gamma``
+``gamma_scale = 1 + a`` (in ``[0, 2]``), ``leakage`` ``leakage_max * max(a, 0)``, ``surface`` and ``reaching``
+``gain_range ** a``. ``a = 0`` is the identity, so the zero action is M4 bit for bit. A modulation chosen at a
+control step takes effect from the next one (that step's base command is in the learner's features) and holds
+for ``hold`` steps. The held modulation actions are appended to the features, and with ``error_integral`` the time
+integral (since the episode start) of the measured position and attitude errors, in the NED frame and Euler
+angles, rotated into the body frame as the errors above (symlog, ``integral_scale``): the memory a slowly
+wandering current needs.
 """
 
 from __future__ import annotations
@@ -73,6 +86,13 @@ BASE_STATE_NAMES = tuple([f"no_fuzzy_delta_{c}" for c in ("X", "Y", "Z", "K", "M
                          + [f"surface_{c}" for c in ("x", "y", "z", "phi", "theta", "psi")])
 
 
+#: The M4 parameters a learner can modulate online (``ResidualConfig.modulation``), in action order.
+MODULATED_PARAMETERS = ("gamma", "leakage", "surface", "reaching")
+_DOF_NAMES = ("X", "Y", "Z", "K", "M", "N")
+#: Names of the error-integral features (``ResidualConfig.error_integral``).
+INTEGRAL_NAMES = tuple([f"int_e_p_b_{c}" for c in "xyz"] + [f"int_e_att_b_{c}" for c in "pqr"])
+
+
 @dataclass(frozen=True)
 class ResidualConfig:
     """How the residual is applied and observed (saved with every trained policy; needed at inference).
@@ -83,6 +103,12 @@ class ResidualConfig:
         hold: Control steps per RL step (the residual is held over them), >= 1.
         base_state: Append the base controller's state (:data:`BASE_STATE_NAMES`, M4's fuzzy term and
             surface) to the features.
+        modulation: The M4 parameters the learner modulates online (a subset of :data:`MODULATED_PARAMETERS`;
+            module docstring); ``()`` (default): a wrench residual only. With modulation, ``authority`` may be 0.
+        leakage_max, gain_range: The modulation maps (leakage ``leakage_max * max(a, 0)`` > 0; gain scale
+            ``gain_range ** a``, ``gain_range > 1``).
+        error_integral: Append the error integrals (:data:`INTEGRAL_NAMES`) to the features.
+        integral_scale: Symlog scale of the error integrals (m s, rad s).
         pos_scale, att_scale, lin_vel_scale, ang_vel_scale, ref_lin_vel_scale, ref_ang_vel_scale,
         ref_lin_acc_scale, ref_ang_acc_scale, surface_scale: Scales ``s`` of the symlog features.
         obs_clip: Features are clipped to ``[-obs_clip, obs_clip]``.
@@ -101,12 +127,26 @@ class ResidualConfig:
     ref_ang_acc_scale: float = 0.01
     surface_scale: float = 0.05
     obs_clip: float = 10.0
+    modulation: tuple[str, ...] = ()
+    leakage_max: float = 2.0
+    gain_range: float = 4.0
+    error_integral: bool = False
+    integral_scale: float = 0.05
 
     def __post_init__(self) -> None:
+        mod = (self.modulation,) if isinstance(self.modulation, str) else tuple(self.modulation)
+        unknown = [m for m in mod if m not in MODULATED_PARAMETERS]
+        if unknown or len(set(mod)) != len(mod):
+            raise ValueError(f"modulation must be distinct names of {MODULATED_PARAMETERS}, got {self.modulation!r}")
+        object.__setattr__(self, "modulation", tuple(m for m in MODULATED_PARAMETERS if m in mod))
+        object.__setattr__(self, "error_integral", bool(self.error_integral))
         auth = np.broadcast_to(np.asarray(self.authority, dtype=float), (6,))
-        if not (np.all(np.isfinite(auth)) and np.all(auth >= 0) and np.all(auth <= 2) and np.any(auth > 0)):
-            raise ValueError(f"authority must be in [0, 2] (scalar or 6 values, at least one > 0), got "
-                             f"{self.authority!r}")
+        if not (np.all(np.isfinite(auth)) and np.all(auth >= 0) and np.all(auth <= 2)
+                and (np.any(auth > 0) or self.modulation)):
+            raise ValueError(f"authority must be in [0, 2] (scalar or 6 values, at least one > 0 unless the action "
+                             f"modulates M4), got {self.authority!r}")
+        if not float(self.gain_range) > 1.0:
+            raise ValueError(f"gain_range must be > 1, got {self.gain_range!r}")
         if isinstance(self.authority, (list, tuple, np.ndarray)):
             object.__setattr__(self, "authority", tuple(float(a) for a in auth))
         if int(self.hold) != self.hold or self.hold < 1:
@@ -114,7 +154,7 @@ class ResidualConfig:
         object.__setattr__(self, "hold", int(self.hold))
         object.__setattr__(self, "base_state", bool(self.base_state))
         for f in dataclasses.fields(self):
-            if f.name in ("authority", "hold", "base_state"):
+            if f.name in ("authority", "hold", "base_state", "modulation", "error_integral"):
                 continue
             v = float(getattr(self, f.name))
             if not np.isfinite(v) or v <= 0:
@@ -131,9 +171,29 @@ class ResidualConfig:
         return np.flatnonzero(self.authority_vector > 0)
 
     @property
-    def action_dim(self) -> int:
-        """The learner's action size (the number of :attr:`active_dofs`)."""
+    def residual_dim(self) -> int:
+        """The wrench residual's share of the action (the number of :attr:`active_dofs`)."""
         return int(self.active_dofs.size)
+
+    @property
+    def action_dim(self) -> int:
+        """The learner's action size: the :attr:`active_dofs`, then 6 per modulated parameter."""
+        return self.residual_dim + 6 * len(self.modulation)
+
+    def split(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A learner's action ``(n, action_dim)`` as the 6-DOF wrench residual ``(n, 6)`` and the modulation
+        actions ``(n, 6 * len(modulation))``."""
+        a = np.asarray(action, dtype=float)
+        a = a.reshape(-1, a.shape[-1]) if a.ndim else a.reshape(1, 1)
+        if not self.modulation:
+            return self.expand(a), np.zeros((a.shape[0], 0))
+        if a.shape[-1] != self.action_dim:
+            raise ValueError(f"action must have {self.action_dim} entries per environment (residual on DOFs "
+                             f"{self.active_dofs.tolist()}, then 6 per modulated parameter {self.modulation}), "
+                             f"got shape {np.shape(action)}")
+        residual = np.zeros((a.shape[0], 6))
+        residual[:, self.active_dofs] = a[:, :self.residual_dim]
+        return residual, a[:, self.residual_dim:]
 
     def expand(self, residual: np.ndarray) -> np.ndarray:
         """A learner's action ``(n, action_dim)`` (or ``(n, 6)``) as the 6-DOF residual ``(n, 6)``, 0 where inactive."""
@@ -141,8 +201,8 @@ class ResidualConfig:
         r = r.reshape(-1, r.shape[-1]) if r.ndim else r.reshape(1, 1)
         if r.shape[-1] == 6:
             return r
-        if r.shape[-1] != self.action_dim:
-            raise ValueError(f"residual must have {self.action_dim} (active DOFs {self.active_dofs.tolist()}) or 6 "
+        if r.shape[-1] != self.residual_dim:
+            raise ValueError(f"residual must have {self.residual_dim} (active DOFs {self.active_dofs.tolist()}) or 6 "
                              f"entries per environment, got shape {np.shape(residual)}")
         out = np.zeros((r.shape[0], 6))
         out[:, self.active_dofs] = r
@@ -151,7 +211,9 @@ class ResidualConfig:
     @property
     def feature_names(self) -> tuple[str, ...]:
         """The names of the features this configuration produces, in order."""
-        return FEATURE_NAMES + (BASE_STATE_NAMES if self.base_state else ())
+        held = tuple(f"mod_{p}_{c}" for p in self.modulation for c in _DOF_NAMES)
+        return (FEATURE_NAMES + (BASE_STATE_NAMES if self.base_state else ()) + held
+                + (INTEGRAL_NAMES if self.error_integral else ()))
 
     @property
     def feature_dim(self) -> int:
@@ -162,13 +224,15 @@ class ResidualConfig:
         d = dataclasses.asdict(self)
         if isinstance(d["authority"], tuple):
             d["authority"] = list(d["authority"])
+        d["modulation"] = list(d["modulation"])
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any] | None) -> ResidualConfig:
         d = dict(d or {})
-        if isinstance(d.get("authority"), list):
-            d["authority"] = tuple(d["authority"])
+        for key in ("authority", "modulation"):
+            if isinstance(d.get(key), list):
+                d[key] = tuple(d[key])
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(d) - names)
         if unknown:
@@ -234,7 +298,7 @@ def residual_features(observation: np.ndarray, base_action: np.ndarray, prev_res
 
 
 def base_state_features(base: Any, observation: np.ndarray, weights: np.ndarray,
-                        config: ResidualConfig | None = None) -> np.ndarray:
+                        config: ResidualConfig | None = None, modulation: np.ndarray | None = None) -> np.ndarray:
     """:data:`BASE_STATE_NAMES` of an M4-like base controller (``control_terms(observation, weights)``,
     ``nominal``, ``action_scale``) for ``(n, 31)`` observations and its fuzzy weights ``(n, k, 6)`` of this
     control step (before the step's update): ``float64`` ``(n, 18)``.
@@ -243,6 +307,7 @@ def base_state_features(base: Any, observation: np.ndarray, weights: np.ndarray,
     commands: ``clip((tau - f) / action_scale, -1, 1) - clip(tau / action_scale, -1, 1)`` (what the command would
     change by without the adaptive term, so a per-DOF multiple of it as residual removes the term where the
     residual has authority), ``f / action_scale``, and the surface ``s`` symlog-scaled by ``surface_scale``.
+    ``modulation`` ``(n, 4, 6)``: M4's online multipliers of these rows (default: none).
     """
     cfg = config or ResidualConfig()
     if not (callable(getattr(base, "control_terms", None)) and hasattr(base, "nominal")
@@ -250,7 +315,7 @@ def base_state_features(base: Any, observation: np.ndarray, weights: np.ndarray,
         raise TypeError(f"base_state features need an M4-like base controller (control_terms with weights, nominal, "
                         f"action_scale); got {type(base).__name__}")
     obs = np.atleast_2d(np.asarray(observation, dtype=float))
-    terms = base.control_terms(obs, weights)
+    terms = base.control_terms(obs, weights) if modulation is None else base.control_terms(obs, weights, modulation)
     estimate, eta = terms["fuzzy_estimate"], terms["eta"]
     R = rotation_matrix(eta[:, 3], eta[:, 4], eta[:, 5])
     body = np.concatenate([_rotate_in(R, estimate[:, :3]), _euler_rate_to_body(eta[:, 3], eta[:, 4], estimate[:, 3:])],
@@ -263,6 +328,37 @@ def base_state_features(base: Any, observation: np.ndarray, weights: np.ndarray,
     out[:, 6:12] = fuzzy
     out[:, 12:] = _symlog(terms["s"], cfg.surface_scale)
     return out
+
+
+def modulation_multipliers(actions: np.ndarray, config: ResidualConfig) -> np.ndarray:
+    """The modulation actions ``(n, 6 * len(config.modulation))`` in ``[-1, 1]`` as M4's multipliers ``(n, 4, 6)``
+    (:meth:`agents.m4.PredefinedTimeFuzzySMC.set_modulation`; the maps of the module docstring; 0 gives the
+    identity)."""
+    from agents._kernels import MODULATION_IDENTITY, MODULATION_NAMES
+
+    a = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
+    out = np.empty((a.shape[0], len(MODULATION_NAMES), 6))
+    out[:] = np.asarray(MODULATION_IDENTITY)[None, :, None]
+    for k, name in enumerate(config.modulation):
+        ak = a[:, 6 * k:6 * (k + 1)]
+        if name == "gamma":
+            out[:, MODULATION_NAMES.index("gamma_scale")] = 1.0 + ak
+        elif name == "leakage":
+            out[:, MODULATION_NAMES.index("leakage")] = config.leakage_max * np.maximum(ak, 0.0)
+        else:
+            out[:, MODULATION_NAMES.index(f"{name}_scale")] = config.gain_range ** ak
+    return out
+
+
+def error_integral_features(integral: np.ndarray, observation: np.ndarray, config: ResidualConfig) -> np.ndarray:
+    """:data:`INTEGRAL_NAMES` from the NED position / Euler attitude error integrals ``(n, 6)`` at the attitude of
+    ``observation`` ``(n, 31)``: rotated into the body frame as the errors of :func:`residual_features`, symlog."""
+    eta = np.asarray(observation, dtype=float)[:, 0:6]
+    R = rotation_matrix(eta[:, 3], eta[:, 4], eta[:, 5])
+    out = np.empty((eta.shape[0], 6))
+    out[:, :3] = _rotate_in(R, integral[:, :3])
+    out[:, 3:] = _euler_rate_to_body(eta[:, 3], eta[:, 4], integral[:, 3:])
+    return _symlog(out, config.integral_scale)
 
 
 def combine_actions(base_action: np.ndarray, residual: np.ndarray, authority: np.ndarray) -> np.ndarray:
@@ -290,6 +386,9 @@ class ResidualStepper:
     def __init__(self, base: Any, config: ResidualConfig | dict | None = None) -> None:
         self.base = base
         self.config = config if isinstance(config, ResidualConfig) else ResidualConfig.from_dict(config)
+        if self.config.modulation and not callable(getattr(base, "set_modulation", None)):
+            raise TypeError(f"modulation {self.config.modulation} needs a base controller with set_modulation (M4); "
+                            f"got {type(base).__name__}")
         self.authority = self.config.authority_vector
         self.n: int | None = None
         self._allocate(0)
@@ -299,6 +398,10 @@ class ResidualStepper:
         self.observation = np.zeros((n, OBS_DIM))
         self.base_action = np.zeros((n, 6))
         self.residual = np.zeros((n, 6))
+        self.modulation_action = np.zeros((n, 6 * len(self.config.modulation)))
+        self.modulation = modulation_multipliers(self.modulation_action, self.config)
+        self.integral = np.zeros((n, 6))
+        self.time = np.zeros(n)
         self.counter = np.zeros(n, dtype=np.int64)
         self.base_state = np.zeros((n, len(BASE_STATE_NAMES)))
         self._base_state: Any = None
@@ -319,17 +422,31 @@ class ResidualStepper:
         elif start is None:
             start = np.zeros(n, dtype=bool)
         self.observation = obs
+        cfg = self.config
         if start.any():
             self.counter[start] = 0
             self.residual[start] = 0.0
-        due = self.counter % self.config.hold == 0
-        if self.config.base_state and due.any():
+            if cfg.modulation:
+                self.modulation_action[start] = 0.0
+                self.modulation[start] = modulation_multipliers(self.modulation_action[start], cfg)
+            self.integral[start] = 0.0
+            self.time[start] = obs[start, 30]
+        if cfg.error_integral:
+            e = obs[:, 0:6] - obs[:, 12:18]
+            e[:, 3:] = ssa(e[:, 3:])
+            self.integral += (obs[:, 30] - self.time)[:, None] * e
+            self.time = obs[:, 30].copy()
+        due = self.counter % cfg.hold == 0
+        if cfg.modulation:
+            self.base.set_modulation(self.modulation)
+        if cfg.base_state and due.any():
             # M4's state as this step's command uses it: before predict() updates (or, at a start, resets) it
             weights = getattr(self.base, "weights", None)
             if weights is None or weights.shape[0] != n:
                 weights = np.zeros((n, getattr(self.base, "n_rules", 5), 6))
             weights[start] = 0.0
-            self.base_state[due] = base_state_features(self.base, obs[due], weights[due], self.config)
+            self.base_state[due] = base_state_features(self.base, obs[due], weights[due], cfg,
+                                                       self.modulation[due] if cfg.modulation else None)
         action, self._base_state = self.base.predict(obs, state=self._base_state, episode_start=start,
                                                      deterministic=True)
         self.base_action = np.asarray(action, dtype=float).reshape(n, 6)
@@ -338,17 +455,40 @@ class ResidualStepper:
     def features(self, index: np.ndarray | slice = slice(None)) -> np.ndarray:
         """The learner's features of the environments ``index`` (``float32``): :func:`residual_features` of the
         observation, base command and held residual, then with ``base_state`` :func:`base_state_features`."""
+        out = residual_features(self.observation[index], self.base_action[index], self.residual[index], self.config)
+        return self._with_state_features(out, index)
+
+    def _with_state_features(self, features: np.ndarray, index: np.ndarray | slice) -> np.ndarray:
+        """``features`` (``(m, 39)``) with the configured state features of the environments ``index`` appended:
+        base state, held modulation actions, error integrals (clipped, ``float32``)."""
         cfg = self.config
-        out = residual_features(self.observation[index], self.base_action[index], self.residual[index], cfg)
+        parts = [features]
         if cfg.base_state:
-            state = np.clip(self.base_state[index], -cfg.obs_clip, cfg.obs_clip).astype(np.float32)
-            out = np.concatenate([out, state], axis=-1)
-        return out
+            parts.append(self.base_state[index])
+        if cfg.modulation:
+            parts.append(self.modulation_action[index])
+        if cfg.error_integral:
+            parts.append(error_integral_features(self.integral[index], self.observation[index], cfg))
+        if len(parts) == 1:
+            return features
+        extra = np.clip(np.concatenate(parts[1:], axis=-1), -cfg.obs_clip, cfg.obs_clip).astype(np.float32)
+        return np.concatenate([features, extra], axis=-1)
+
+    def terminal_features(self, observation: np.ndarray, base_action: np.ndarray, index: np.ndarray) -> np.ndarray:
+        """The features of ended episodes ``index`` at their last ``observation`` and last applied base command; the
+        state features are those of their last RL step (the base controller is not asked about the end)."""
+        out = residual_features(observation, base_action, self.residual[index], self.config)
+        return self._with_state_features(out, index)
 
     def hold(self, residual: np.ndarray, index: np.ndarray | slice = slice(None)) -> None:
-        """Hold ``residual`` (``(m, 6)`` or ``(m, action_dim)``, clipped to ``[-1, 1]``) in the environments ``index``
-        from this control step on."""
-        self.residual[index] = np.clip(self.config.expand(residual), -1.0, 1.0)
+        """Hold the learner's action ``residual`` (``(m, action_dim)``, or ``(m, 6)`` for a wrench residual only;
+        clipped to ``[-1, 1]``) in the environments ``index`` from this control step on: the wrench residual now,
+        the modulation from the next control step (module docstring)."""
+        wrench, modulation = self.config.split(residual)
+        self.residual[index] = np.clip(wrench, -1.0, 1.0)
+        if self.config.modulation:
+            self.modulation_action[index] = np.clip(modulation, -1.0, 1.0)
+            self.modulation[index] = modulation_multipliers(self.modulation_action[index], self.config)
 
     def act(self) -> np.ndarray:
         """This control step's ``float32`` ``(n, 6)`` action :func:`combine_actions` (base, held residual)."""

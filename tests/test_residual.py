@@ -284,3 +284,72 @@ def test_no_fuzzy_delta_is_m4_without_its_adaptive_term():
     without = np.clip(ctrl.control_terms(obs, np.zeros_like(weights))["tau"] / scale, -1, 1)
     assert np.allclose(with_w + state[:, :6], without, atol=1e-9)
     assert np.abs(state[:, :6]).max() > 1e-3
+
+
+MODULATION_CONFIG = ResidualConfig(authority=(0.5, 0.5, 0.5, 0.0, 0.0, 0.0), base_state=True,
+                                   modulation=("gamma", "leakage", "surface", "reaching"), error_integral=True)
+
+
+def test_zero_action_modulating_m4_reproduces_m4_exactly():
+    """M4+RL's action mode (wrench residual + M4's parameters online + error integrals): action 0 is M4, bit for bit."""
+    n = len(SEEDS)
+    cfg = MODULATION_CONFIG
+    assert cfg.action_dim == 3 + 24
+    assert cfg.feature_dim == FEATURE_DIM + len(BASE_STATE_NAMES) + 24 + 6
+    env_a = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
+    env_b = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
+    base, policy = m4(env_a), ResidualPolicy.zero(env_b, cfg)
+    obs_a, _ = env_a.reset(seed=SEEDS)
+    obs_b, _ = env_b.reset(seed=SEEDS)
+    start = np.ones(n, dtype=bool)
+    for _ in range(env_a.n_steps):
+        a, _ = base.predict(obs_a, episode_start=start)
+        b, _ = policy.predict(obs_b, episode_start=start)
+        assert np.array_equal(a, b)
+        start = np.zeros(n, dtype=bool)
+        obs_a, *_ = env_a.step(a)
+        obs_b, *_ = env_b.step(b)
+    assert np.array_equal(base.weights, policy.base.weights) and np.abs(base.weights).max() > 1e-3
+
+
+def test_modulation_action_changes_m4_and_policy_follows_the_training_env():
+    """A nonzero modulating actor changes M4's command; the drop-in policy follows the training env step for step."""
+    n = len(SEEDS)
+    cfg = MODULATION_CONFIG
+    rng = np.random.default_rng(1)
+    actor = NumpyActor([(rng.normal(0, 0.1, (16, cfg.feature_dim)), rng.normal(0, 0.1, 16)),
+                        (rng.normal(0, 0.3, (cfg.action_dim, 16)), rng.normal(0, 0.3, cfg.action_dim))])
+    venv = ResidualVecEnv(n, base=m4, config=cfg, seeds=SEEDS, scenario="field", **SHORT)
+    feats = venv.reset()
+    assert feats.shape == (n, cfg.feature_dim)
+    raw_env = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
+    policy, plain = ResidualPolicy(m4(raw_env), actor, cfg), m4(raw_env)
+    obs, _ = raw_env.reset(seed=SEEDS)
+    start = np.ones(n, dtype=bool)
+    differs = False
+    for _ in range(raw_env.n_steps // cfg.hold - 1):
+        feats, *_ = venv.step(actor(feats).astype(np.float32))
+        for _k in range(cfg.hold):
+            a, _ = policy.predict(obs, episode_start=start)
+            m, _ = plain.predict(obs, episode_start=start)
+            differs |= not np.array_equal(a, m)
+            start[:] = False
+            obs, *_ = raw_env.step(a)
+        assert np.array_equal(obs, venv.raw_observations)
+    assert differs
+    assert policy.base.modulation is not None and not np.all(policy.base.modulation == 1.0)
+
+
+def test_modulation_config_validation():
+    with pytest.raises(ValueError, match="modulation"):
+        ResidualConfig(modulation=("gain",))
+    with pytest.raises(ValueError, match="authority"):
+        ResidualConfig(authority=0.0)
+    cfg = ResidualConfig(authority=0.0, modulation=("reaching", "gamma"))
+    assert cfg.modulation == ("gamma", "reaching") and cfg.action_dim == 12
+    assert ResidualConfig.from_dict(cfg.as_dict()) == cfg
+    with pytest.raises(ValueError, match="12 entries"):
+        cfg.split(np.zeros((2, 6)))
+    with pytest.raises(TypeError, match="set_modulation"):
+        from agents.residual_features import ResidualStepper, ZeroPolicy
+        ResidualStepper(ZeroPolicy(), cfg)

@@ -39,7 +39,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from agents.residual_features import ResidualConfig, ZeroPolicy
+from agents.residual_features import MODULATED_PARAMETERS, ResidualConfig, ZeroPolicy
 from evaluate.cli_common import (
     integer_type,
     prepare_out_dir,
@@ -83,6 +83,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--hold", type=integer_type(1), default=None, help="control steps per RL step (default 5)")
     p.add_argument("--base-state", type=integer_type(0), choices=(0, 1), default=None,
                    help="1: M4's state (fuzzy term, no-fuzzy command change, surface) in the features")
+    p.add_argument("--modulation", nargs="+", choices=MODULATED_PARAMETERS, default=None, metavar="PARAMETER",
+                   help="M4+RL: also modulate these M4 parameters online, 6 actions each (agents.residual_features);"
+                        " with it --authority may be 0")
+    p.add_argument("--error-integral", type=integer_type(0), choices=(0, 1), default=None,
+                   help="1: the error integrals in the features (memory for a wandering current)")
+    for name in ("leakage_max", "gain_range"):
+        p.add_argument("--" + name.replace("_", "-"), type=real_type(0.0, strict_minimum=True), default=None,
+                       help=f"ResidualConfig.{name} (the modulation maps)")
     for name in ("reward_scale", "env_weight", "effort_weight", "l1_weight", "log_weight", "log_pos_scale",
                  "log_att_scale", "log_att_weight", "window_start", "divergence_penalty"):
         p.add_argument("--" + name.replace("_", "-"), type=real_type(0.0), default=None,
@@ -174,6 +182,13 @@ def residual_config(args: argparse.Namespace) -> tuple[ResidualConfig, RewardSha
         res_kwargs["hold"] = args.hold
     if args.base_state is not None:
         res_kwargs["base_state"] = bool(args.base_state)
+    if getattr(args, "modulation", None):
+        res_kwargs["modulation"] = tuple(args.modulation)
+    if getattr(args, "error_integral", None) is not None:
+        res_kwargs["error_integral"] = bool(args.error_integral)
+    for key in ("leakage_max", "gain_range"):
+        if getattr(args, key, None) is not None:
+            res_kwargs[key] = getattr(args, key)
     rew_kwargs = dict(defaults["reward"])
     for key in RewardShaping.__dataclass_fields__:
         if getattr(args, key, None) is not None:

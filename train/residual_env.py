@@ -53,7 +53,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector.vector_env import AutoresetMode
 
-from agents.residual_features import ResidualConfig, ResidualStepper, residual_features
+from agents.residual_features import ResidualConfig, ResidualStepper
 from evaluate.metrics import RunningTrackingMetrics, tracking_error
 from rov_gym import validation
 from rov_gym.env import ScenarioAttributes
@@ -256,10 +256,7 @@ class ResidualBatch:
         done = ~alive
         idx = np.flatnonzero(done)
         metrics = {int(i): self.stats.pop(i) for i in idx}
-        terminal = residual_features(final_raw[idx], final_base[idx], stepper.residual[idx], cfg)
-        if cfg.base_state:  # the base state of the last RL step (the base controller is not asked about the end)
-            terminal = np.concatenate([terminal, np.clip(stepper.base_state[idx], -cfg.obs_clip, cfg.obs_clip)
-                                       .astype(np.float32)], axis=1)
+        terminal = stepper.terminal_features(final_raw[idx], final_base[idx], idx)
         if reset_seeds is not None and done.any():
             raw, _ = self.venv.reset(seed=reset_seeds(idx), options={"reset_mask": done})
             self.raw = np.asarray(raw, dtype=float)
