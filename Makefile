@@ -35,7 +35,7 @@ robustness: $(STAMP)
 	$(PY) -m evaluate.robustness --out results/robustness-$(shell date +%Y%m%d-%H%M%S)
 
 learned: $(STAMP)
-	$(PY) -m evaluate learned --out results/learned-$(shell date +%Y%m%d-%H%M%S)
+	$(PY) -m evaluate learned --out results/learned-$(shell date +%Y%m%d-%H%M%S) --docs docs
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_env.py

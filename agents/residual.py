@@ -44,10 +44,13 @@ from agents.residual_features import ResidualConfig, ResidualStepper, ZeroPolicy
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 #: The shipped residual policy (exported actor + metadata).
 PRETRAINED = PRETRAINED_DIR / "m4_residual.json"
-#: The shipped learned policies by name (exported actors, NumPy only): the residual on M4 and the policies
-#: trained from scratch on ``ROVTrack-v0`` (``field``). ``<name>:seed=<k>`` names training seed ``k``'s actor
-#: (``agents/pretrained/seeds/``), for statistics across training seeds.
-SHIPPED = {"M4+residual": PRETRAINED, "PPO": PRETRAINED_DIR / "ppo.json", "SAC": PRETRAINED_DIR / "sac.json"}
+#: The shipped learned policies by name (exported actors, NumPy only): ``M4+RL`` (on the paper's M4, unchanged: a
+#: wrench residual plus M4's own parameters modulated online, :mod:`agents.residual_features`), the wrench residual
+#: on M4 without adaptation on x, y, z, and the policies trained from scratch on ``ROVTrack-v0`` (``field``).
+#: ``<name>:seed=<k>`` names training seed ``k``'s actor (``agents/pretrained/seeds/``), for statistics across
+#: training seeds.
+SHIPPED = {"M4+RL": PRETRAINED_DIR / "m4_rl.json", "M4+residual": PRETRAINED, "PPO": PRETRAINED_DIR / "ppo.json",
+           "SAC": PRETRAINED_DIR / "sac.json"}
 
 
 def shipped_path(name: str, seed: int | None = None) -> Path:

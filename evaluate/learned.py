@@ -42,7 +42,10 @@ CLASSICAL = ("M1", "M2", "M3", "M4", "M4:leakage=1", GAMMA_FIX)
 #: The classical fixes every learned row is also compared with, paired per episode (the shipped residual's base
 #: controller is the second: the residual's own contribution is its difference to it).
 REFERENCES = ("M4:leakage=1", GAMMA_FIX)
-LEARNED = ("M4+residual", "PPO", "SAC")
+LEARNED = ("M4+RL", "M4+residual", "PPO", "SAC")
+#: The learning-curve figure: validation metrics of every shipped training seed against RL steps, one panel each.
+CURVE_METRICS = (("pos_rmse_tc", "position RMSE, t ≥ Tc (m)"), ("pos_rmse_ss", "position RMSE, t ≥ t_ss (m)"),
+                 ("att_rmse_tc", "attitude RMSE, t ≥ Tc (rad)"), ("effort", "effort, applied (N² s)"))
 #: (column key, metric key of evaluate.runner, window role or None, label)
 COLUMNS = (
     ("pos_whole", "rmse_position", "whole", "position RMSE, whole run (m)"),
@@ -61,6 +64,72 @@ def shipped_seeds(name: str) -> list[int]:
 
     stem = SHIPPED[name].stem
     return sorted(int(p.stem.rsplit("seed", 1)[1]) for p in (PRETRAINED_DIR / "seeds").glob(f"{stem}_seed*.json"))
+
+
+def shipped_learned() -> tuple[str, ...]:
+    """The learned policies of :data:`LEARNED` that are shipped (``agents/pretrained``)."""
+    from agents.residual import SHIPPED
+
+    return tuple(name for name in LEARNED if SHIPPED[name].exists())
+
+
+def validation_curves(name: str) -> list[dict[str, np.ndarray]]:
+    """Each shipped training seed's validation record (``run.validation_curve`` of its ``.json``, written by
+    ``train.ship``), as arrays; seeds shipped without one are left out."""
+    from agents.residual import PRETRAINED_DIR, SHIPPED
+
+    stem = SHIPPED[name].stem
+    out = []
+    for seed in shipped_seeds(name):
+        meta = json.loads((PRETRAINED_DIR / "seeds" / f"{stem}_seed{seed}.json").read_text())
+        curve = meta.get("run", {}).get("validation_curve")
+        if curve:
+            out.append({"seed": seed, **{k: np.asarray(v, dtype=float) for k, v in curve.items()}})
+    return out
+
+
+def plot_learning_curves(names: Sequence[str], out_png: Path) -> Path | None:
+    """One figure, one panel per :data:`CURVE_METRICS`: every shipped training seed of ``names`` against RL steps
+    (validation seeds), M4's value (the step-0 point of a policy on M4 with the zero action) dashed."""
+    curves = {name: validation_curves(name) for name in names}
+    curves = {k: v for k, v in curves.items() if v}
+    if not curves:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(CURVE_METRICS), figsize=(4.3 * len(CURVE_METRICS), 3.6))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    m4_value: dict[str, float] = {}
+    drawn: set[str] = set()
+    for c, (name, runs) in enumerate(curves.items()):
+        for k, run in enumerate(runs):
+            steps = run["timesteps"]
+            if steps[0] == 0 and name.startswith("M4+"):
+                m4_value = {m: float(run[m][0]) for m, _ in CURVE_METRICS if m in run}
+            for ax, (metric, _) in zip(axes, CURVE_METRICS, strict=True):
+                if metric in run and np.any(np.isfinite(run[metric]) & (run[metric] > 0)):
+                    drawn.add(metric)
+                    ax.plot(steps, run[metric], "o-", ms=2.5, lw=1, color=colours[c % len(colours)],
+                            label=f"{name} ({len(runs)} seeds)" if k == 0 else None)
+    for ax, (metric, label) in zip(axes, CURVE_METRICS, strict=True):
+        if metric in m4_value:
+            ax.axhline(m4_value[metric], color="k", ls="--", lw=1, label="M4")
+        ax.set_xscale("symlog", linthresh=1e5)
+        if metric in drawn:
+            ax.set_yscale("log")
+        ax.set_xlabel("RL steps")
+        ax.set_title(label, fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Validation learning curves (first 50 validation seeds, every shipped training seed)", fontsize=10)
+    fig.tight_layout()
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+    return out_png
 
 
 def per_episode(result: Any) -> dict[str, np.ndarray]:
@@ -174,6 +243,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policies", nargs="+", default=None, help="override the policy list")
     p.add_argument("--no-seeds", action="store_true", help="skip the per-training-seed runs")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--docs", default=None, metavar="DIR",
+                   help="also write DIR/learned.md (the tables) and DIR/figures/learned_curves.png (validation "
+                        "learning curves of the shipped learned policies against RL steps); make learned: docs")
     return p
 
 
@@ -188,7 +260,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     prepare_out_dir(out, args.overwrite)
     sc = get_scenario("field")
     seeds = list(sc.test_seeds[:args.episodes] if args.episodes else sc.test_seeds)
-    policies = list(args.policies or (*CLASSICAL, *LEARNED))
+    policies = list(args.policies or (*CLASSICAL, *shipped_learned()))
     seed_runs = {} if args.no_seeds else {name: shipped_seeds(name) for name in LEARNED if name in policies}
     labels = policies + [f"{n}:seed={k}" for n, ks in seed_runs.items() for k in ks]
     specs = [RunSpec("field", lab, seeds=seeds, label=lab, decimate=100, experiment="learned") for lab in labels]
@@ -218,8 +290,21 @@ def main(argv: Sequence[str] | None = None) -> int:
             {lab: {k: [None if not np.isfinite(v) else float(v) for v in np.asarray(a, dtype=float)]
                    for k, a in e.items()} for lab, e in eps.items()}, indent=0))
         (tmp / "config.json").write_text(json.dumps(config, indent=1, default=str))
+    if args.docs:
+        write_docs(Path(args.docs), out, [n for n in LEARNED if n in policies])
     print((out / "learned.md").read_text())
     return 0
+
+
+def write_docs(docs: Path, out: Path, learned: Sequence[str]) -> None:
+    """``docs/learned.md`` (the tables of ``out/learned.md`` and the learning-curve figure) and the figure."""
+    figure = plot_learning_curves(learned, docs / "figures" / "learned_curves.png")
+    text = (out / "learned.md").read_text()
+    if figure is not None:
+        text += ("\n## Validation learning curves\n\n![validation learning curves of the shipped learned policies, "
+                 "every training seed](figures/learned_curves.png)\n")
+    docs.mkdir(parents=True, exist_ok=True)
+    (docs / "learned.md").write_text(text)
 
 
 if __name__ == "__main__":

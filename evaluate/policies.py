@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.residual import SHIPPED
 from agents.sb3_policy import (  # noqa: F401 - re-exported: evaluate's SB3 names since the first release
     SB3_ALGORITHMS,
     SB3_MODEL_FILES,
@@ -133,7 +134,7 @@ def format_overrides(overrides: Mapping[str, Any]) -> str:
 def _policy_forms() -> str:
     names = ", ".join(named_policies())
     return (f"valid policies: the named controllers {names} (with overrides, e.g. 'M4:gamma=2,tc=7'), "
-            "'M4+residual', 'PPO', 'SAC' (the shipped learned policies; ':seed=<k>' for one training seed's, "
+            "'M4+RL', 'M4+residual', 'PPO', 'SAC' (the shipped learned policies; ':seed=<k>' for one training seed's, "
             "'M4+residual:path=<run dir or .json>' for another), "
             "a saved Stable-Baselines3 model (a .zip file, a directory holding one or an rl_zoo3 run directory; "
             "options '<path>:which=best', '<path>:stats=<file>|none'), "
@@ -278,8 +279,8 @@ def _resolve_mapping(spec: Mapping[str, Any], env: Any) -> ResolvedPolicy:
         if ":" in str(name):
             module, _, cls_name = str(name).partition(":")
             return _relabel(_resolve_class(module, cls_name, spec, env, {"name": name, **spec}), label)
-        if name == RESIDUAL_NAME:
-            return _relabel(_resolve_residual(spec, env, {"name": name, **spec}), label)
+        if name in LEARNED_NAMES:
+            return _relabel(_resolve_residual(spec, env, {"name": name, **spec}, name), label)
         if name not in named_policies():
             raise ValueError(f"unknown policy {name!r}; {_policy_forms()}")
         return _relabel(_resolve_named(name, spec, env, {"name": name, **spec}), label)
@@ -392,11 +393,11 @@ def split_model_spec(text: str) -> tuple[str, dict[str, Any]] | None:
     return None
 
 
-#: Named learned policies: ``"M4+residual"`` is the shipped residual policy on top of M4, ``"PPO"`` and ``"SAC"``
+#: Named learned policies (``agents.residual.SHIPPED``): ``"M4+RL"``, ``"M4+residual"`` on M4, ``"PPO"``, ``"SAC"``
 #: the shipped policies trained from scratch (``agents/pretrained``, ``agents.residual.SHIPPED``);
 #: ``"<name>:seed=<k>"`` one training seed's actor; ``"M4+residual:path=<run dir or .json>"`` loads another.
 RESIDUAL_NAME = "M4+residual"
-LEARNED_NAMES = (RESIDUAL_NAME, "PPO", "SAC")
+LEARNED_NAMES = tuple(SHIPPED)
 
 
 def _is_residual_run(path: Path) -> bool:

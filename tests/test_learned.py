@@ -54,3 +54,30 @@ def test_probability_of_improvement():
 def test_aggregate_reports_runs_and_tasks():
     agg = aggregate_with_ci(np.random.default_rng(0).normal(1.0, 0.1, (3, 50)), reps=200)
     assert agg["n_runs"] == 3 and agg["n_tasks"] == 50 and agg["iqm_low"] < 1.0 < agg["iqm_high"]
+
+
+def test_validation_curve_is_shipped_sorted_and_drawn(tmp_path, monkeypatch):
+    """train.ship stores a run's validation record (sorted by steps); evaluate learned draws it per seed."""
+    import csv
+
+    from evaluate import learned
+    from train.ship import validation_curve
+
+    run = tmp_path / "run"
+    run.mkdir()
+    fields = ["timesteps", "mean_reward", "pos_rmse_tc", "pos_rmse_ss", "att_rmse_tc", "effort"]
+    with (run / "eval_metrics.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fields)
+        w.writeheader()
+        for steps, v in ((500, 0.02), (0, 0.04), (1000, 0.01)):
+            w.writerow({"timesteps": steps, "mean_reward": -v, "pos_rmse_tc": v, "pos_rmse_ss": v / 2,
+                        "att_rmse_tc": 0.01, "effort": ""})
+    curve = validation_curve(run)
+    assert curve["timesteps"] == [0.0, 500.0, 1000.0] and curve["pos_rmse_tc"] == [0.04, 0.02, 0.01]
+    assert np.isnan(curve["effort"]).all()
+    assert validation_curve(tmp_path / "missing") == {}
+    arrays = {k: np.asarray(v) for k, v in curve.items()}
+    monkeypatch.setattr(learned, "validation_curves", lambda name: [{"seed": 0, **arrays}] if name == "M4+RL" else [])
+    png = learned.plot_learning_curves(["M4+RL", "PPO"], tmp_path / "figures" / "curves.png")
+    assert png is not None and png.stat().st_size > 10_000
+    assert learned.plot_learning_curves(["PPO"], tmp_path / "none.png") is None

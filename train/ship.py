@@ -34,7 +34,8 @@ def ship(run_dir: str | Path, which: str = "best", name: str = "m4_residual", co
         meta["name"] = label
     run_cfg = json.loads((run / "config.json").read_text())
     meta["run"] = {"out": str(run), "num_timesteps": run_cfg["num_timesteps"], "wall_time_s": run_cfg["wall_time_s"],
-                   "segments": run_cfg["segments"], "eval": run_cfg["eval"], "residual": run_cfg["residual"]}
+                   "segments": run_cfg["segments"], "eval": run_cfg["eval"], "residual": run_cfg["residual"],
+                   "validation_curve": validation_curve(run)}
     if compare:
         rep = json.loads(Path(compare).read_text())
         rep.pop("per_episode", None)
@@ -42,6 +43,17 @@ def ship(run_dir: str | Path, which: str = "best", name: str = "m4_residual", co
     js = out_dir / f"{name}.json"
     js.write_text(json.dumps(meta, indent=2) + "\n")
     return js
+
+
+def validation_curve(run: str | Path) -> dict[str, list[float]]:
+    """The run's validation record (``eval_metrics.csv``) as columns of floats, sorted by RL steps: what the
+    learning-curve figure of ``python -m evaluate learned`` draws from the shipped ``.json``."""
+    from train.callbacks import read_eval_csv
+
+    rows = sorted(read_eval_csv(Path(run) / "eval_metrics.csv"), key=lambda r: float(r["timesteps"]))
+    if not rows:
+        return {}
+    return {key: [float(r[key]) if r.get(key) not in (None, "") else float("nan") for r in rows] for key in rows[0]}
 
 
 def ship_family(runs: list[str | Path], name: str, label: str, dest: str | Path | None = None) -> Path:
