@@ -71,7 +71,7 @@ def test_validation_curve_is_shipped_sorted_and_drawn(tmp_path, monkeypatch):
         w.writeheader()
         for steps, v in ((500, 0.02), (0, 0.04), (1000, 0.01)):
             w.writerow({"timesteps": steps, "mean_reward": -v, "pos_rmse_tc": v, "pos_rmse_ss": v / 2,
-                        "att_rmse_tc": 0.01, "effort": ""})
+                        "att_rmse_tc": v / 3, "effort": ""})
     curve = validation_curve(run)
     assert curve["timesteps"] == [0.0, 500.0, 1000.0] and curve["pos_rmse_tc"] == [0.04, 0.02, 0.01]
     assert np.isnan(curve["effort"]).all()

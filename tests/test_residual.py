@@ -247,12 +247,18 @@ def test_import_blocker_blocks():
 
 def test_zero_residual_with_m4_state_features_reproduces_m4_exactly():
     """With M4's state in the features and per-DOF authority (the training default), r = 0 is still M4."""
-    n = len(SEEDS)
     cfg = ResidualConfig(authority=(1.5, 1.5, 1.5, 0.0, 0.0, 0.0), base_state=True)
+    assert cfg.feature_dim == FEATURE_DIM + len(BASE_STATE_NAMES)
+    assert_zero_policy_is_m4(cfg)
+
+
+def assert_zero_policy_is_m4(cfg: ResidualConfig) -> None:
+    """``ResidualPolicy.zero`` with ``cfg`` gives M4's actions and adaptive weights, bit for bit, on ``field``."""
+    n = len(SEEDS)
     env_a = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
     env_b = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
     base, policy = m4(env_a), ResidualPolicy.zero(env_b, cfg)
-    assert policy.actor.layers[0][0].shape[1] == cfg.feature_dim == FEATURE_DIM + len(BASE_STATE_NAMES)
+    assert policy.actor.layers[0][0].shape[1] == cfg.feature_dim
     obs_a, _ = env_a.reset(seed=SEEDS)
     obs_b, _ = env_b.reset(seed=SEEDS)
     start = np.ones(n, dtype=bool)
@@ -263,6 +269,7 @@ def test_zero_residual_with_m4_state_features_reproduces_m4_exactly():
         start = np.zeros(n, dtype=bool)
         obs_a, *_ = env_a.step(a)
         obs_b, *_ = env_b.step(b)
+    assert np.array_equal(base.weights, policy.base.weights) and np.abs(base.weights).max() > 1e-3
 
 
 def test_no_fuzzy_delta_is_m4_without_its_adaptive_term():
@@ -292,24 +299,10 @@ MODULATION_CONFIG = ResidualConfig(authority=(0.5, 0.5, 0.5, 0.0, 0.0, 0.0), bas
 
 def test_zero_action_modulating_m4_reproduces_m4_exactly():
     """M4+RL's action mode (wrench residual + M4's parameters online + error integrals): action 0 is M4, bit for bit."""
-    n = len(SEEDS)
     cfg = MODULATION_CONFIG
     assert cfg.action_dim == 3 + 24
     assert cfg.feature_dim == FEATURE_DIM + len(BASE_STATE_NAMES) + 24 + 6
-    env_a = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
-    env_b = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
-    base, policy = m4(env_a), ResidualPolicy.zero(env_b, cfg)
-    obs_a, _ = env_a.reset(seed=SEEDS)
-    obs_b, _ = env_b.reset(seed=SEEDS)
-    start = np.ones(n, dtype=bool)
-    for _ in range(env_a.n_steps):
-        a, _ = base.predict(obs_a, episode_start=start)
-        b, _ = policy.predict(obs_b, episode_start=start)
-        assert np.array_equal(a, b)
-        start = np.zeros(n, dtype=bool)
-        obs_a, *_ = env_a.step(a)
-        obs_b, *_ = env_b.step(b)
-    assert np.array_equal(base.weights, policy.base.weights) and np.abs(base.weights).max() > 1e-3
+    assert_zero_policy_is_m4(cfg)
 
 
 def test_modulation_action_changes_m4_and_policy_follows_the_training_env():
