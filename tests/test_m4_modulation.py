@@ -29,9 +29,9 @@ def _rollout(policy, modulation_for_step=None, n_envs: int = N_ENVS, steps: int 
         if modulation_for_step is not None:
             policy.set_modulation(modulation_for_step(k))
         a, _ = policy.predict(obs, episode_start=start)
+        actions.append(a)
         if driver is not None:
             a, _ = driver.predict(obs, episode_start=start)
-        actions.append(a)
         obs, _, term, trunc, _ = env.step(a)
         start = term | trunc
     return np.array(actions), policy.weights
@@ -67,6 +67,7 @@ def test_modulation_rows_equal_the_corresponding_m4_options(backend: str) -> Non
         a_ref, w_ref = _rollout(reference, driver=make_policy("M4", env))
         a_mod, w_mod = _rollout(modulated, lambda k, mod=mod: mod, driver=make_policy("M4", env))
         np.testing.assert_allclose(w_mod, w_ref, rtol=1e-9, atol=1e-12, err_msg=row)
+        np.testing.assert_allclose(a_mod, a_ref, rtol=0, atol=1e-6, err_msg=row)  # float32 actions
         assert np.abs(w_ref).max() > 1e-3
 
 
@@ -95,6 +96,7 @@ def test_compiled_modulation_equals_the_numpy_reference() -> None:
     a_ref, w_ref = _rollout(ref, lambda k: mods[k // 10], driver=make_policy("M4", env))
     a_comp, w_comp = _rollout(comp, lambda k: mods[k // 10], driver=make_policy("M4", env))
     np.testing.assert_allclose(w_comp, w_ref, rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(a_comp, a_ref, rtol=0, atol=1e-6)  # float32 actions
     assert np.abs(w_ref).max() > 1e-3
 
 
