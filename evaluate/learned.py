@@ -244,8 +244,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-seeds", action="store_true", help="skip the per-training-seed runs")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--docs", default=None, metavar="DIR",
-                   help="also write DIR/learned.md (the tables) and DIR/figures/learned_curves.png (validation "
-                        "learning curves of the shipped learned policies against RL steps); make learned: docs")
+                   help="also write DIR/learned.md (the tables) and DIR/figures/learned_learning_curves.png "
+                        "(validation learning curves of the shipped learned policies against RL steps); "
+                        "make learned: docs")
     return p
 
 
@@ -298,11 +299,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def write_docs(docs: Path, out: Path, learned: Sequence[str]) -> None:
     """``docs/learned.md`` (the tables of ``out/learned.md`` and the learning-curve figure) and the figure."""
-    figure = plot_learning_curves(learned, docs / "figures" / "learned_curves.png")
+    figure = plot_learning_curves(learned, docs / "figures" / "learned_learning_curves.png")
     text = (out / "learned.md").read_text()
     if figure is not None:
         text += ("\n## Validation learning curves\n\n![validation learning curves of the shipped learned policies, "
-                 "every training seed](figures/learned_curves.png)\n")
+                 "every training seed](figures/learned_learning_curves.png)\n")
     docs.mkdir(parents=True, exist_ok=True)
     (docs / "learned.md").write_text(text)
 
