@@ -11,7 +11,8 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-rovtrack
 DOCS_STAMP := $(VENV)/.installed-rovtrack-docs
 TORCH  := torch==2.13.0
-RESULTS ?= results/paper-$(shell date +%Y%m%d-%H%M%S)
+STAMP_TIME := $(shell date +%Y%m%d-%H%M%S)
+RESULTS ?= results/paper-$(STAMP_TIME)
 
 .PHONY: test demo docs bench robustness learned lint venv clean
 
@@ -44,7 +45,8 @@ robustness: $(STAMP)
 	$(PY) -m evaluate robustness --out results/robustness-$(shell date +%Y%m%d-%H%M%S)
 
 learned: $(STAMP)
-	$(PY) -m evaluate learned --out results/learned-$(shell date +%Y%m%d-%H%M%S)
+	$(PY) -m evaluate learned --out results/learned-$(STAMP_TIME)
+	$(PY) -m evaluate docs learned=results/learned-$(STAMP_TIME)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_env.py

@@ -15,6 +15,9 @@ Packed arguments (built by the controllers, :meth:`agents.base.Controller._compi
 * ``model`` (:data:`MODEL_SIZE`): the nominal model, layout ``M_*`` below.
 * ``gains`` ``(G, 6)``: per-DOF gains, one row each, in the order of :data:`GAIN_ROWS` for the law.
 * ``scalars``: M4's scalar parameters, order :data:`M4_SCALARS`.
+* ``modulation`` ``(n, 4, 6)`` or ``(0, 4, 6)`` (none): M4's per-environment, per-DOF
+  parameter multipliers of :meth:`agents.m4.PredefinedTimeFuzzySMC.set_modulation`, rows :data:`MODULATION_NAMES`.
+  Absent, the law runs exactly as without it; the identity rows ``(1, 0, 1, 1)`` give the same bits.
 """
 
 from __future__ import annotations
@@ -47,6 +50,11 @@ GAIN_ROWS = {
 #: M4's scalar parameters (the order of ``scalars``).
 M4_SCALARS = ("surface_gain", "reaching_gain", "sigma1", "sigma21", "sigma22", "sigma3", "alpha", "width",
               "use_leakage")
+#: M4's online modulation rows (the order of ``modulation``): adaptation-rate scale, added leakage, surface-gain
+#: scale, reaching-gain scale; identity ``MODULATION_IDENTITY``.
+MODULATION_NAMES = ("gamma_scale", "leakage", "surface_scale", "reaching_scale")
+MODULATION_IDENTITY = (1.0, 0.0, 1.0, 1.0)
+MOD_GAMMA, MOD_LEAKAGE, MOD_SURFACE, MOD_REACHING = 0, 1, 2, 3
 #: Switching functions (:data:`agents.base.SWITCHING_FUNCTIONS`) and M4's rule structures.
 SWITCH_SIGN, SWITCH_BOUNDARY = 0, 1
 RULES_JOINT, RULES_PER_DOF = 0, 1
@@ -181,15 +189,17 @@ def _terminal_command(law, o, e1, e1_dot, gains, switching, cmd):
 
 
 @nb.njit(inline="always", **_JIT)
-def _m4_surface(e1, e1_dot, scalars, e_pow, s):
-    """M4's sliding surface ``s`` (:meth:`agents.m4.PredefinedTimeFuzzySMC.surface`); ``e_pow = |e1|^(1-alpha)``."""
-    gs, sigma1, sigma21, sigma3 = scalars[S_SURFACE_GAIN], scalars[S_SIGMA1], scalars[S_SIGMA21], scalars[S_SIGMA3]
+def _m4_surface(e1, e1_dot, gs, scalars, e_pow, s):
+    """M4's sliding surface ``s`` (:meth:`agents.m4.PredefinedTimeFuzzySMC.surface`) with the per-DOF surface gains
+    ``gs``; ``e_pow = |e1|^(1-alpha)``."""
+    sigma1, sigma21, sigma3 = scalars[S_SIGMA1], scalars[S_SIGMA21], scalars[S_SIGMA3]
     alpha = scalars[S_ALPHA]
     # one power per input: with t = |x|^(1-alpha), sig(x)^(2-alpha) = x t and sig(x)^alpha = x / t
     for j in range(6):
         te = abs(e1[j]) ** (1.0 - alpha)
         e_pow[j] = te
-        s[j] = e1_dot[j] + gs * (sigma1 * e1[j] + sigma21 * (e1[j] * te) + sigma3 * (_ratio(e1[j], te) * _sign(e1[j])))
+        s[j] = e1_dot[j] + gs[j] * (sigma1 * e1[j] + sigma21 * (e1[j] * te)
+                                   + sigma3 * (_ratio(e1[j], te) * _sign(e1[j])))
 
 
 @nb.njit(inline="always", **_JIT)
@@ -225,21 +235,20 @@ def _fuzzy_basis_row(e1, e1_dot, centres, width, rules, psi, logs, logs2):
 
 
 @nb.njit(inline="always", **_JIT)
-def _m4_command(o, w, e1_dot, s, e_pow, psi, gains, scalars, switching, cmd):
-    """M4's commanded pose acceleration with the weights ``w`` ``(rules, 6)`` (before their update)."""
-    gs, gr, sigma1, sigma21, sigma22, sigma3 = (scalars[S_SURFACE_GAIN], scalars[S_REACHING_GAIN],
-                                                scalars[S_SIGMA1], scalars[S_SIGMA21], scalars[S_SIGMA22],
-                                                scalars[S_SIGMA3])
+def _m4_command(o, w, e1_dot, s, e_pow, psi, gs, gr, gains, scalars, switching, cmd):
+    """M4's commanded pose acceleration with the weights ``w`` ``(rules, 6)`` (before their update) and the per-DOF
+    surface and reaching gains ``gs``, ``gr``."""
+    sigma1, sigma21, sigma22, sigma3 = scalars[S_SIGMA1], scalars[S_SIGMA21], scalars[S_SIGMA22], scalars[S_SIGMA3]
     alpha = scalars[S_ALPHA]
     a2 = 2.0 - alpha
     for j in range(6):
         estimate = 0.0
         for k in range(w.shape[0]):
             estimate += w[k, j] * psi[k * 6 + j]
-        p_term = gs * (sigma1 * e1_dot[j] + sigma21 * a2 * e_pow[j] * e1_dot[j])
+        p_term = gs[j] * (sigma1 * e1_dot[j] + sigma21 * a2 * e_pow[j] * e1_dot[j])
         sj = s[j]
         ts = abs(sj) ** (1.0 - alpha)
-        tau_r = (gr * (sigma1 * sj + sigma22 * (sj * ts) + sigma3 * (_ratio(sj, ts) * _sign(sj)))
+        tau_r = (gr[j] * (sigma1 * sj + sigma22 * (sj * ts) + sigma3 * (_ratio(sj, ts) * _sign(sj)))
                  + gains[M4_PHI_CHI, j] * _switch(sj, switching, gains[M4_WIDTH, j]))
         cmd[j] = o[O_ETA_D_DDOT + j] - estimate - p_term - tau_r
 
@@ -253,6 +262,16 @@ def _adapt_weights(w, s, psi, gains, scalars):
             if scalars[S_USE_LEAKAGE] > 0.0:
                 update = update - gains[M4_LEAKAGE, j] * w[k, j]
             w[k, j] += gains[M4_DT_GAMMA, j] * update
+
+
+@nb.njit(inline="always", **_JIT)
+def _adapt_weights_modulated(w, s, psi, gains, mod):
+    """M4's adaptive law under a modulation row ``mod`` ``(4, 6)``: ``What += dt gamma m_gamma (s Psi - (leakage +
+    m_leakage) What)`` (:meth:`agents.m4.PredefinedTimeFuzzySMC.set_modulation`)."""
+    for k in range(w.shape[0]):
+        for j in range(6):
+            update = s[j] * psi[k * 6 + j] - (gains[M4_LEAKAGE, j] + mod[MOD_LEAKAGE, j]) * w[k, j]
+            w[k, j] += (gains[M4_DT_GAMMA, j] * mod[MOD_GAMMA, j]) * update
 
 
 @nb.njit(inline="always", **_JIT)
@@ -283,12 +302,13 @@ def _computed_torque_row(i, trig, nu, cmd, jdot_nu, model, mass_matrix, nu_dot, 
 
 @nb.njit(**_JIT)
 def _control_range(lo, hi, law, obs, reset, weights, model, mass_matrix, gains, scalars, centres, rules, switching,
-                   tau, action, scale):
+                   tau, action, scale, modulation):
     """Rows ``lo..hi-1``: ``tau[i]`` (and ``action[i]`` if ``scale`` is not empty), M4's weights updated."""
     trig, eta_rate, jdot_nu = np.empty(6), np.empty(6), np.empty(6)
     e1, e1_dot, s, cmd, nu_dot, bias, g = (np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6),
                                            np.empty(6), np.empty(6))
-    e_pow = np.empty(6)
+    e_pow, gs_row, gr_row = np.empty(6), np.empty(6), np.empty(6)
+    modulated = modulation.shape[0] > 0
     n_sets = centres.shape[0]
     psi = np.empty(weights.shape[1] * 6)  # psi[k * 6 + dof]
     logs = np.empty(n_sets)
@@ -304,29 +324,37 @@ def _control_range(lo, hi, law, obs, reset, weights, model, mass_matrix, gains, 
             w = weights[i]
             if reset.shape[0] and reset[i]:
                 w[:, :] = 0.0
-            _m4_surface(e1, e1_dot, scalars, e_pow, s)
+            for j in range(6):  # the surface and reaching gains of this row (modulated or M4's own)
+                gs_row[j] = scalars[S_SURFACE_GAIN] * modulation[i, MOD_SURFACE, j] if modulated \
+                    else scalars[S_SURFACE_GAIN]
+                gr_row[j] = scalars[S_REACHING_GAIN] * modulation[i, MOD_REACHING, j] if modulated \
+                    else scalars[S_REACHING_GAIN]
+            _m4_surface(e1, e1_dot, gs_row, scalars, e_pow, s)
             _fuzzy_basis_row(e1, e1_dot, centres, scalars[S_WIDTH], rules, psi, logs, logs2)
-            _m4_command(o, w, e1_dot, s, e_pow, psi, gains, scalars, switching, cmd)
-            _adapt_weights(w, s, psi, gains, scalars)  # after the wrench used What
+            _m4_command(o, w, e1_dot, s, e_pow, psi, gs_row, gr_row, gains, scalars, switching, cmd)
+            if modulated:  # after the wrench used What
+                _adapt_weights_modulated(w, s, psi, gains, modulation[i])
+            else:
+                _adapt_weights(w, s, psi, gains, scalars)
         _computed_torque_row(i, trig, o[O_NU:O_NU + 6], cmd, jdot_nu, model, mass_matrix, nu_dot, bias, g, tau,
                              action, scale)
 
 
 @nb.njit(**_JIT)
 def control_serial(law, obs, reset, weights, model, mass_matrix, gains, scalars, centres, rules, switching, tau,
-                   action, scale):
+                   action, scale, modulation):
     """The law on every row; ``False`` (nothing computed) if a row is at the pitch singularity."""
     n = obs.shape[0]
     if _any_singular(0, n, obs):
         return False
     _control_range(0, n, law, obs, reset, weights, model, mass_matrix, gains, scalars, centres, rules, switching,
-                   tau, action, scale)
+                   tau, action, scale, modulation)
     return True
 
 
 @nb.njit(parallel=True, **_JIT)
 def control_parallel(law, obs, reset, weights, model, mass_matrix, gains, scalars, centres, rules, switching, tau,
-                     action, scale):
+                     action, scale, modulation):
     """As :func:`control_serial`, rows split in chunks across threads."""
     n = obs.shape[0]
     n_chunks = min(n, 64)
@@ -336,5 +364,5 @@ def control_parallel(law, obs, reset, weights, model, mass_matrix, gains, scalar
         return False
     for c in nb.prange(n_chunks):
         _control_range(c * n // n_chunks, (c + 1) * n // n_chunks, law, obs, reset, weights, model, mass_matrix,
-                       gains, scalars, centres, rules, switching, tau, action, scale)
+                       gains, scalars, centres, rules, switching, tau, action, scale, modulation)
     return True
