@@ -60,7 +60,7 @@ def test_validation_curve_is_shipped_sorted_and_drawn(tmp_path, monkeypatch):
     """train.ship stores a run's validation record (sorted by steps); evaluate learned draws it per seed."""
     import csv
 
-    from evaluate import learned
+    from evaluate.studies import learned
     from train.ship import validation_curve
 
     run = tmp_path / "run"

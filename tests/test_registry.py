@@ -51,7 +51,7 @@ def test_list_make_policy_and_policies_accept_the_same_names(env, capsys: pytest
         made = make_policy(name, env)
         resolved = resolve_policy(name, env)
         assert type(made) is type(resolved.policy), name
-    for bad in ("M5", "PPO2", "M4+RL"):
+    for bad in ("M5", "PPO2", "M4+XYZ"):
         with pytest.raises(ValueError, match="unknown policy"):
             make_policy(bad, env)
         with pytest.raises(ValueError, match="unknown policy"):
