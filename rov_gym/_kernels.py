@@ -207,6 +207,18 @@ def _to_body(rot, vn, ve, vd):
 
 
 @nb.njit(inline="always", **_JIT)
+def _coriolis_from_momenta(u, v, w, p, q, r, ax, ay, az, bx, by, bz):
+    """``C(nu) nu = [omega x a, nu1 x a + omega x b]`` of Fossen's formula for a symmetric ``M``, from the momenta
+    ``a = M11 nu1 + M12 nu2``, ``b = M21 nu1 + M22 nu2`` (``nu1 = [u, v, w]``, ``omega = [p, q, r]``)."""
+    return (q * az - r * ay,
+            r * ax - p * az,
+            p * ay - q * ax,
+            (v * az - w * ay) + (q * bz - r * by),
+            (w * ax - u * az) + (r * bx - p * bz),
+            (u * ay - v * ax) + (p * by - q * bx))
+
+
+@nb.njit(inline="always", **_JIT)
 def _rigid_body_coriolis(x, prm):
     """``C_RB(nu) nu`` with ``a = m (v + w x r_g)``, ``b = m r_g x v + I_o w``."""
     uu, vv, ww, p, q, r = x[NU0], x[NU0 + 1], x[NU0 + 2], x[NU0 + 3], x[NU0 + 4], x[NU0 + 5]
@@ -219,12 +231,7 @@ def _rigid_body_coriolis(x, prm):
     bx = m * (gy * ww - gz * vv) + prm[io] * p + prm[io + 1] * q + prm[io + 2] * r
     by = m * (gz * uu - gx * ww) + prm[io + 3] * p + prm[io + 4] * q + prm[io + 5] * r
     bz = m * (gx * vv - gy * uu) + prm[io + 6] * p + prm[io + 7] * q + prm[io + 8] * r
-    return (q * az - r * ay,
-            r * ax - p * az,
-            p * ay - q * ax,
-            (vv * az - ww * ay) + (q * bz - r * by),
-            (ww * ax - uu * az) + (r * bx - p * bz),
-            (uu * ay - vv * ax) + (p * by - q * bx))
+    return _coriolis_from_momenta(uu, vv, ww, p, q, r, ax, ay, az, bx, by, bz)
 
 
 @nb.njit(inline="always", **_JIT)
@@ -233,12 +240,7 @@ def _added_mass_coriolis(ur, vr, wr, p, q, r, prm):
     ma = P_MA0
     aax, aay, aaz = prm[ma] * ur, prm[ma + 1] * vr, prm[ma + 2] * wr
     bax, bay, baz = prm[ma + 3] * p, prm[ma + 4] * q, prm[ma + 5] * r
-    return (q * aaz - r * aay,
-            r * aax - p * aaz,
-            p * aay - q * aax,
-            (vr * aaz - wr * aay) + (q * baz - r * bay),
-            (wr * aax - ur * aaz) + (r * bax - p * baz),
-            (ur * aay - vr * aax) + (p * bay - q * bax))
+    return _coriolis_from_momenta(ur, vr, wr, p, q, r, aax, aay, aaz, bax, bay, baz)
 
 
 @nb.njit(inline="always", **_JIT)
