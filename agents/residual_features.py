@@ -109,8 +109,8 @@ class ResidualConfig:
             ``gain_range ** a``, ``gain_range > 1``).
         error_integral: Append the error integrals (:data:`INTEGRAL_NAMES`) to the features.
         integral_scale: Symlog scale of the error integrals (m s, rad s).
-        pos_scale, att_scale, lin_vel_scale, ang_vel_scale, ref_lin_vel_scale, ref_ang_vel_scale,
-        ref_lin_acc_scale, ref_ang_acc_scale, surface_scale: Scales ``s`` of the symlog features.
+        pos_scale, att_scale, lin_vel_scale, ang_vel_scale, surface_scale: Scales ``s`` of the symlog features;
+            likewise ``ref_lin_vel_scale``, ``ref_ang_vel_scale``, ``ref_lin_acc_scale``, ``ref_ang_acc_scale``.
         obs_clip: Features are clipped to ``[-obs_clip, obs_clip]``.
     """
 
