@@ -72,6 +72,7 @@ nav:
       - results/index.md
       - Paper reproduction: results/paper.md
       - Learned policies: results/learned.md
+      - Robustness study: results/robustness.md
   - Design:
       - Architecture: architecture.md
   - API reference:
