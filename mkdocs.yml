@@ -73,6 +73,7 @@ nav:
       - Paper reproduction: results/paper.md
       - Learned policies: results/learned.md
       - Robustness study: results/robustness.md
+      - Benchmark: results/benchmark.md
   - Design:
       - Architecture: architecture.md
   - API reference:
