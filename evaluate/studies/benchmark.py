@@ -305,7 +305,12 @@ def figure(summary: Mapping[str, Any], path: Path) -> Path:
 def write(summary: Mapping[str, Any], out: Path, meta: Mapping[str, Any], config: Mapping[str, Any],
           figures: bool = True) -> None:
     """Everything of the module docstring into ``out`` (an empty directory)."""
-    (out / "leaderboard.md").write_text(markdown(summary, meta))
+    text = markdown(summary, meta)
+    if figures:  # the figure right after the leaderboard, before the per-task tables
+        head, sep, tasks = text.partition("\n## ")
+        text = (f"{head.rstrip()}\n\n![per-task score against M4 with its 95 % CI, and the aggregate](benchmark.png)\n"
+                f"{sep}{tasks}")
+    (out / "leaderboard.md").write_text(text)
     rows, fields = csv_rows(summary)
     (out / "leaderboard.csv").write_text(csv_text(rows, fields))
     board = {"leaderboard": leaderboard_rows(summary), **summary}
