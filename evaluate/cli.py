@@ -20,6 +20,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from agents.registry import policy_names
 from evaluate.cli_common import (
     BAD_INPUT,
     add_backend_arguments,
@@ -33,7 +34,6 @@ from evaluate.cli_common import (
     seed_list,
     validate_runs,
 )
-from evaluate.engine.policies import named_policies
 
 #: The studies with their own command line: ``python -m evaluate <name> -h``.
 STUDIES = {
@@ -127,7 +127,7 @@ def _list() -> int:
     from agents.registry import VARIANTS
     from agents.residual import SHIPPED
 
-    print("named policies: " + ", ".join(named_policies()))
+    print("named policies: " + ", ".join(policy_names()))
     print("  controllers: " + ", ".join(CONTROLLERS) + "  (overrides: M4:gamma=2,tc=7; variants: "
           + ", ".join(VARIANTS) + ")")
     print("  shipped learned: " + ", ".join(SHIPPED) + "  (options: PPO:seed=1, PPO:path=<run dir or .json>)")

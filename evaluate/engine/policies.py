@@ -63,11 +63,6 @@ _IDENT_RE = re.compile(r"^[A-Za-z_][\w]*$")
 # --------------------------------------------------------------------------------------------------
 # names and overrides (agents.registry)
 # --------------------------------------------------------------------------------------------------
-def named_policies() -> list[str]:
-    """Every name of :mod:`agents.registry`: the controllers and the shipped learned policies."""
-    return policy_names()
-
-
 def _policy_forms() -> str:
     names = ", ".join(CONTROLLERS)
     learned = ", ".join(f"'{n}'" for n in SHIPPED)
