@@ -169,3 +169,15 @@ def test_tiny_sweep_picks_a_best_trial(cluster, tmp_path):
         assert hp["learning_rate"] == t["param_learning_rate"]
         assert json.loads((d / "selection.json").read_text())["seeds"] == [100_000, 100_001]
     assert (out / "trials.csv").is_file() and (out / "learning_curves.png").is_file()
+
+
+def test_benchmark_command_on_ray_equals_local(cluster, tmp_path):
+    from evaluate import cli
+
+    common = ["benchmark", "--policies", "M1", "M4", "--tasks", "suite-survey", "suite-station", "--seeds", "3", "4",
+              "--set", "duration=0.5", "--no-progress", "--no-figures"]
+    assert cli.main([*common, "--out", str(tmp_path / "local"), "--workers", "1"]) == 0
+    assert cli.main([*common, "--out", str(tmp_path / "ray"), "--backend", "ray"]) == 0
+    local, remote = (json.loads((tmp_path / d / "leaderboard.json").read_text()) for d in ("local", "ray"))
+    assert remote["tasks"] == local["tasks"] and remote["leaderboard"] == local["leaderboard"]
+    assert json.loads((tmp_path / "ray" / "config.json").read_text())["backend"] == "ray"
