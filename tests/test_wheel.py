@@ -6,6 +6,10 @@ through one ``.pth`` line (its site-packages), after its own site-packages, so w
 ``rov_gym``, ``agents``, ``evaluate`` and ``train`` is the installed wheel and nothing else: the commands run
 with the working directory in a temporary folder, ``PYTHONPATH`` unset, and the test checks where each package
 was imported from. A data file missing from ``[tool.setuptools.package-data]`` fails here.
+
+The commands run with ``NUMBA_DISABLE_JIT=1``: numba's cache is keyed on the source file's path, so every kernel
+would compile afresh for the installed copy (about a minute per command on 2 cores); the compiled kernels are
+tested in the repository, the wheel's contents here.
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dic
     """``(python of the fresh venv, a working directory outside the repository, the environment)``."""
     tmp = tmp_path_factory.mktemp("wheel")
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
+    env["NUMBA_DISABLE_JIT"] = "1"
     # Build from a copy: setuptools writes build/ and *.egg-info next to the sources it builds.
     src = tmp / "src"
     shutil.copytree(ROOT, src, ignore=IGNORED)
@@ -91,13 +96,23 @@ def test_list_and_a_short_run(installed: tuple[Path, Path, dict[str, str]]) -> N
     assert "paper-example-2" in _run([str(python.parent / "rovtrack-evaluate"), "list"], work, env)
 
 
-def test_the_learned_table_from_the_shipped_seeds(installed: tuple[Path, Path, dict[str, str]]) -> None:
+def test_every_shipped_training_seed_loads_from_the_wheel(installed: tuple[Path, Path, dict[str, str]]) -> None:
+    """What ``python -m evaluate learned`` reads from the installed package: each shipped policy's training-seed
+    actors and validation curves (the table itself is tested in the repository, tests/test_learned.py; here the
+    kernels would compile afresh for the installed copy, minutes of a test)."""
     python, work, env = installed
-    out = work / "learned"
-    _run([str(python), "-m", "evaluate", "learned", "--out", str(out), "--episodes", "2", "--policies", "M4",
-          "M4+residual", "--workers", "1", "--no-progress"], work, env)
-    table = (out / "learned.md").read_text()
-    assert "M4+residual" in table and "training seeds" in table, table
+    code = ("import json; from agents import make_policy; from rov_gym import ROVTrackEnv; "
+            "from evaluate.studies.learned import shipped_learned, shipped_seeds, validation_curves; "
+            "env = ROVTrackEnv('field'); obs, _ = env.reset(seed=0); out = {}\n"
+            "for name in shipped_learned():\n"
+            "    seeds = shipped_seeds(name); curves = validation_curves(name)\n"
+            "    acts = [make_policy(f'{name}:seed={k}', env).predict(obs)[0].shape for k in seeds]\n"
+            "    out[name] = [len(seeds), len(curves), [list(a) for a in acts]]\n"
+            "print(json.dumps(out))")
+    found = json.loads(_run([str(python), "-c", code], work, env))
+    assert {"M4+residual", "PPO", "SAC"} <= set(found), found
+    for name, (n_seeds, n_curves, shapes) in found.items():
+        assert n_seeds >= 3 and n_curves in (0, n_seeds) and all(s == [6] for s in shapes), (name, found[name])
 
 
 def test_the_zoo_files_through_importlib_resources(installed: tuple[Path, Path, dict[str, str]]) -> None:

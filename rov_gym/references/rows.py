@@ -71,20 +71,29 @@ class FamilyRows(ReferenceRows):
         super().__init__(n, n_steps, dt)
         self.family = family
         self.params = np.zeros((n, family.n_params))
+        self._gathered: tuple[Index | None, np.ndarray] = (None, self.params)
 
     def reset(self, idx: Index, rngs: Sequence[np.random.Generator]) -> None:
         for i in idx:
             self.params[i] = self.family.draw(rngs[i])
         if not np.isfinite(self.params[idx]).all():
             raise ValueError(f"the {self.family.name!r} family drew non-finite parameters")
+        self._gathered = (None, self.params)
+
+    def params_of(self, idx: Index | None) -> np.ndarray:
+        """``params[idx]``, gathered once per index array (the parameters change only at reset)."""
+        if idx is None:
+            return self.params
+        if self._gathered[0] is not idx:
+            self._gathered = (idx, self.params[idx])
+        return self._gathered[1]
 
     def rows(self, idx: Index, steps: np.ndarray) -> np.ndarray:
         return np.concatenate(self.family.evaluate(self.params[idx], self._times(steps)), axis=1)
 
     def next_rows(self, steps: np.ndarray, idx: Index | None = None) -> np.ndarray:
-        if idx is None:
-            return np.concatenate(self.family.evaluate(self.params, self._times(steps + 1)), axis=1)
-        return np.concatenate(self.family.evaluate(self.params[idx], self._times(steps[idx] + 1)), axis=1)
+        times = self._times((steps if idx is None else steps[idx]) + 1)
+        return np.concatenate(self.family.evaluate(self.params_of(idx), times), axis=1)
 
 
 class ModelRows(FamilyRows):
@@ -105,7 +114,7 @@ class ModelRows(FamilyRows):
     def next_rows(self, steps: np.ndarray, idx: Index | None = None) -> np.ndarray:
         sel = slice(None) if idx is None else idx
         state, steps = self.state[sel], steps[sel]
-        advanced = self.family.advance(self.params[sel], state, self._times(steps), self.dt)
+        advanced = self.family.advance(self.params_of(idx), state, self._times(steps), self.dt)
         ended = (steps >= self.n_steps).reshape((-1,) + (1,) * (state.ndim - 1))
         staged = np.where(ended, state, advanced)
         self._staged = (idx, staged)
@@ -133,13 +142,19 @@ class MixtureRows(ReferenceRows):
         self.families = tuple(families)
         self.parts = [rows_for(f, n, n_steps, dt) for f in self.families]
         self.choice = np.zeros(n, dtype=np.int64)
+        self._members = self._group(self.choice)
         self._parts_stepped: list[FamilyRows] = []
+
+    def _group(self, choice: np.ndarray) -> list[Index]:
+        """The environments of each family, in order (recomputed at reset only)."""
+        return [np.flatnonzero(choice == f) for f in range(len(self.families))]
 
     def reset(self, idx: Index, rngs: Sequence[np.random.Generator]) -> None:
         for i in idx:
             self.choice[i] = rngs[i].integers(len(self.families))
         for f, part in enumerate(self.parts):
             part.reset(idx[self.choice[idx] == f], rngs)
+        self._members = self._group(self.choice)
 
     def rows(self, idx: Index, steps: np.ndarray) -> np.ndarray:
         out = np.empty((len(idx), 18))
@@ -151,14 +166,17 @@ class MixtureRows(ReferenceRows):
         return out
 
     def next_rows(self, steps: np.ndarray, idx: Index | None = None) -> np.ndarray:
-        idx = np.arange(self.n) if idx is None else idx
-        out = np.empty((len(idx), 18))
-        picks = self.choice[idx]
+        if idx is not None:  # a subset: group it on the fly
+            out = np.empty((len(idx), 18))
+            picks = self.choice[idx]
+            groups = [(np.flatnonzero(picks == f), idx[picks == f]) for f in range(len(self.parts))]
+        else:
+            out = np.empty((self.n, 18))
+            groups = [(m, m) for m in self._members]
         self._parts_stepped = []
-        for f, part in enumerate(self.parts):
-            mine = picks == f
-            if mine.any():
-                out[mine] = part.next_rows(steps, idx[mine])
+        for part, (rows, members) in zip(self.parts, groups, strict=True):
+            if len(members):
+                out[rows] = part.next_rows(steps, members)
                 self._parts_stepped.append(part)
         return out
 
