@@ -368,6 +368,40 @@ def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_
                     out[i], tau)
 
 
+@nb.njit(**_JIT)
+def sinusoidal_current(step_count, dt, params, base, omega, variation, turn, out):
+    """``out[i, :3]``: the randomisation's slowly varying current in NED at mid-period ``(k + 1/2) dt``.
+
+    ``params[i] = (mean speed, heading, speed phase, heading phase)``; speed
+    ``V (1 + variation sin(omega t + phase_V))`` towards ``heading + turn sin(omega t / 2 + phase_h)``, added to
+    ``base[i]`` (the ``field`` scenario, docs/model.md#scenarios and #d18). Compiled: at one environment the NumPy
+    form's dozen ufunc calls cost more than the whole control step.
+    """
+    for i in range(out.shape[0]):
+        t = step_count[i] * dt + 0.5 * dt
+        speed = params[i, 0] * (1 + variation * np.sin(omega * t + params[i, 2]))
+        heading = params[i, 1] + turn * np.sin(0.5 * omega * t + params[i, 3])
+        out[i, 0] = base[i, 0] + speed * np.cos(heading)
+        out[i, 1] = base[i, 1] + speed * np.sin(heading)
+        out[i, 2] = base[i, 2]
+
+
+@nb.njit(**_JIT)
+def noise_blocks_due(step_count, active, block):
+    """The active environments whose observation after this step starts a new noise block of ``block`` steps."""
+    n = 0
+    for i in range(step_count.shape[0]):
+        if active[i] and (step_count[i] + 1) % block == 0:
+            n += 1
+    out = np.empty(n, dtype=np.int64)
+    n = 0
+    for i in range(step_count.shape[0]):
+        if active[i] and (step_count[i] + 1) % block == 0:
+            out[n] = i
+            n += 1
+    return out
+
+
 # ---------------------------------------------------------------------------------------------
 # One control period of one environment, step by step (inlined into _control_range).
 

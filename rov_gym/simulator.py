@@ -307,18 +307,16 @@ class BatchSimulator:
                          added_mass=added)
 
     # ------------------------------------------------------------------ step
-    def current(self, t: np.ndarray) -> np.ndarray:
-        """Current in NED (N, 3) at times ``t`` (N,)."""
+    def current(self, step_count: np.ndarray | None = None) -> np.ndarray:
+        """Current in NED ``(N, 3)`` at mid-period of each environment's step ``step_count`` (default: the current
+        steps), i.e. at ``t = (k + 1/2) dt``: the current held over the coming control period."""
         if not self._varying_current:
             return self.current_base
         rnd = self.scenario.randomization
-        speed, heading, ph1, ph2 = self.current_params.T
-        w = 2 * np.pi / rnd.current_period
-        s = speed * (1 + rnd.current_variation * np.sin(w * t + ph1))
-        h = heading + rnd.current_turn * np.sin(0.5 * w * t + ph2)
-        out = self.current_base.copy()
-        out[:, 0] += s * np.cos(h)
-        out[:, 1] += s * np.sin(h)
+        out = np.empty((self.n, 3))
+        _kernels.sinusoidal_current(self.step_count if step_count is None else step_count, self.dt,
+                                    self.current_params, self.current_base, 2 * np.pi / rnd.current_period,
+                                    rnd.current_variation, rnd.current_turn, out)
         return out
 
     def step(self, action: np.ndarray, rngs: Sequence[np.random.Generator] | None = None,
@@ -352,20 +350,18 @@ class BatchSimulator:
             if not np.isfinite(action).all():  # before any draw (the kernel checks too, for the other scenarios)
                 _non_finite_action()
             # The observation after this step starts a new noise block: draw it now.
-            for i in np.flatnonzero(((self.step_count + 1) % NOISE_BLOCK == 0) & active):
+            for i in _kernels.noise_blocks_due(self.step_count, active, NOISE_BLOCK):
                 if rngs is None:
                     raise ValueError("rngs are required to draw sensor noise in this scenario")
                 self.noise_block[i] = rngs[i].standard_normal((NOISE_BLOCK, 12))
         if self._varying_current and self.ocean is None:
-            self.fluid[:, _kernels.CUR_VELOCITY:_kernels.CUR_VELOCITY + 3] = self.current(
-                self.step_count * self.dt + 0.5 * self.dt)
+            self.fluid[:, _kernels.CUR_VELOCITY:_kernels.CUR_VELOCITY + 3] = self.current()
         obs, info = self._fresh_outputs()
         if active is not self._all_active:  # the environments not stepped keep their outputs
             idle = ~active
             obs[idle], info[idle] = self.last_obs[idle], self.last_info[idle]
         if self.ocean is not None:
-            base = self.current(self.step_count * self.dt + 0.5 * self.dt) if self._varying_current \
-                else self.current_base
+            base = self.current()
             self.ocean.before_step(active, self.step_count, self.state, base, self.fluid, self.faults, self.u, info)
         ref = self.reference_rows.next_rows(self.step_count)  # every environment's reference after this step
         if not self._step_kernel(self.n, active, action, self._cfg, self._mats, self._u_lim, self._act_k, self.state,

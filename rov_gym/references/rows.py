@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numba as nb
 import numpy as np
 
 from rov_gym.references.base import ReferenceFamily
@@ -40,7 +41,7 @@ class ReferenceRows:
 
     def next_rows(self, steps: np.ndarray, idx: Index | None = None) -> np.ndarray:
         """The reference ``(n, 18)`` (C-contiguous) of every environment (or ``(len(idx), 18)`` of those in
-        ``idx``) one step after ``steps`` (``(n,)``, every environment's step)."""
+        ``idx``) one step after ``steps`` (``(n,)``, every environment's step); valid until the next call."""
         raise NotImplementedError
 
     def commit(self, active: np.ndarray) -> None:
@@ -50,18 +51,30 @@ class ReferenceRows:
         return np.minimum(steps, self.n_steps) * self.dt
 
 
+@nb.njit(cache=True)
+def _gather_next(table, steps, last, out):
+    """``out[r] = table[min(steps[r] + 1, last)]`` (compiled: at one environment NumPy's gather costs more than
+    the control step's physics)."""
+    for r in range(steps.shape[0]):
+        out[r] = table[min(steps[r] + 1, last)]
+    return out
+
+
 class TableRows(ReferenceRows):
     """A time-only reference tabulated on the episode grid: ``table (n_steps + 1, 18)``."""
 
     def __init__(self, table: np.ndarray, n: int, n_steps: int, dt: float) -> None:
         super().__init__(n, n_steps, dt)
         self.table = table
+        self._buffer = np.empty((n, table.shape[1]))
 
     def rows(self, idx: Index, steps: np.ndarray) -> np.ndarray:
         return self.table[np.minimum(steps, self.n_steps)]
 
     def next_rows(self, steps: np.ndarray, idx: Index | None = None) -> np.ndarray:
-        return self.table[np.minimum((steps if idx is None else steps[idx]) + 1, self.n_steps)]
+        if idx is None:  # the simulator's call, every step: into one buffer (valid until the next call)
+            return _gather_next(self.table, steps, self.n_steps, self._buffer)
+        return _gather_next(self.table, steps[idx], self.n_steps, np.empty((len(idx), self.table.shape[1])))
 
 
 class FamilyRows(ReferenceRows):
