@@ -30,6 +30,7 @@ from rov_gym._kernels import (
     attitude_trig,
     ssa_scalar,
 )
+from rov_gym.ocean import GRAVITY
 from rov_gym.spaces import OBS_ETA, OBS_NU
 
 _JIT = dict(nogil=True, cache=True, fastmath=False, error_model="numpy")
@@ -51,8 +52,10 @@ WC_SIZE = 8
 WS_VEL, WS_ACC, WS_TIME = 0, 3, 6
 WS_SIZE = 7
 # sensors (rows of sens_cfg, in the order of rov_gym.ocean.SENSOR_NAMES)
-S_AHRS, S_GYRO, S_DVL, S_DEPTH, S_USBL = 0, 1, 2, 3, 4
-N_SENSORS = 5
+S_AHRS, S_GYRO, S_DVL, S_DEPTH, S_USBL, S_ACCEL = 0, 1, 2, 3, 4, 5
+N_SENSORS = 6
+#: Width of the row a sensor samples: the navigation state ``[eta, nu]`` and the specific force (body, 3).
+TRUTH_ROW = NAV_STATES + 3
 SC_ON, SC_PERIOD, SC_LATENCY, SC_NOISE, SC_BIAS_DECAY, SC_BIAS_INNOV = 0, 1, 2, 3, 6, 7
 SC_DROPOUT, SC_P_ENTER, SC_P_LEAVE, SC_MAX_ALT, SC_RANGE_NOISE, SC_OUTLIER_P, SC_OUTLIER_STD, SC_BIAS0 = (
     10, 11, 12, 13, 14, 15, 16, 17)
@@ -70,10 +73,11 @@ EST_SIZE = 19
 #: After this many USBL fixes in a row fail the gate, the next one is applied ungated (the gate must not lock
 #: out a filter that has drifted away).
 MAX_REJECTED = 3
-# estimator history (hist: N x ring x HIST_SIZE): posterior of the position filters and the step's measurements
-# (and the attitude's cosines and sines of that step, which turn the velocity between steps)
-H_X, H_P, H_DVL, H_DVL_OK, H_DEPTH, H_DEPTH_OK, H_TRIG = 0, 6, 15, 18, 19, 20, 21
-HIST_SIZE = 27
+# estimator history (hist: N x ring x HIST_SIZE): posterior of the position filters, the step's measurements (DVL
+# and depth, shifted to the step), the cosines and sines of the step's estimated attitude, and the NED acceleration
+# from the accelerometer the step was predicted with
+H_X, H_P, H_DVL, H_DVL_OK, H_DEPTH, H_DEPTH_OK, H_TRIG, H_ACC = 0, 6, 15, 18, 19, 20, 21, 27
+HIST_SIZE = 30
 # info columns (icol): start of each block, -1 if absent
 IC_CURRENT, IC_WAVE, IC_RAW_ETA, IC_RAW_NU, IC_VALID, IC_VARIANCE, IC_FAULT = 0, 1, 2, 3, 4, 5, 6
 IC_SIZE = 7
@@ -263,12 +267,14 @@ def _truth_index(s):
         return NU0
     if s == S_DEPTH:
         return 2
+    if s == S_ACCEL:
+        return NAV_STATES
     return 0
 
 
 @nb.njit(inline="always", **_JIT)
 def _sample(i, s, truth, sens_cfg, water_depth, bias, held, valid, bad, rng, initial):
-    """Measure ``truth`` (12) with sensor ``s``: bias step, noise, outliers, dropouts; update held/valid.
+    """Measure ``truth`` (``TRUTH_ROW``) with sensor ``s``: bias step, noise, outliers, dropouts; update held/valid.
 
     ``initial``: the fix at reset (always valid, no outlier, the bias drawn from its initial distribution).
     """
@@ -308,16 +314,39 @@ def _sample(i, s, truth, sens_cfg, water_depth, bias, held, valid, bad, rng, ini
         held[i, s, j] = v
 
 
+@nb.njit(inline="always", **_JIT)
+def _truth_row(now, before, h, row):
+    """``row[:12] = now``; ``row[12:15]`` the specific force in the body frame at ``now``,
+    ``f = R(Theta)^T (a - g e_z)``, ``a`` the mean NED acceleration over the step ``before -> now`` (what an IMU's
+    integrated delta-velocity gives)."""
+    trig_now, trig_before = np.empty(6), np.empty(6)
+    attitude_trig(now, trig_now)
+    attitude_trig(before, trig_before)
+    v1 = _rotate(trig_now, now[NU0], now[NU0 + 1], now[NU0 + 2], False)
+    v0 = _rotate(trig_before, before[NU0], before[NU0 + 1], before[NU0 + 2], False)
+    f = _rotate(trig_now, (v1[0] - v0[0]) / h, (v1[1] - v0[1]) / h, (v1[2] - v0[2]) / h - GRAVITY, True)
+    for j in range(NAV_STATES):
+        row[j] = now[j]
+    for j in range(3):
+        row[NAV_STATES + j] = f[j]
+
+
 # ------------------------------------------------------------------ estimator
 @nb.njit(inline="always", **_JIT)
-def _predict_position(x, P, h, q, trig_prev, trig):
-    """Prediction of the three position/velocity filters over one step: the velocity, constant in the body
-    frame, turns with the estimated attitude (``trig_prev`` -> ``trig``); then constant velocity in NED with a
-    white-noise acceleration of spectral density ``q``."""
-    vb = _rotate(trig_prev, x[3], x[4], x[5], True)
-    x[3], x[4], x[5] = _rotate(trig, vb[0], vb[1], vb[2], False)
+def _ned_acceleration(trig, f, out):
+    """``a = R(Theta_hat) f + g e_z``: the NED acceleration from the accelerometer's specific force ``f``."""
+    a = _rotate(trig, f[0], f[1], f[2], False)
+    out[0], out[1], out[2] = a[0], a[1], a[2] + GRAVITY
+
+
+@nb.njit(inline="always", **_JIT)
+def _predict_position(x, P, h, q, acc):
+    """Prediction of the three position/velocity filters over one step with the accelerometer's NED acceleration
+    ``acc`` as input (``p <- p + h v + h^2/2 a``, ``v <- v + h a``) and a white-noise acceleration error of
+    spectral density ``q``."""
     for a in range(3):
-        x[a] += h * x[3 + a]
+        x[a] += h * x[3 + a] + 0.5 * h * h * acc[a]
+        x[3 + a] += h * acc[a]
         p00, p01, p11 = P[a, 0], P[a, 1], P[a, 2]
         P[a, 0] = p00 + 2.0 * h * p01 + h * h * p11 + q * h * h * h / 3.0
         P[a, 1] = p01 + h * p11 + 0.5 * q * h * h
@@ -482,20 +511,125 @@ def _write_nav_info(i, mode, held, valid, est_P, faults, icol, info):
         info[i, c] = active
 
 
+@nb.njit(inline="always", **_JIT)
+def _sample_sensors(i, k, h, truth, sens_cfg, water_depth, bias, held, valid, bad, rng, new, row):
+    """Every sensor due at step ``k`` samples the true state of its measurement time ``k - latency``;
+    ``new[s]``: a valid sample of sensor ``s`` arrived."""
+    n_ring = truth.shape[1]
+    for s in range(N_SENSORS):
+        new[s] = False
+        cfg = sens_cfg[s]
+        if cfg[SC_ON] <= 0.0:
+            continue
+        m = k - int(cfg[SC_LATENCY])
+        if m >= 0 and m % int(cfg[SC_PERIOD]) == 0:
+            now = truth[i, m % n_ring]
+            if s == S_ACCEL:
+                _truth_row(now, truth[i, max(m - 1, 0) % n_ring], h, row)
+            else:
+                for j in range(NAV_STATES):
+                    row[j] = now[j]
+            _sample(i, s, row, sens_cfg, water_depth, bias, held, valid, bad, rng, False)
+            new[s] = valid[i, s] > 0.0
+
+
+@nb.njit(inline="always", **_JIT)
+def _delayed_measurements(i, k, new, held, sens_cfg, hist_i, x, trig, m_row):
+    """The step's DVL (rotated to NED) and depth measurements into ``m_row``, each shifted to step ``k``.
+
+    A sample measured ``L`` steps ago is compared with the estimate of its own time: ``z + (x_k - x_{k-L})``, the
+    change of the estimate since (accelerometer-driven) added; the DVL sample is rotated with the attitude
+    estimate of its measurement time."""
+    n_hist = hist_i.shape[0]
+    lat = int(sens_cfg[S_DVL, SC_LATENCY])
+    m_row[H_DVL_OK] = 1.0 if new[S_DVL] else 0.0
+    if new[S_DVL]:
+        past = hist_i[(k - lat) % n_hist]
+        tr = trig if lat == 0 else past[H_TRIG:H_TRIG + 6]
+        vn = _rotate(tr, held[i, S_DVL, 0], held[i, S_DVL, 1], held[i, S_DVL, 2], False)
+        for j in range(3):
+            m_row[H_DVL + j] = vn[j] + (0.0 if lat == 0 else x[3 + j] - past[H_X + 3 + j])
+    lat = int(sens_cfg[S_DEPTH, SC_LATENCY])
+    m_row[H_DEPTH_OK] = 1.0 if new[S_DEPTH] else 0.0
+    if new[S_DEPTH]:
+        past = hist_i[(k - lat) % n_hist]
+        m_row[H_DEPTH] = held[i, S_DEPTH, 0] + (0.0 if lat == 0 else x[2] - past[H_X + 2])
+
+
+@nb.njit(inline="always", **_JIT)
+def _usbl_fix(i, k, held, sens_cfg, nav_cfg, est, hist_i, x, P, h, q, r_dvl, r_depth, var_psi, z, r_usbl):
+    """A USBL fix measured ``L`` steps ago updates the stored posterior of its measurement time (chi-square gated);
+    the ``L`` steps since are predicted (stored accelerations) and updated (stored measurements) again."""
+    n_hist = hist_i.shape[0]
+    u = sens_cfg[S_USBL]
+    t_fix = k - int(u[SC_LATENCY])
+    _load(hist_i, t_fix % n_hist, x, P)
+    slant = 0.0
+    for a in range(3):
+        z[a] = held[i, S_USBL, a]
+        slant += z[a] * z[a]
+    rr = u[SC_RANGE_NOISE] * np.sqrt(slant)
+    for a in range(3):
+        r_usbl[a] = u[SC_NOISE + a] ** 2 + rr * rr
+    gate = nav_cfg[NC_GATE] if est[i, E_REJECTED] < MAX_REJECTED else np.inf
+    if _usbl_update(x, P, z, r_usbl, gate):
+        est[i, E_REJECTED] = 0.0
+        _store(hist_i, t_fix % n_hist, x, P)
+        for step in range(t_fix + 1, k + 1):
+            row = hist_i[step % n_hist]
+            _predict_position(x, P, h, q, row[H_ACC:H_ACC + 3])
+            _position_measurements(x, P, row, r_dvl, r_depth, var_psi)
+            _store(hist_i, step % n_hist, x, P)
+    else:
+        est[i, E_REJECTED] += 1.0
+        _load(hist_i, k % n_hist, x, P)
+
+
+@nb.njit(inline="always", **_JIT)
+def _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist_i, h, q, r_dvl, r_depth, work):
+    """One control step of the filter (docs/ocean.md, "The estimator"); ``work``: scratch (6 x 6)."""
+    trig0, trig, prev, x, acc, z = work[0], work[1], work[2], work[3], work[4, :3], work[5, :3]
+    r_usbl = work[4, 3:]
+    P = est_P[i, :3]  # updated in place
+    for j in range(6):
+        trig0[j] = est[i, E_TRIG + j]
+    for j in range(3):
+        prev[3 + j] = est[i, E_ATT + j]
+    _attitude_filter(i, est, est_P, held, new[S_AHRS], sens_cfg, h, trig0)
+    # est[E_ATT - 3:] holds the new attitude at [3:6], as _trig_shift reads it (angle addition: no sin/cos)
+    _trig_shift(prev, trig0, est[i, E_ATT - 3:E_ATT + 3], trig)
+    for j in range(6):
+        est[i, E_TRIG + j] = trig[j]
+        x[j] = est[i, E_POS + j]
+    _ned_acceleration(trig, held[i, S_ACCEL], acc)
+    _predict_position(x, P, h, q, acc)
+    m_row = hist_i[k % hist_i.shape[0]]
+    for j in range(6):
+        m_row[H_TRIG + j] = trig[j]
+    for j in range(3):
+        m_row[H_ACC + j] = acc[j]
+    _delayed_measurements(i, k, new, held, sens_cfg, hist_i, x, trig, m_row)
+    var_psi = est_P[i, 5, 0]
+    _position_measurements(x, P, m_row, r_dvl, r_depth, var_psi)
+    _store(hist_i, k % hist_i.shape[0], x, P)
+    if new[S_USBL] and k - int(sens_cfg[S_USBL, SC_LATENCY]) >= 0:
+        _usbl_fix(i, k, held, sens_cfg, nav_cfg, est, hist_i, x, P, h, q, r_dvl, r_depth, var_psi, z, r_usbl)
+    for j in range(6):
+        est[i, E_POS + j] = x[j]
+
+
 @nb.njit(**_JIT)
 def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est,
                       est_P, hist, rng, faults, icol, obs, info):
     mode = int(nav_cfg[NC_MODE])
     h = nav_cfg[NC_DT]
     q = nav_cfg[NC_ACCEL_PSD]
-    n_ring, n_hist = truth.shape[1], hist.shape[1]
-    trig, trig0, prev = np.empty(6), np.empty(6), np.zeros(6)
-    x, P = np.empty(6), np.empty((3, 3))
-    z, r_usbl = np.empty(3), np.empty(3)
+    n_ring = truth.shape[1]
+    row = np.empty(TRUTH_ROW)
+    work = np.empty((6, 6))
     new = np.zeros(N_SENSORS, dtype=np.bool_)
     r_dvl = sens_cfg[S_DVL, SC_NOISE] ** 2
     r_depth = sens_cfg[S_DEPTH, SC_NOISE] ** 2 + sens_cfg[S_DEPTH, SC_BIAS0] ** 2
-    lat_usbl = int(sens_cfg[S_USBL, SC_LATENCY])
     for i in range(lo, hi):
         if not active[i]:
             continue
@@ -503,73 +637,10 @@ def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, trut
         slot = k % n_ring
         for j in range(NAV_STATES):
             truth[i, slot, j] = state[i, j]
-        for s in range(N_SENSORS):
-            new[s] = False
-            cfg = sens_cfg[s]
-            if cfg[SC_ON] <= 0.0:
-                continue
-            m = k - int(cfg[SC_LATENCY])
-            if m >= 0 and m % int(cfg[SC_PERIOD]) == 0:
-                _sample(i, s, truth[i, m % n_ring], sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, False)
-                new[s] = valid[i, s] > 0.0
+        _sample_sensors(i, k, h, truth, sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, new, row)
         if mode == MODE_ESTIMATOR:
-            for j in range(6):
-                trig0[j] = est[i, E_TRIG + j]
-            for j in range(3):
-                prev[3 + j] = est[i, E_ATT + j]
-            _attitude_filter(i, est, est_P, held, new[S_AHRS], sens_cfg, h, trig0)
-            # est[E_ATT - 3:] holds the new attitude at [3:6], as _trig_shift reads it (angle addition: no sin/cos)
-            _trig_shift(prev, trig0, est[i, E_ATT - 3:E_ATT + 3], trig)
-            for j in range(6):
-                est[i, E_TRIG + j] = trig[j]
-            for j in range(6):
-                x[j] = est[i, E_POS + j]
-            for a in range(3):
-                for b in range(3):
-                    P[a, b] = est_P[i, a, b]
-            _predict_position(x, P, h, q, trig0, trig)
-            hk = k % n_hist
-            m_row = hist[i, hk]
-            for j in range(6):
-                m_row[H_TRIG + j] = trig[j]
-            vn = _rotate(trig, held[i, S_DVL, 0], held[i, S_DVL, 1], held[i, S_DVL, 2], False)
-            for j in range(3):
-                m_row[H_DVL + j] = vn[j]
-            m_row[H_DVL_OK] = 1.0 if new[S_DVL] else 0.0
-            m_row[H_DEPTH] = held[i, S_DEPTH, 0]
-            m_row[H_DEPTH_OK] = 1.0 if new[S_DEPTH] else 0.0
-            var_psi = est_P[i, 5, 0]
-            _position_measurements(x, P, m_row, r_dvl, r_depth, var_psi)
-            _store(hist[i], hk, x, P)
-            if new[S_USBL] and k - lat_usbl >= 0:
-                # buffer and re-propagate: the fix updates the posterior of its measurement time, then the
-                # stored steps since are predicted and updated again
-                t_fix = k - lat_usbl
-                _load(hist[i], t_fix % n_hist, x, P)
-                u = sens_cfg[S_USBL]
-                tr = truth[i, t_fix % n_ring]
-                rr = u[SC_RANGE_NOISE] * np.sqrt(tr[0] * tr[0] + tr[1] * tr[1] + tr[2] * tr[2])
-                for a in range(3):
-                    z[a] = held[i, S_USBL, a]
-                    r_usbl[a] = u[SC_NOISE + a] ** 2 + rr * rr
-                gate = nav_cfg[NC_GATE] if est[i, E_REJECTED] < MAX_REJECTED else np.inf
-                if _usbl_update(x, P, z, r_usbl, gate):
-                    est[i, E_REJECTED] = 0.0
-                    _store(hist[i], t_fix % n_hist, x, P)
-                    for step in range(t_fix + 1, k + 1):
-                        _predict_position(x, P, h, q, hist[i, (step - 1) % n_hist, H_TRIG:H_TRIG + 6],
-                                          hist[i, step % n_hist, H_TRIG:H_TRIG + 6])
-                        _position_measurements(x, P, hist[i, step % n_hist], r_dvl, r_depth, var_psi)
-                        _store(hist[i], step % n_hist, x, P)
-                else:
-                    est[i, E_REJECTED] += 1.0
-                    _load(hist[i], hk, x, P)
-            for j in range(6):
-                est[i, E_POS + j] = x[j]
-            for a in range(3):
-                for b in range(3):
-                    est_P[i, a, b] = P[a, b]
-        _observe_row(i, i, mode, held, est, trig, obs)
+            _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist[i], h, q, r_dvl, r_depth, work)
+        _observe_row(i, i, mode, held, est, est[i, E_TRIG:E_TRIG + 6], obs)
         _write_nav_info(i, mode, held, valid, est_P, faults, icol, info)
 
 
@@ -604,17 +675,19 @@ def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, ba
     outlier), the truth ring filled with the initial state, the filter started from the fixes."""
     trig = np.empty(6)
     x, P = np.empty(6), np.empty((3, 3))
+    row = np.empty(TRUTH_ROW)
     for i in idx:
         for slot in range(truth.shape[1]):
             for j in range(NAV_STATES):
                 truth[i, slot, j] = state[i, j]
+        _truth_row(truth[i, 0], truth[i, 0], nav_cfg[NC_DT], row)  # at rest: the specific force is -g e_z
         for s in range(N_SENSORS):
             bad[i, s] = 0.0
             for j in range(3):
                 held[i, s, j] = 0.0
                 bias[i, s, j] = 0.0
             if sens_cfg[s, SC_ON] > 0.0:
-                _sample(i, s, truth[i, 0], sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, True)
+                _sample(i, s, row, sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, True)
             else:
                 valid[i, s] = 0.0
         u = sens_cfg[S_USBL]
@@ -645,7 +718,7 @@ def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, ba
                 est_P[i, a, b] = P[a, b]
         for slot in range(hist.shape[1]):
             _store(hist[i], slot, x, P)
-            for j in range(H_DVL, H_TRIG):
+            for j in range(H_DVL, HIST_SIZE):
                 hist[i, slot, j] = 0.0
             for j in range(6):
                 hist[i, slot, H_TRIG + j] = trig[j]

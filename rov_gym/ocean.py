@@ -28,7 +28,7 @@ import numpy as np
 
 from rov_gym import validation
 
-#: Gravity of the sea (m/s^2) in the deep-water dispersion relation ``omega^2 = g k``.
+#: Gravity (m/s^2): the deep-water dispersion relation ``omega^2 = g k``, the accelerometer's specific force.
 GRAVITY = 9.81
 
 CURRENT_PROFILES = ("uniform", "linear", "power")
@@ -37,7 +37,7 @@ FAULT_KINDS = ("loss", "stuck")
 BIAS_KINDS = ("none", "random_walk", "gauss_markov")
 DROPOUT_KINDS = ("none", "iid", "burst")
 OBSERVATION_MODES = ("true+noise", "raw", "estimator")
-SENSOR_NAMES = ("ahrs", "gyro", "dvl", "depth", "usbl")
+SENSOR_NAMES = ("ahrs", "gyro", "dvl", "depth", "usbl", "accel")
 
 
 def _number(obj: Any, key: str, prefix: str, **bounds: Any) -> None:
@@ -386,6 +386,7 @@ DEFAULT_DVL = SensorSpec(rate=8.0, latency=0.05, noise=0.01, dropout="burst", dr
 DEFAULT_DEPTH = SensorSpec(rate=20.0, noise=0.002)
 DEFAULT_USBL = SensorSpec(rate=1.0, latency=0.5, noise=0.05, range_noise=0.01, dropout="iid",
                           dropout_probability=0.05, outlier_probability=0.03, outlier_std=2.0)
+DEFAULT_ACCEL = SensorSpec(rate=100.0, noise=0.02, bias="gauss_markov", bias_std=0.03, bias_tau=300.0)
 
 
 @dataclass(frozen=True)
@@ -397,7 +398,7 @@ class EstimatorConfig:
         gate: Chi-square gate of a USBL fix (3 degrees of freedom; 16.27 = the 99.9 % quantile).
     """
 
-    accel_psd: float = 0.05
+    accel_psd: float = 1e-3
     gate: float = 16.27
 
     def __post_init__(self) -> None:
@@ -414,7 +415,8 @@ class Navigation:
             simulated and reported in ``info`` only), ``"raw"`` (the latest sensor samples, held:
             USBL x, y, pressure depth, AHRS attitude, DVL velocity, gyro rates) or ``"estimator"`` (the shipped
             Kalman filter's estimate). In the last two the scenario's observation noise is not applied.
-        ahrs, gyro, dvl, depth, usbl: The sensors (:class:`SensorSpec` or a dict of its fields).
+        ahrs, gyro, dvl, depth, usbl, accel: The sensors (:class:`SensorSpec` or a dict of its fields); ``accel``
+            is the IMU's accelerometer (specific force in the body frame), the filter's prediction input.
         estimator: The filter's tuning.
     """
 
@@ -424,6 +426,7 @@ class Navigation:
     dvl: SensorSpec = DEFAULT_DVL
     depth: SensorSpec = DEFAULT_DEPTH
     usbl: SensorSpec = DEFAULT_USBL
+    accel: SensorSpec = DEFAULT_ACCEL
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
 
     def __post_init__(self) -> None:

@@ -122,8 +122,9 @@ class OceanRuntime:
                 self.sens_cfg[s] = _sensor_row(spec, dt)
         self.nav_cfg[ok.NC_DEPTH], self.nav_cfg[ok.NC_DT] = c.water_depth, dt
         self.mode = int(self.nav_cfg[ok.NC_MODE])
-        ring = int(self.sens_cfg[:, ok.SC_LATENCY].max()) + 1
-        hist = int(self.sens_cfg[ok.S_USBL, ok.SC_LATENCY]) + 1 if nav is not None else 1
+        # the accelerometer differences the true velocity of its measurement step and the one before
+        ring = int(self.sens_cfg[:, ok.SC_LATENCY].max()) + 2
+        hist = int(self.sens_cfg[[ok.S_DVL, ok.S_DEPTH, ok.S_USBL], ok.SC_LATENCY].max()) + 1 if nav is not None else 1
         m = n
         self.truth = np.zeros((m, ring, _kernels.NAV_STATES))
         self.bias = np.zeros((m, ok.N_SENSORS, 3))
