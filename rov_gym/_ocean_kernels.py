@@ -62,22 +62,31 @@ SC_DROPOUT, SC_P_ENTER, SC_P_LEAVE, SC_MAX_ALT, SC_RANGE_NOISE, SC_OUTLIER_P, SC
 SC_SIZE = 20
 DROP_NONE, DROP_IID, DROP_BURST = 0, 1, 2
 # navigation configuration (nav_cfg)
-NC_MODE, NC_DEPTH, NC_ACCEL_PSD, NC_GATE, NC_DT = 0, 1, 2, 3, 4
-NC_SIZE = 5
+# NC_HEADING_PSD: spectral density of the random walk of the AHRS heading bias the filter estimates (rad^2/s)
+NC_MODE, NC_DEPTH, NC_ACCEL_PSD, NC_GATE, NC_DT, NC_HEADING_PSD = 0, 1, 2, 3, 4, 5
+NC_SIZE = 6
 MODE_TRUE_NOISE, MODE_RAW, MODE_ESTIMATOR = 0, 1, 2
-# estimate (est): position NED, velocity NED, attitude, gyro bias; covariances (est_P): 6 two-state filters
-# (x, y, z position/velocity, then phi, theta, psi angle/gyro bias) as [P00, P01, P11]
-# E_TRIG: cos/sin of the estimated attitude (6); E_REJECTED: USBL fixes rejected in a row
-E_POS, E_VEL, E_ATT, E_BIAS, E_TRIG, E_REJECTED = 0, 3, 6, 9, 12, 18
-EST_SIZE = 19
+# estimate (est): position NED, velocity NED, attitude (AHRS-referenced: it carries the AHRS heading bias), gyro
+# bias; E_TRIG: cos/sin of that attitude (6); E_REJECTED: USBL fixes rejected in a row; E_HEADING: the estimated
+# AHRS heading bias d (the observed heading is psi - d); E_PH: covariance (5 x 5, row-major) of the horizontal
+# filter [x, y, v_x, v_y, d]. Two-state covariances (est_P, rows [P00, P01, P11]): the vertical filter
+# [z, v_z] (row 0), then phi, theta, psi angle / gyro bias (rows 1-3).
+E_POS, E_VEL, E_ATT, E_BIAS, E_TRIG, E_REJECTED, E_HEADING, E_PH = 0, 3, 6, 9, 12, 18, 19, 20
+EST_SIZE = 45
+P_VERTICAL, P_ATT = 0, 1
+P_ROWS = 4
+# the filter's working state x (7): the horizontal filter, then the vertical one
+X_PX, X_PY, X_VX, X_VY, X_HEADING, X_PZ, X_VZ = 0, 1, 2, 3, 4, 5, 6
+N_X, N_H = 7, 5
 #: After this many USBL fixes in a row fail the gate, the next one is applied ungated (the gate must not lock
 #: out a filter that has drifted away).
 MAX_REJECTED = 3
 # estimator history (hist: N x ring x HIST_SIZE): posterior of the position filters, the step's measurements (DVL
 # and depth, shifted to the step), the cosines and sines of the step's estimated attitude, and the NED acceleration
 # from the accelerometer the step was predicted with
-H_X, H_P, H_DVL, H_DVL_OK, H_DEPTH, H_DEPTH_OK, H_TRIG, H_ACC = 0, 6, 15, 18, 19, 20, 21, 27
-HIST_SIZE = 30
+# (H_X: the working state x; H_P: the horizontal covariance's upper triangle, row by row; H_PV: the vertical one)
+H_X, H_P, H_PV, H_DVL, H_DVL_OK, H_DEPTH, H_DEPTH_OK, H_TRIG, H_ACC = 0, 7, 22, 25, 28, 29, 30, 31, 37
+HIST_SIZE = 40
 # info columns (icol): start of each block, -1 if absent
 IC_CURRENT, IC_WAVE, IC_RAW_ETA, IC_RAW_NU, IC_VALID, IC_VARIANCE, IC_FAULT = 0, 1, 2, 3, 4, 5, 6
 IC_SIZE = 7
@@ -340,87 +349,174 @@ def _ned_acceleration(trig, f, out):
 
 
 @nb.njit(inline="always", **_JIT)
-def _predict_position(x, P, h, q, acc):
-    """Prediction of the three position/velocity filters over one step with the accelerometer's NED acceleration
-    ``acc`` as input (``p <- p + h v + h^2/2 a``, ``v <- v + h a``) and a white-noise acceleration error of
-    spectral density ``q``."""
-    for a in range(3):
-        x[a] += h * x[3 + a] + 0.5 * h * h * acc[a]
-        x[3 + a] += h * acc[a]
-        p00, p01, p11 = P[a, 0], P[a, 1], P[a, 2]
-        P[a, 0] = p00 + 2.0 * h * p01 + h * h * p11 + q * h * h * h / 3.0
-        P[a, 1] = p01 + h * p11 + 0.5 * q * h * h
-        P[a, 2] = p11 + q * h
+def _shear_columns(P, h, f0, f1, f2, f3, rows):
+    """``P <- F P`` (``rows``) or ``P <- P F^T`` with ``F = I`` but ``F[0,2] = F[1,3] = h``, ``F[0..3, 4] = f0..f3``
+    (in place: rows 0, 1 first, they read the old rows 2-4)."""
+    for c in range(N_H):
+        if rows:
+            P[0, c] += h * P[2, c] + f0 * P[4, c]
+            P[1, c] += h * P[3, c] + f1 * P[4, c]
+            P[2, c] += f2 * P[4, c]
+            P[3, c] += f3 * P[4, c]
+        else:
+            P[c, 0] += h * P[c, 2] + f0 * P[c, 4]
+            P[c, 1] += h * P[c, 3] + f1 * P[c, 4]
+            P[c, 2] += f2 * P[c, 4]
+            P[c, 3] += f3 * P[c, 4]
 
 
 @nb.njit(inline="always", **_JIT)
-def _update(x, P, a, first, second, which, z, r):
-    """Scalar Kalman update of the two-state filter ``a`` (``x[first], x[second]``) observing state ``which`` (0, 1)."""
-    p00, p01, p11 = P[a, 0], P[a, 1], P[a, 2]
+def _predict(x, P, Pv, h, q, q_heading, acc):
+    """One step of both position filters with the accelerometer's NED acceleration ``acc`` (rotated with the
+    AHRS-referenced attitude) as input.
+
+    Horizontal ``[x, y, v_x, v_y, d]``: ``a = R_z(-d) acc``, ``p <- p + h v + h^2/2 a``, ``v <- v + h a``, ``d`` a
+    random walk; ``P <- F P F^T + Q`` with ``dv/dd = -h J a`` (``J = [[0, -1], [1, 0]]``), ``dp/dd = -h^2/2 J a``.
+    Vertical ``[z, v_z]`` alike without ``d``. ``Q``: white acceleration error of density ``q`` per axis
+    (``q [[h^3/3, h^2/2], [h^2/2, h]]``), ``q_heading h`` on ``d``.
+    """
+    c, s = np.cos(x[X_HEADING]), np.sin(x[X_HEADING])
+    ax, ay = c * acc[0] + s * acc[1], -s * acc[0] + c * acc[1]
+    x[X_PX] += h * x[X_VX] + 0.5 * h * h * ax
+    x[X_PY] += h * x[X_VY] + 0.5 * h * h * ay
+    x[X_VX] += h * ax
+    x[X_VY] += h * ay
+    f0, f1, f2, f3 = 0.5 * h * h * ay, -0.5 * h * h * ax, h * ay, -h * ax
+    _shear_columns(P, h, f0, f1, f2, f3, True)
+    _shear_columns(P, h, f0, f1, f2, f3, False)
+    q00, q01, q11 = q * h * h * h / 3.0, 0.5 * q * h * h, q * h
+    for a in range(2):
+        P[a, a] += q00
+        P[a, 2 + a] += q01
+        P[2 + a, a] += q01
+        P[2 + a, 2 + a] += q11
+    P[4, 4] += q_heading * h
+    x[X_PZ] += h * x[X_VZ] + 0.5 * h * h * acc[2]
+    x[X_VZ] += h * acc[2]
+    p00, p01, p11 = Pv[0], Pv[1], Pv[2]
+    Pv[0] = p00 + 2.0 * h * p01 + h * h * p11 + q00
+    Pv[1] = p01 + h * p11 + q01
+    Pv[2] = p11 + q11
+
+
+@nb.njit(inline="always", **_JIT)
+def _update_horizontal(x, P, c0, c4, innov, r, ph):
+    """Scalar Kalman update of the horizontal filter observing ``x[c0] + c4 d`` (``H = e_c0 + c4 e_4``) with
+    innovation ``innov`` and variance ``r``; ``ph``: scratch (5)."""
+    for a in range(N_H):
+        ph[a] = P[a, c0] + c4 * P[a, 4]
+    s = ph[c0] + c4 * ph[4] + r
+    for a in range(N_H):
+        x[a] += ph[a] / s * innov
+    for a in range(N_H):
+        for b in range(N_H):
+            P[a, b] -= ph[a] * ph[b] / s
+
+
+@nb.njit(inline="always", **_JIT)
+def _update_vertical(x, Pv, which, z, r):
+    """Scalar Kalman update of the vertical filter ``[z, v_z]`` observing its state ``which`` (0, 1)."""
+    p00, p01, p11 = Pv[0], Pv[1], Pv[2]
     if which == 0:
         s = p00 + r
         k0, k1 = p00 / s, p01 / s
-        innov = z - x[first]
-        P[a, 0], P[a, 1], P[a, 2] = p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01
+        innov = z - x[X_PZ]
+        Pv[0], Pv[1], Pv[2] = p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01
     else:
         s = p11 + r
         k0, k1 = p01 / s, p11 / s
-        innov = z - x[second]
-        P[a, 0], P[a, 1], P[a, 2] = p00 - k0 * p01, p01 - k0 * p11, p11 - k1 * p11
-    x[first] += k0 * innov
-    x[second] += k1 * innov
+        innov = z - x[X_VZ]
+        Pv[0], Pv[1], Pv[2] = p00 - k0 * p01, p01 - k0 * p11, p11 - k1 * p11
+    x[X_PZ] += k0 * innov
+    x[X_VZ] += k1 * innov
 
 
 @nb.njit(inline="always", **_JIT)
-def _position_measurements(x, P, m, r_dvl, r_depth, var_heading):
-    """Apply one step's DVL (NED velocity) and depth measurements ``m`` (layout ``H_*``).
+def _position_measurements(x, P, Pv, m, r_dvl, r_depth, var_heading, ph):
+    """Apply one step's DVL (NED, rotated with the AHRS-referenced attitude) and depth measurements ``m``
+    (layout ``H_*``).
 
-    The horizontal DVL variance adds the heading uncertainty the rotation to NED carries (first order:
-    ``var_heading |v_h|^2``).
+    The DVL's horizontal velocity turned by ``-d`` is ``v + (d_true - d) J v``: ``H = [0, 0, 1, 0, -v_y]`` and
+    ``[0, 0, 0, 1, v_x]``; its variance adds the white heading noise of the attitude filter (``var_heading |v_h|^2``).
     """
     if m[H_DVL_OK] > 0.0:
-        r_h = r_dvl + var_heading * (m[H_DVL] * m[H_DVL] + m[H_DVL + 1] * m[H_DVL + 1])
-        for a in range(3):
-            _update(x, P, a, a, 3 + a, 1, m[H_DVL + a], r_h if a < 2 else r_dvl)
+        c, s = np.cos(x[X_HEADING]), np.sin(x[X_HEADING])
+        zx, zy = c * m[H_DVL] + s * m[H_DVL + 1], -s * m[H_DVL] + c * m[H_DVL + 1]
+        r_h = r_dvl + var_heading * (zx * zx + zy * zy)
+        _update_horizontal(x, P, X_VX, -x[X_VY], zx - x[X_VX], r_h, ph)
+        _update_horizontal(x, P, X_VY, x[X_VX], zy - x[X_VY], r_h, ph)
+        _update_vertical(x, Pv, 1, m[H_DVL + 2], r_dvl)
     if m[H_DEPTH_OK] > 0.0:
-        _update(x, P, 2, 2, 5, 0, m[H_DEPTH], r_depth)
+        _update_vertical(x, Pv, 0, m[H_DEPTH], r_depth)
 
 
 @nb.njit(inline="always", **_JIT)
-def _store(hist_i, slot, x, P):
-    for j in range(6):
-        hist_i[slot, H_X + j] = x[j]
-    for a in range(3):
-        for b in range(3):
-            hist_i[slot, H_P + 3 * a + b] = P[a, b]
+def _store(hist_i, slot, x, P, Pv):
+    row = hist_i[slot]
+    for j in range(N_X):
+        row[H_X + j] = x[j]
+    n = H_P
+    for a in range(N_H):
+        for b in range(a, N_H):
+            row[n] = P[a, b]
+            n += 1
+    for j in range(3):
+        row[H_PV + j] = Pv[j]
 
 
 @nb.njit(inline="always", **_JIT)
-def _load(hist_i, slot, x, P):
-    for j in range(6):
-        x[j] = hist_i[slot, H_X + j]
-    for a in range(3):
-        for b in range(3):
-            P[a, b] = hist_i[slot, H_P + 3 * a + b]
+def _load(hist_i, slot, x, P, Pv):
+    row = hist_i[slot]
+    for j in range(N_X):
+        x[j] = row[H_X + j]
+    n = H_P
+    for a in range(N_H):
+        for b in range(a, N_H):
+            P[a, b] = row[n]
+            P[b, a] = row[n]
+            n += 1
+    for j in range(3):
+        Pv[j] = row[H_PV + j]
 
 
 @nb.njit(inline="always", **_JIT)
-def _usbl_update(x, P, z, r, gate):
-    """Gated update of the three position filters with a USBL fix ``z`` (NED); False if rejected."""
-    d2 = 0.0
-    for a in range(3):
-        innov = z[a] - x[a]
-        d2 += innov * innov / (P[a, 0] + r[a])
+def _usbl_update(x, P, Pv, z, r, gate, ph):
+    """Gated update of the position with a USBL fix ``z`` (NED); False if rejected."""
+    ex, ey, ez = z[0] - x[X_PX], z[1] - x[X_PY], z[2] - x[X_PZ]
+    d2 = ex * ex / (P[0, 0] + r[0]) + ey * ey / (P[1, 1] + r[1]) + ez * ez / (Pv[0] + r[2])
     if d2 > gate:
         return False
-    for a in range(3):
-        _update(x, P, a, a, 3 + a, 0, z[a], r[a])
+    _update_horizontal(x, P, X_PX, 0.0, ex, r[0], ph)
+    _update_horizontal(x, P, X_PY, 0.0, z[1] - x[X_PY], r[1], ph)
+    _update_vertical(x, Pv, 0, z[2], r[2])
     return True
 
 
 @nb.njit(inline="always", **_JIT)
+def _load_estimate(est_i, x, P):
+    """The working state ``x`` and horizontal covariance ``P`` from the estimate row ``est_i``."""
+    x[X_PX], x[X_PY], x[X_PZ] = est_i[E_POS], est_i[E_POS + 1], est_i[E_POS + 2]
+    x[X_VX], x[X_VY], x[X_VZ] = est_i[E_VEL], est_i[E_VEL + 1], est_i[E_VEL + 2]
+    x[X_HEADING] = est_i[E_HEADING]
+    for a in range(N_H):
+        for b in range(N_H):
+            P[a, b] = est_i[E_PH + N_H * a + b]
+
+
+@nb.njit(inline="always", **_JIT)
+def _save_estimate(est_i, x, P):
+    est_i[E_POS], est_i[E_POS + 1], est_i[E_POS + 2] = x[X_PX], x[X_PY], x[X_PZ]
+    est_i[E_VEL], est_i[E_VEL + 1], est_i[E_VEL + 2] = x[X_VX], x[X_VY], x[X_VZ]
+    est_i[E_HEADING] = x[X_HEADING]
+    for a in range(N_H):
+        for b in range(N_H):
+            est_i[E_PH + N_H * a + b] = P[a, b]
+
+
+@nb.njit(inline="always", **_JIT)
 def _attitude_filter(i, est, est_P, held, new_ahrs, sens_cfg, h, trig):
-    """Angle/gyro-bias filters per Euler angle: predict with ``T(Theta)(gyro - b)``, update with the AHRS."""
+    """Angle/gyro-bias filters per Euler angle: predict with ``T(Theta)(gyro - b)``, update with the AHRS (the
+    heading follows the AHRS's, bias included)."""
     g = sens_cfg[S_GYRO]
     wx = held[i, S_GYRO, 0] - est[i, E_BIAS]
     wy = held[i, S_GYRO, 1] - est[i, E_BIAS + 1]
@@ -429,7 +525,7 @@ def _attitude_filter(i, est, est_P, held, new_ahrs, sens_cfg, h, trig):
     rates = ((wx + (sf * wy + cf * wz) * st / ct), cf * wy - sf * wz, (sf * wy + cf * wz) / ct)
     for a in range(3):
         est[i, E_ATT + a] += h * rates[a]
-        P = est_P[i, 3 + a]
+        P = est_P[i, P_ATT + a]
         q_angle = (g[SC_NOISE + a] * h) ** 2
         q_bias = g[SC_BIAS_INNOV + a] * g[SC_BIAS_INNOV + a] / g[SC_PERIOD]  # per control step
         p00, p01, p11 = P[0], P[1], P[2]
@@ -439,17 +535,18 @@ def _attitude_filter(i, est, est_P, held, new_ahrs, sens_cfg, h, trig):
     if new_ahrs:
         ah = sens_cfg[S_AHRS]
         for a in range(3):
-            P = est_P[i, 3 + a]
-            r = ah[SC_NOISE + a] ** 2 + ah[SC_BIAS0 + a] ** 2
+            P = est_P[i, P_ATT + a]
+            # roll and pitch: the AHRS's own bias is unobservable here (no second attitude reference), its variance
+            # is added to the noise's and kept under the angle's; the heading bias is the horizontal filter's d
+            b2 = ah[SC_BIAS0 + a] ** 2 if a < 2 else 0.0
+            r = ah[SC_NOISE + a] ** 2 + b2
             p00, p01, p11 = P[0], P[1], P[2]
             s = p00 + r
             k0, k1 = p00 / s, p01 / s
             innov = ssa_scalar(held[i, S_AHRS, a] - est[i, E_ATT + a])
             est[i, E_ATT + a] += k0 * innov
             est[i, E_BIAS + a] += k1 * innov
-            # the AHRS's own bias is unobservable here (no second attitude reference): the angle's variance is
-            # kept at least the bias variance
-            P[0], P[1], P[2] = max(p00 - k0 * p00, ah[SC_BIAS0 + a] ** 2), p01 - k0 * p01, p11 - k1 * p01
+            P[0], P[1], P[2] = max(p00 - k0 * p00, b2), p01 - k0 * p01, p11 - k1 * p01
 
 
 @nb.njit(inline="always", **_JIT)
@@ -473,16 +570,41 @@ def _observe_row(i, r, mode, held, est, trig, obs):
             obs[r, OBS_NU + j] = held[i, S_DVL, j]
             obs[r, OBS_NU + 3 + j] = held[i, S_GYRO, j]
     elif mode == MODE_ESTIMATOR:
-        vb = _rotate(trig, est[i, E_VEL], est[i, E_VEL + 1], est[i, E_VEL + 2], True)
+        # heading psi - d; body velocity R(phi, theta, psi - d)^T v = R(phi, theta, psi)^T R_z(d) v (trig: of psi)
+        d = est[i, E_HEADING]
+        c, s = np.cos(d), np.sin(d)
+        vx, vy = est[i, E_VEL], est[i, E_VEL + 1]
+        vb = _rotate(trig, c * vx - s * vy, s * vx + c * vy, est[i, E_VEL + 2], True)
         for j in range(3):
             obs[r, OBS_ETA + j] = est[i, E_POS + j]
             obs[r, OBS_ETA + 3 + j] = est[i, E_ATT + j]
             obs[r, OBS_NU + j] = vb[j]
             obs[r, OBS_NU + 3 + j] = held[i, S_GYRO, j] - est[i, E_BIAS + j]
+        obs[r, OBS_ETA + 5] -= d
 
 
 @nb.njit(inline="always", **_JIT)
-def _write_nav_info(i, mode, held, valid, est_P, faults, icol, info):
+def _write_variance(est_i, est_P_i, out):
+    """The covariance diagonal ``out`` (12): position, NED velocity, attitude (heading: plus ``var d``), gyro bias."""
+    for a in range(2):
+        out[a] = est_i[E_PH + (N_H + 1) * a]
+        out[3 + a] = est_i[E_PH + (N_H + 1) * (2 + a)]
+    out[2], out[5] = est_P_i[P_VERTICAL, 0], est_P_i[P_VERTICAL, 2]
+    for a in range(3):
+        out[6 + a] = est_P_i[P_ATT + a, 0]
+        out[9 + a] = est_P_i[P_ATT + a, 2]
+    out[8] += est_i[E_PH + (N_H + 1) * 4]
+
+
+@nb.njit(**_JIT)
+def navigation_variance(idx, est, est_P, out):
+    """:func:`_write_variance` of environments ``idx`` into ``out[r]`` (the ``info`` at reset)."""
+    for r in range(idx.shape[0]):
+        _write_variance(est[idx[r]], est_P[idx[r]], out[r])
+
+
+@nb.njit(inline="always", **_JIT)
+def _write_nav_info(i, mode, held, valid, est, est_P, faults, icol, info):
     if icol[IC_RAW_ETA] >= 0:
         c = icol[IC_RAW_ETA]
         info[i, c], info[i, c + 1], info[i, c + 2] = held[i, S_USBL, 0], held[i, S_USBL, 1], held[i, S_DEPTH, 0]
@@ -493,11 +615,7 @@ def _write_nav_info(i, mode, held, valid, est_P, faults, icol, info):
         for s in range(N_SENSORS):
             info[i, icol[IC_VALID] + s] = valid[i, s]
         c = icol[IC_VARIANCE]
-        for a in range(3):
-            info[i, c + a] = est_P[i, a, 0]  # position
-            info[i, c + 3 + a] = est_P[i, a, 2]  # velocity (NED)
-            info[i, c + 6 + a] = est_P[i, 3 + a, 0]  # attitude
-            info[i, c + 9 + a] = est_P[i, 3 + a, 2]  # gyro bias
+        _write_variance(est[i], est_P[i], info[i, c:c + 12])
     if icol[IC_FAULT] >= 0:
         c = icol[IC_FAULT]
         n_act = faults.shape[2]
@@ -547,23 +665,23 @@ def _delayed_measurements(i, k, new, held, sens_cfg, hist_i, x, trig, m_row):
         past = hist_i[(k - lat) % n_hist]
         tr = trig if lat == 0 else past[H_TRIG:H_TRIG + 6]
         vn = _rotate(tr, held[i, S_DVL, 0], held[i, S_DVL, 1], held[i, S_DVL, 2], False)
-        for j in range(3):
-            m_row[H_DVL + j] = vn[j] + (0.0 if lat == 0 else x[3 + j] - past[H_X + 3 + j])
+        for j, xj in enumerate((X_VX, X_VY, X_VZ)):
+            m_row[H_DVL + j] = vn[j] + (0.0 if lat == 0 else x[xj] - past[H_X + xj])
     lat = int(sens_cfg[S_DEPTH, SC_LATENCY])
     m_row[H_DEPTH_OK] = 1.0 if new[S_DEPTH] else 0.0
     if new[S_DEPTH]:
         past = hist_i[(k - lat) % n_hist]
-        m_row[H_DEPTH] = held[i, S_DEPTH, 0] + (0.0 if lat == 0 else x[2] - past[H_X + 2])
+        m_row[H_DEPTH] = held[i, S_DEPTH, 0] + (0.0 if lat == 0 else x[X_PZ] - past[H_X + X_PZ])
 
 
 @nb.njit(inline="always", **_JIT)
-def _usbl_fix(i, k, held, sens_cfg, nav_cfg, est, hist_i, x, P, h, q, r_dvl, r_depth, var_psi, z, r_usbl):
+def _usbl_fix(i, k, held, sens_cfg, nav_cfg, est, hist_i, x, P, Pv, h, r_dvl, r_depth, var_psi, z, r_usbl, ph):
     """A USBL fix measured ``L`` steps ago updates the stored posterior of its measurement time (chi-square gated);
     the ``L`` steps since are predicted (stored accelerations) and updated (stored measurements) again."""
     n_hist = hist_i.shape[0]
     u = sens_cfg[S_USBL]
     t_fix = k - int(u[SC_LATENCY])
-    _load(hist_i, t_fix % n_hist, x, P)
+    _load(hist_i, t_fix % n_hist, x, P, Pv)
     slant = 0.0
     for a in range(3):
         z[a] = held[i, S_USBL, a]
@@ -572,25 +690,25 @@ def _usbl_fix(i, k, held, sens_cfg, nav_cfg, est, hist_i, x, P, h, q, r_dvl, r_d
     for a in range(3):
         r_usbl[a] = u[SC_NOISE + a] ** 2 + rr * rr
     gate = nav_cfg[NC_GATE] if est[i, E_REJECTED] < MAX_REJECTED else np.inf
-    if _usbl_update(x, P, z, r_usbl, gate):
+    if _usbl_update(x, P, Pv, z, r_usbl, gate, ph):
         est[i, E_REJECTED] = 0.0
-        _store(hist_i, t_fix % n_hist, x, P)
+        _store(hist_i, t_fix % n_hist, x, P, Pv)
         for step in range(t_fix + 1, k + 1):
             row = hist_i[step % n_hist]
-            _predict_position(x, P, h, q, row[H_ACC:H_ACC + 3])
-            _position_measurements(x, P, row, r_dvl, r_depth, var_psi)
-            _store(hist_i, step % n_hist, x, P)
+            _predict(x, P, Pv, h, nav_cfg[NC_ACCEL_PSD], nav_cfg[NC_HEADING_PSD], row[H_ACC:H_ACC + 3])
+            _position_measurements(x, P, Pv, row, r_dvl, r_depth, var_psi, ph)
+            _store(hist_i, step % n_hist, x, P, Pv)
     else:
         est[i, E_REJECTED] += 1.0
-        _load(hist_i, k % n_hist, x, P)
+        _load(hist_i, k % n_hist, x, P, Pv)
 
 
 @nb.njit(inline="always", **_JIT)
-def _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist_i, h, q, r_dvl, r_depth, work):
-    """One control step of the filter (docs/ocean.md, "The estimator"); ``work``: scratch (6 x 6)."""
-    trig0, trig, prev, x, acc, z = work[0], work[1], work[2], work[3], work[4, :3], work[5, :3]
-    r_usbl = work[4, 3:]
-    P = est_P[i, :3]  # updated in place
+def _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist_i, h, r_dvl, r_depth, work, P):
+    """One control step of the filter (docs/ocean.md, "The estimator"); ``work`` (6 x 8), ``P`` (5 x 5): scratch."""
+    trig0, trig, prev, x, acc, z, r_usbl, ph = (work[0, :6], work[1, :6], work[2, :6], work[3, :N_X], work[4, :3],
+                                                work[4, 3:6], work[5, :3], work[5, 3:8])
+    Pv = est_P[i, P_VERTICAL]  # updated in place
     for j in range(6):
         trig0[j] = est[i, E_TRIG + j]
     for j in range(3):
@@ -600,22 +718,21 @@ def _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist_i, h, q
     _trig_shift(prev, trig0, est[i, E_ATT - 3:E_ATT + 3], trig)
     for j in range(6):
         est[i, E_TRIG + j] = trig[j]
-        x[j] = est[i, E_POS + j]
+    _load_estimate(est[i], x, P)
     _ned_acceleration(trig, held[i, S_ACCEL], acc)
-    _predict_position(x, P, h, q, acc)
+    _predict(x, P, Pv, h, nav_cfg[NC_ACCEL_PSD], nav_cfg[NC_HEADING_PSD], acc)
     m_row = hist_i[k % hist_i.shape[0]]
     for j in range(6):
         m_row[H_TRIG + j] = trig[j]
     for j in range(3):
         m_row[H_ACC + j] = acc[j]
     _delayed_measurements(i, k, new, held, sens_cfg, hist_i, x, trig, m_row)
-    var_psi = est_P[i, 5, 0]
-    _position_measurements(x, P, m_row, r_dvl, r_depth, var_psi)
-    _store(hist_i, k % hist_i.shape[0], x, P)
+    var_psi = est_P[i, P_ATT + 2, 0]
+    _position_measurements(x, P, Pv, m_row, r_dvl, r_depth, var_psi, ph)
+    _store(hist_i, k % hist_i.shape[0], x, P, Pv)
     if new[S_USBL] and k - int(sens_cfg[S_USBL, SC_LATENCY]) >= 0:
-        _usbl_fix(i, k, held, sens_cfg, nav_cfg, est, hist_i, x, P, h, q, r_dvl, r_depth, var_psi, z, r_usbl)
-    for j in range(6):
-        est[i, E_POS + j] = x[j]
+        _usbl_fix(i, k, held, sens_cfg, nav_cfg, est, hist_i, x, P, Pv, h, r_dvl, r_depth, var_psi, z, r_usbl, ph)
+    _save_estimate(est[i], x, P)
 
 
 @nb.njit(**_JIT)
@@ -623,10 +740,9 @@ def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, trut
                       est_P, hist, rng, faults, icol, obs, info):
     mode = int(nav_cfg[NC_MODE])
     h = nav_cfg[NC_DT]
-    q = nav_cfg[NC_ACCEL_PSD]
     n_ring = truth.shape[1]
     row = np.empty(TRUTH_ROW)
-    work = np.empty((6, 6))
+    work, P = np.empty((6, 8)), np.empty((N_H, N_H))
     new = np.zeros(N_SENSORS, dtype=np.bool_)
     r_dvl = sens_cfg[S_DVL, SC_NOISE] ** 2
     r_depth = sens_cfg[S_DEPTH, SC_NOISE] ** 2 + sens_cfg[S_DEPTH, SC_BIAS0] ** 2
@@ -639,9 +755,9 @@ def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, trut
             truth[i, slot, j] = state[i, j]
         _sample_sensors(i, k, h, truth, sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, new, row)
         if mode == MODE_ESTIMATOR:
-            _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist[i], h, q, r_dvl, r_depth, work)
+            _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist[i], h, r_dvl, r_depth, work, P)
         _observe_row(i, i, mode, held, est, est[i, E_TRIG:E_TRIG + 6], obs)
-        _write_nav_info(i, mode, held, valid, est_P, faults, icol, info)
+        _write_nav_info(i, mode, held, valid, est, est_P, faults, icol, info)
 
 
 @nb.njit(**_JIT)
@@ -674,7 +790,7 @@ def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, ba
     """Reset the sensors and the filter of environments ``idx``: an initial fix of every sensor (valid, no
     outlier), the truth ring filled with the initial state, the filter started from the fixes."""
     trig = np.empty(6)
-    x, P = np.empty(6), np.empty((3, 3))
+    x, P = np.empty(N_X), np.empty((N_H, N_H))
     row = np.empty(TRUTH_ROW)
     for i in idx:
         for slot in range(truth.shape[1]):
@@ -690,38 +806,49 @@ def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, ba
                 _sample(i, s, row, sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, True)
             else:
                 valid[i, s] = 0.0
-        u = sens_cfg[S_USBL]
-        rr = u[SC_RANGE_NOISE] * np.sqrt(state[i, 0] ** 2 + state[i, 1] ** 2 + state[i, 2] ** 2)
-        est[i, E_REJECTED] = 0.0
-        for a in range(3):
-            est[i, E_ATT + a] = held[i, S_AHRS, a]
-            est[i, E_BIAS + a] = 0.0
-            g = sens_cfg[S_GYRO, SC_BIAS0 + a]
-            est_P[i, 3 + a, 0] = sens_cfg[S_AHRS, SC_NOISE + a] ** 2 + sens_cfg[S_AHRS, SC_BIAS0 + a] ** 2
-            est_P[i, 3 + a, 1] = 0.0
-            est_P[i, 3 + a, 2] = max(g * g, 1e-12)
-        attitude_trig(est[i, E_ATT - 3:E_ATT + 3], trig)
+        _reset_estimate(i, state, sens_cfg, held, valid, est, est_P, hist, trig, x, P)
+
+
+@nb.njit(inline="always", **_JIT)
+def _reset_estimate(i, state, sens_cfg, held, valid, est, est_P, hist, trig, x, P):
+    """The filter of environment ``i`` started from the sensors' initial fixes (``d = 0`` with the AHRS heading
+    bias's variance)."""
+    u = sens_cfg[S_USBL]
+    rr = u[SC_RANGE_NOISE] * np.sqrt(state[i, 0] ** 2 + state[i, 1] ** 2 + state[i, 2] ** 2)
+    est[i, E_REJECTED] = 0.0
+    for a in range(3):
+        est[i, E_ATT + a] = held[i, S_AHRS, a]
+        est[i, E_BIAS + a] = 0.0
+        g = sens_cfg[S_GYRO, SC_BIAS0 + a]
+        b2 = sens_cfg[S_AHRS, SC_BIAS0 + a] ** 2 if a < 2 else 0.0
+        est_P[i, P_ATT + a, 0] = sens_cfg[S_AHRS, SC_NOISE + a] ** 2 + b2
+        est_P[i, P_ATT + a, 1] = 0.0
+        est_P[i, P_ATT + a, 2] = max(g * g, 1e-12)
+    attitude_trig(est[i, E_ATT - 3:E_ATT + 3], trig)
+    for j in range(6):
+        est[i, E_TRIG + j] = trig[j]
+    dvl_ok = valid[i, S_DVL] > 0.0
+    vn = _rotate(trig, held[i, S_DVL, 0], held[i, S_DVL, 1], held[i, S_DVL, 2], False)
+    var_v = sens_cfg[S_DVL, SC_NOISE] ** 2 + 1e-6 if dvl_ok else 0.01
+    x[X_PX], x[X_PY], x[X_PZ] = held[i, S_USBL, 0], held[i, S_USBL, 1], held[i, S_DEPTH, 0]
+    x[X_VX], x[X_VY], x[X_VZ] = (vn[0], vn[1], vn[2]) if dvl_ok else (0.0, 0.0, 0.0)
+    x[X_HEADING] = 0.0
+    for a in range(N_H):
+        for b in range(N_H):
+            P[a, b] = 0.0
+    for a in range(2):
+        P[a, a] = u[SC_NOISE + a] ** 2 + rr * rr
+        P[2 + a, 2 + a] = var_v
+    P[4, 4] = sens_cfg[S_AHRS, SC_BIAS0 + 2] ** 2
+    Pv = est_P[i, P_VERTICAL]
+    Pv[0], Pv[1], Pv[2] = sens_cfg[S_DEPTH, SC_NOISE] ** 2 + 1e-6, 0.0, var_v
+    _save_estimate(est[i], x, P)
+    for slot in range(hist.shape[1]):
+        _store(hist[i], slot, x, P, Pv)
+        for j in range(H_DVL, HIST_SIZE):
+            hist[i, slot, j] = 0.0
         for j in range(6):
-            est[i, E_TRIG + j] = trig[j]
-        vn = _rotate(trig, held[i, S_DVL, 0], held[i, S_DVL, 1], held[i, S_DVL, 2], False)
-        for a in range(3):
-            x[a] = held[i, S_USBL, a] if a < 2 else held[i, S_DEPTH, 0]
-            x[3 + a] = vn[a] if valid[i, S_DVL] > 0.0 else 0.0
-            pos_var = u[SC_NOISE + a] ** 2 + rr * rr if a < 2 else sens_cfg[S_DEPTH, SC_NOISE] ** 2 + 1e-6
-            P[a, 0] = pos_var
-            P[a, 1] = 0.0
-            P[a, 2] = sens_cfg[S_DVL, SC_NOISE] ** 2 + 1e-6 if valid[i, S_DVL] > 0.0 else 0.01
-        for j in range(6):
-            est[i, E_POS + j] = x[j]
-        for a in range(3):
-            for b in range(3):
-                est_P[i, a, b] = P[a, b]
-        for slot in range(hist.shape[1]):
-            _store(hist[i], slot, x, P)
-            for j in range(H_DVL, HIST_SIZE):
-                hist[i, slot, j] = 0.0
-            for j in range(6):
-                hist[i, slot, H_TRIG + j] = trig[j]
+            hist[i, slot, H_TRIG + j] = trig[j]
 
 
 @nb.njit(**_JIT)

@@ -63,6 +63,16 @@ def _sensor_row(spec: SensorSpec, dt: float) -> np.ndarray:
     return row
 
 
+def _bias_psd(spec: SensorSpec, axis: int) -> float:
+    """Spectral density (units^2/s) of the noise driving sensor bias ``axis``: ``2 sigma^2 / tau`` (Gauss-Markov,
+    its short-time random walk), ``walk^2`` (random walk), 0 (none)."""
+    if spec.bias == "gauss_markov":
+        return 2.0 * float(np.broadcast_to(spec.bias_std, 3)[axis]) ** 2 / spec.bias_tau
+    if spec.bias == "random_walk":
+        return float(np.broadcast_to(spec.bias_walk, 3)[axis]) ** 2
+    return 0.0
+
+
 class OceanRuntime:
     """Arrays and per-step calls of a scenario's :class:`OceanConditions` for ``n`` environments.
 
@@ -118,6 +128,7 @@ class OceanRuntime:
         if nav is not None:
             self.nav_cfg[ok.NC_MODE] = OBSERVATION_MODES.index(nav.mode)
             self.nav_cfg[ok.NC_ACCEL_PSD], self.nav_cfg[ok.NC_GATE] = nav.estimator.accel_psd, nav.estimator.gate
+            self.nav_cfg[ok.NC_HEADING_PSD] = _bias_psd(nav.ahrs, 2)
             for s, spec in enumerate(nav.sensors()):
                 self.sens_cfg[s] = _sensor_row(spec, dt)
         self.nav_cfg[ok.NC_DEPTH], self.nav_cfg[ok.NC_DT] = c.water_depth, dt
@@ -132,7 +143,7 @@ class OceanRuntime:
         self.valid = np.zeros((m, ok.N_SENSORS))
         self.bad = np.zeros((m, ok.N_SENSORS))
         self.est = np.zeros((m, ok.EST_SIZE))
-        self.est_P = np.zeros((m, 6, 3))
+        self.est_P = np.zeros((m, ok.P_ROWS, 3))
         self.hist = np.zeros((m, hist, ok.HIST_SIZE))
         # info columns
         self.icol = np.full(ok.IC_SIZE, -1, dtype=np.int64)
@@ -222,9 +233,9 @@ class OceanRuntime:
                                                        held[:, ok.S_AHRS]], axis=1)
             info[idx, sl["raw_nu"]] = np.concatenate([held[:, ok.S_DVL], held[:, ok.S_GYRO]], axis=1)
             info[idx, sl["sensor_valid"]] = self.valid[idx]
-            P = self.est_P[idx]
-            info[idx, sl["estimate_variance"]] = np.concatenate(
-                [P[:, :3, 0], P[:, :3, 2], P[:, 3:, 0], P[:, 3:, 2]], axis=1)
+            variance = np.empty((len(idx), 12))
+            ok.navigation_variance(idx, self.est, self.est_P, variance)
+            info[idx, sl["estimate_variance"]] = variance
         if "fault_active" in sl:
             info[idx, sl["fault_active"]] = 0.0
             info[idx, sl["thruster_gain"]] = 1.0
