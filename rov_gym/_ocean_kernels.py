@@ -62,9 +62,10 @@ SC_DROPOUT, SC_P_ENTER, SC_P_LEAVE, SC_MAX_ALT, SC_RANGE_NOISE, SC_OUTLIER_P, SC
 SC_SIZE = 20
 DROP_NONE, DROP_IID, DROP_BURST = 0, 1, 2
 # navigation configuration (nav_cfg)
-# NC_HEADING_PSD: spectral density of the random walk of the AHRS heading bias the filter estimates (rad^2/s)
-NC_MODE, NC_DEPTH, NC_ACCEL_PSD, NC_GATE, NC_DT, NC_HEADING_PSD = 0, 1, 2, 3, 4, 5
-NC_SIZE = 6
+# NC_HEADING_PSD: spectral density of the random walk of the AHRS heading bias the filter estimates (rad^2/s);
+# NC_ACCELEROMETER, NC_HEADING_BIAS: 1 to predict with the accelerometer / to estimate the heading bias (ablations: 0)
+NC_MODE, NC_DEPTH, NC_ACCEL_PSD, NC_GATE, NC_DT, NC_HEADING_PSD, NC_ACCELEROMETER, NC_HEADING_BIAS = range(8)
+NC_SIZE = 8
 MODE_TRUE_NOISE, MODE_RAW, MODE_ESTIMATOR = 0, 1, 2
 # estimate (est): position NED, velocity NED, attitude (AHRS-referenced: it carries the AHRS heading bias), gyro
 # bias; E_TRIG: cos/sin of that attitude (6); E_REJECTED: USBL fixes rejected in a row; E_HEADING: the estimated
@@ -514,7 +515,7 @@ def _save_estimate(est_i, x, P):
 
 
 @nb.njit(inline="always", **_JIT)
-def _attitude_filter(i, est, est_P, held, new_ahrs, sens_cfg, h, trig):
+def _attitude_filter(i, est, est_P, held, new_ahrs, sens_cfg, h, trig, heading_bias):
     """Angle/gyro-bias filters per Euler angle: predict with ``T(Theta)(gyro - b)``, update with the AHRS (the
     heading follows the AHRS's, bias included)."""
     g = sens_cfg[S_GYRO]
@@ -538,7 +539,7 @@ def _attitude_filter(i, est, est_P, held, new_ahrs, sens_cfg, h, trig):
             P = est_P[i, P_ATT + a]
             # roll and pitch: the AHRS's own bias is unobservable here (no second attitude reference), its variance
             # is added to the noise's and kept under the angle's; the heading bias is the horizontal filter's d
-            b2 = ah[SC_BIAS0 + a] ** 2 if a < 2 else 0.0
+            b2 = ah[SC_BIAS0 + a] ** 2 if a < 2 or not heading_bias else 0.0
             r = ah[SC_NOISE + a] ** 2 + b2
             p00, p01, p11 = P[0], P[1], P[2]
             s = p00 + r
@@ -713,13 +714,16 @@ def _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist_i, h, r
         trig0[j] = est[i, E_TRIG + j]
     for j in range(3):
         prev[3 + j] = est[i, E_ATT + j]
-    _attitude_filter(i, est, est_P, held, new[S_AHRS], sens_cfg, h, trig0)
+    _attitude_filter(i, est, est_P, held, new[S_AHRS], sens_cfg, h, trig0, nav_cfg[NC_HEADING_BIAS] > 0.0)
     # est[E_ATT - 3:] holds the new attitude at [3:6], as _trig_shift reads it (angle addition: no sin/cos)
     _trig_shift(prev, trig0, est[i, E_ATT - 3:E_ATT + 3], trig)
     for j in range(6):
         est[i, E_TRIG + j] = trig[j]
     _load_estimate(est[i], x, P)
-    _ned_acceleration(trig, held[i, S_ACCEL], acc)
+    if nav_cfg[NC_ACCELEROMETER] > 0.0:
+        _ned_acceleration(trig, held[i, S_ACCEL], acc)
+    else:
+        acc[0], acc[1], acc[2] = 0.0, 0.0, 0.0
     _predict(x, P, Pv, h, nav_cfg[NC_ACCEL_PSD], nav_cfg[NC_HEADING_PSD], acc)
     m_row = hist_i[k % hist_i.shape[0]]
     for j in range(6):
@@ -806,11 +810,11 @@ def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, ba
                 _sample(i, s, row, sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, True)
             else:
                 valid[i, s] = 0.0
-        _reset_estimate(i, state, sens_cfg, held, valid, est, est_P, hist, trig, x, P)
+        _reset_estimate(i, state, nav_cfg, sens_cfg, held, valid, est, est_P, hist, trig, x, P)
 
 
 @nb.njit(inline="always", **_JIT)
-def _reset_estimate(i, state, sens_cfg, held, valid, est, est_P, hist, trig, x, P):
+def _reset_estimate(i, state, nav_cfg, sens_cfg, held, valid, est, est_P, hist, trig, x, P):
     """The filter of environment ``i`` started from the sensors' initial fixes (``d = 0`` with the AHRS heading
     bias's variance)."""
     u = sens_cfg[S_USBL]
@@ -820,7 +824,7 @@ def _reset_estimate(i, state, sens_cfg, held, valid, est, est_P, hist, trig, x, 
         est[i, E_ATT + a] = held[i, S_AHRS, a]
         est[i, E_BIAS + a] = 0.0
         g = sens_cfg[S_GYRO, SC_BIAS0 + a]
-        b2 = sens_cfg[S_AHRS, SC_BIAS0 + a] ** 2 if a < 2 else 0.0
+        b2 = sens_cfg[S_AHRS, SC_BIAS0 + a] ** 2 if a < 2 or nav_cfg[NC_HEADING_BIAS] <= 0.0 else 0.0
         est_P[i, P_ATT + a, 0] = sens_cfg[S_AHRS, SC_NOISE + a] ** 2 + b2
         est_P[i, P_ATT + a, 1] = 0.0
         est_P[i, P_ATT + a, 2] = max(g * g, 1e-12)
@@ -839,7 +843,7 @@ def _reset_estimate(i, state, sens_cfg, held, valid, est, est_P, hist, trig, x, 
     for a in range(2):
         P[a, a] = u[SC_NOISE + a] ** 2 + rr * rr
         P[2 + a, 2 + a] = var_v
-    P[4, 4] = sens_cfg[S_AHRS, SC_BIAS0 + 2] ** 2
+    P[4, 4] = sens_cfg[S_AHRS, SC_BIAS0 + 2] ** 2 if nav_cfg[NC_HEADING_BIAS] > 0.0 else 0.0
     Pv = est_P[i, P_VERTICAL]
     Pv[0], Pv[1], Pv[2] = sens_cfg[S_DEPTH, SC_NOISE] ** 2 + 1e-6, 0.0, var_v
     _save_estimate(est[i], x, P)

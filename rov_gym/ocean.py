@@ -394,16 +394,29 @@ class EstimatorConfig:
     """Tuning of the shipped navigation filter (:mod:`rov_gym._ocean_kernels`, equations in docs/ocean.md).
 
     Attributes:
-        accel_psd: Spectral density of the white-noise acceleration of the position filters ((m/s^2)^2 / Hz).
+        accel_psd: Spectral density of the white acceleration error of the position filters ((m/s^2)^2 / Hz): what
+            the accelerometer input does not explain (its unestimated bias, noise, gravity leaking through attitude
+            errors). The default covers a 0.03 m/s^2 accelerometer bias over a 3 s DVL gap (``b^2 T``).
         gate: Chi-square gate of a USBL fix (3 degrees of freedom; 16.27 = the 99.9 % quantile).
+        accelerometer: Predict with the accelerometer (``True``), or with a constant NED velocity (``False``: the
+            velocity is then a random walk of density ``accel_psd``; an ablation, docs/ocean.md "Diagnosis").
+        heading_bias: Estimate the AHRS heading bias in the horizontal filter (``True``), or treat it as part of the
+            heading's white noise (``False``: an ablation).
     """
 
-    accel_psd: float = 1e-3
+    accel_psd: float = 3e-3
     gate: float = 16.27
+    accelerometer: bool = True
+    heading_bias: bool = True
 
     def __post_init__(self) -> None:
-        _number(self, "accel_psd", "conditions.navigation.estimator", minimum=0.0, strict_minimum=True)
-        _number(self, "gate", "conditions.navigation.estimator", minimum=0.0, strict_minimum=True)
+        p = "conditions.navigation.estimator"
+        _number(self, "accel_psd", p, minimum=0.0, strict_minimum=True)
+        _number(self, "gate", p, minimum=0.0, strict_minimum=True)
+        for key in ("accelerometer", "heading_bias"):
+            if not isinstance(getattr(self, key), (bool, np.bool_)):
+                raise TypeError(f"{p}.{key} must be a bool, got {validation.describe(getattr(self, key))}")
+            object.__setattr__(self, key, bool(getattr(self, key)))
 
 
 @dataclass(frozen=True)

@@ -128,7 +128,9 @@ class OceanRuntime:
         if nav is not None:
             self.nav_cfg[ok.NC_MODE] = OBSERVATION_MODES.index(nav.mode)
             self.nav_cfg[ok.NC_ACCEL_PSD], self.nav_cfg[ok.NC_GATE] = nav.estimator.accel_psd, nav.estimator.gate
-            self.nav_cfg[ok.NC_HEADING_PSD] = _bias_psd(nav.ahrs, 2)
+            self.nav_cfg[ok.NC_ACCELEROMETER] = float(nav.estimator.accelerometer)
+            self.nav_cfg[ok.NC_HEADING_BIAS] = float(nav.estimator.heading_bias)
+            self.nav_cfg[ok.NC_HEADING_PSD] = _bias_psd(nav.ahrs, 2) if nav.estimator.heading_bias else 0.0
             for s, spec in enumerate(nav.sensors()):
                 self.sens_cfg[s] = _sensor_row(spec, dt)
         self.nav_cfg[ok.NC_DEPTH], self.nav_cfg[ok.NC_DT] = c.water_depth, dt

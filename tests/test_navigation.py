@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 import rov_gym  # noqa: F401  (registers the ids)
 from rov_gym import ROVTrackEnv, ROVTrackVectorEnv
 from rov_gym import _ocean_kernels as ok
-from rov_gym.ocean import Navigation, OceanConditions, SensorSpec
+from rov_gym.ocean import GRAVITY, Navigation, OceanConditions, SensorSpec
 from rov_gym.ocean_tiers import TIER_ENV_IDS, TIERS
 from rov_gym.scenarios import SCENARIOS, get_scenario
 from rov_gym.simulator import BatchSimulator
@@ -27,9 +27,9 @@ def _nav_sim(n: int = 4, mode: str = "raw", duration: float = 3.0, **sensors: di
     return sim
 
 
-def _run(sim: BatchSimulator, steps: int, record=lambda sim: None) -> list:
+def _run(sim: BatchSimulator, steps: int, record=lambda sim: None, action=(0.3, -0.2, 0.1, 0.0, 0.0, 0.2)) -> list:
     rngs = [np.random.default_rng(i) for i in range(sim.n)]
-    action = np.tile([0.3, -0.2, 0.1, 0.0, 0.0, 0.2], (sim.n, 1))
+    action = np.tile(action, (sim.n, 1))
     out = []
     for _ in range(steps):
         sim.advance(action, rngs)
@@ -120,28 +120,100 @@ def test_raw_observation_is_the_held_samples():
     assert np.array_equal(sim.last_info[:, sim.info_slices["raw_eta"]], obs[:, :6])
 
 
-def test_estimator_tracks_the_true_state_within_its_covariance():
-    """Over 20 s of the ocean-nav sensors, the estimate's position error stays within 3 sigma of its own
-    variance most of the time, and beats the raw USBL fix.
+def _estimator_errors(estimator: dict | None = None, n: int = 16, duration: float = 20.0, **sensors: dict) -> dict:
+    """Open-loop run of the estimator (the ``_run`` manoeuvre) after 2 s: errors, variances, raw fixes."""
+    nav = {} if estimator is None else {"estimator": estimator}
+    sim = _nav_sim(n, mode="estimator", duration=duration, **nav, **sensors)
+    rec = _run(sim, int(round(duration / 0.01)), lambda s: (
+        s.last_obs[:, :12].copy(), s.state[:, :12].copy(), s.last_info[:, s.info_slices["estimate_variance"]].copy(),
+        s.last_info[:, s.info_slices["raw_eta"]].copy()))
+    est, true, var, raw = (np.array([r[j] for r in rec])[200:] for j in range(4))
+    err = est - true
+    err[..., 3:6] = (err[..., 3:6] + np.pi) % (2 * np.pi) - np.pi
+    return {"err": err, "var": var, "raw_err": raw[..., :2] - true[..., :2]}
 
-    Measured (16 envs, this manoeuvre): 89 % of the horizontal errors within 3 sigma, not 99.7 %: the AHRS
-    heading bias (2 deg, correlated over minutes) turns the DVL velocity by a constant angle, an error the
-    filter's white-noise model spreads over time; the depth errors are consistent (99.98 %).
+
+def _inside_3_sigma(r: dict) -> np.ndarray:
+    """Fraction of |error| <= 3 sigma per axis: position x, y, z, attitude phi, theta, psi."""
+    return (np.abs(r["err"][..., :6]) <= 3 * np.sqrt(r["var"][..., [0, 1, 2, 6, 7, 8]])).mean(axis=(0, 1))
+
+
+def test_estimator_tracks_the_true_state_within_its_covariance():
+    """Over 20 s of the ocean-nav sensors, the position and heading errors stay within 3 sigma of the filter's own
+    variance (measured, 16 envs: 99.3-100 % horizontally, 99.8 % in depth, 99.7 % in heading; mean e^2/sigma^2
+    1.24), and the position beats the raw USBL fix by far (0.04 against 0.6 m RMS).
+
+    Roll and pitch are over-confident in this manoeuvre (the vehicle spins at ~2 rad/s; ~70 % inside, errors
+    2e-3 rad): the per-angle filters ignore the gyro biases' coupling through T(Theta); not asserted.
     """
-    sim = _nav_sim(16, mode="estimator", duration=20.0, **{})
-    rec = _run(sim, 2000, lambda s: (s.last_obs[:, :12].copy(), s.state[:, :12].copy(),
-                                     s.last_info[:, s.info_slices["estimate_variance"]].copy(),
-                                     s.last_info[:, s.info_slices["raw_eta"]].copy()))
-    est = np.array([r[0] for r in rec])[200:]
-    true = np.array([r[1] for r in rec])[200:]
-    var = np.array([r[2] for r in rec])[200:]
-    raw = np.array([r[3] for r in rec])[200:]
-    err = est[..., :3] - true[..., :3]
-    inside = (np.abs(err) <= 3 * np.sqrt(var[..., :3])).mean(axis=(0, 1))
-    assert inside[:2].min() > 0.85 and inside[2] > 0.99
-    assert np.sqrt(np.mean(err[..., :2] ** 2)) < np.sqrt(np.mean((raw[..., :2] - true[..., :2]) ** 2))
-    vel_err = est[..., 6:9] - true[..., 6:9]
-    assert np.sqrt(np.mean(vel_err**2)) < 0.05
+    r = _estimator_errors()
+    inside = _inside_3_sigma(r)
+    assert inside[:3].min() > 0.985 and inside[5] > 0.98, inside
+    nees = (r["err"][..., :2] ** 2 / r["var"][..., :2]).mean()
+    assert 0.5 < nees < 1.5, nees
+    assert np.sqrt(np.mean(r["err"][..., :2] ** 2)) < 0.2 * np.sqrt(np.mean(r["raw_err"] ** 2))
+    assert np.sqrt(np.mean(r["err"][..., 6:9] ** 2)) < 0.03
+
+
+def test_the_heading_bias_estimate_is_what_keeps_the_filter_consistent():
+    """Without the heading-bias state the AHRS bias turns the DVL velocity by a constant angle the white-noise
+    model does not carry: more horizontal errors leave the filter's 3 sigma (measured 96.4 % against the shipped
+    filter's 99.5 % in this manoeuvre; 67 % against 99.8 % in closed loop, docs/ocean.md "Diagnosis")."""
+    r = _estimator_errors({"heading_bias": False})
+    inside = _inside_3_sigma(r)
+    assert inside[:2].min() < 0.975, inside
+    assert (r["err"][..., :2] ** 2 / r["var"][..., :2]).mean() > 1.6
+
+
+def test_the_filter_estimates_a_constant_ahrs_heading_bias():
+    """A 5 deg (std) AHRS heading bias, constant: after 20 s of surging ahead (at ~1 m/s) the estimated d is within 3
+    of its own sigma of the bias, its RMS error a fraction of the bias (measured 0.6 deg against 5), and so is the
+    observed heading's. (The bias shows as the dead-reckoned track turned against the USBL fixes: observable when
+    the vehicle translates.)"""
+    bias = np.deg2rad(5.0)
+    ahrs = {"bias": "gauss_markov", "bias_std": (0.0, 0.0, bias), "bias_tau": 1e9}
+    sim = _nav_sim(8, mode="estimator", duration=20.0, ahrs=ahrs)
+    _run(sim, 2000, action=(0.6, 0.1, 0.0, 0.0, 0.0, 0.0))
+    true_bias = sim.ocean.bias[:, ok.S_AHRS, 2]
+    assert np.abs(true_bias).max() > np.deg2rad(1.0)  # the draws are not all near zero
+    d, sd = sim.ocean.est[:, ok.E_HEADING], np.sqrt(sim.ocean.est[:, ok.E_PH + ok.N_H * ok.N_H - 1])
+    assert np.all(np.abs(d - true_bias) < 3 * sd), np.rad2deg([d - true_bias, sd])
+    assert np.sqrt(np.mean((d - true_bias) ** 2)) < 0.3 * np.sqrt(np.mean(true_bias**2))
+    heading_err = (sim.last_obs[:, 5] - sim.state[:, 5] + np.pi) % (2 * np.pi) - np.pi
+    assert np.sqrt(np.mean(heading_err**2)) < 0.3 * np.sqrt(np.mean(true_bias**2))
+
+
+def test_accelerometer_measures_the_specific_force():
+    """A noiseless accelerometer delivers ``R^T (a - g e_z)``, ``a`` the mean NED acceleration over the step."""
+    accel = {**QUIET, "rate": 100.0}
+    sim = _nav_sim(3, accel=accel)
+    rec = _run(sim, 40, lambda s: (s.state[:, :12].copy(), s.ocean.held[:, ok.S_ACCEL].copy()))
+    for (before, _), (now, f) in zip(rec[:-1], rec[1:], strict=True):
+        for e in range(3):
+            def ned_velocity(x):
+                return _kernels_rotation(x[3:6]) @ x[6:9]
+            a = (ned_velocity(now[e]) - ned_velocity(before[e])) / sim.scenario.dt
+            expected = _kernels_rotation(now[e, 3:6]).T @ (a - np.array([0.0, 0.0, GRAVITY]))
+            assert np.allclose(f[e], expected, atol=1e-9)
+
+
+def _kernels_rotation(att: np.ndarray) -> np.ndarray:
+    """``R = Rz(psi) Ry(theta) Rx(phi)`` (body -> NED)."""
+    cf, sf, ct, st, cp, sp = np.cos(att[0]), np.sin(att[0]), np.cos(att[1]), np.sin(att[1]), np.cos(att[2]), \
+        np.sin(att[2])
+    return np.array([[cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st],
+                     [sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf],
+                     [-st, ct * sf, ct * cf]])
+
+
+def test_a_long_dvl_outage_keeps_the_estimate_consistent():
+    """The DVL lost half of the time in bursts of 5 s: the accelerometer dead-reckons the velocity, the covariance
+    grows with it, and the position stays within 3 sigma (measured: 99 %) and well under the raw USBL's error."""
+    dvl = {"dropout": "burst", "dropout_probability": 0.5, "burst_length": 40.0}
+    r = _estimator_errors(dvl=dvl)
+    inside = _inside_3_sigma(r)
+    assert inside[:2].min() > 0.97, inside
+    assert np.sqrt(np.mean(r["err"][..., :2] ** 2)) < 0.3 * np.sqrt(np.mean(r["raw_err"] ** 2))
 
 
 def test_estimator_handles_the_usbl_latency():
@@ -254,6 +326,9 @@ def test_nothing_non_finite_reaches_observation_or_reward():
     ({"navigation": {"dvl": {"burst_length": 0.5}}}, ValueError, "conditions.navigation.dvl.burst_length"),
     ({"navigation": {"usbl": {"colour": 1}}}, ValueError, "unknown conditions.navigation.usbl key"),
     ({"navigation": {"estimator": {"accel_psd": 0.0}}}, ValueError, "conditions.navigation.estimator.accel_psd"),
+    ({"navigation": {"estimator": {"accelerometer": 1}}}, TypeError,
+     "conditions.navigation.estimator.accelerometer must be a bool"),
+    ({"navigation": {"accel": {"noise": -0.1}}}, ValueError, "conditions.navigation.accel.noise"),
     ({"water_depth": 0.0}, ValueError, "conditions.water_depth must be finite and > 0"),
     ({"tides": 1}, ValueError, "unknown conditions key"),
     ("ocean-storm", ValueError, "unknown conditions 'ocean-storm'"),
@@ -287,3 +362,18 @@ def test_every_info_array_is_written_on_every_step(tier):
                 assert np.isfinite(value).all(), key
     if TIERS[tier].waves is None:
         assert np.all(info["wave_velocity"] == 0.0)
+
+
+def test_m4_tracks_under_ocean_nav_about_as_well_as_its_estimate_allows():
+    """Closed loop, M4 on ocean-nav (4 test seeds, 20 s): the position RMSE over t >= t_ss stays under 0.12 m.
+
+    Why that bound: M4 tracks the estimate, so its error is about the estimate's (0.05 m RMS horizontally over 8
+    seeds and 40 s: USBL fixes of 5 cm + 1 % of the range fused with the DVL); 0.12 m leaves a factor two for the
+    short run. With a constant-velocity prediction instead of the accelerometer (the 8 Hz, 50 ms late DVL held
+    between samples) M4 and the filter fall into a limit cycle: 0.56-0.74 m (docs/ocean.md "Diagnosis").
+    """
+    from evaluate.studies.ocean_navigation import Case, run_case
+
+    r = run_case(Case("shipped"), 4, duration=20.0)
+    assert r["pos_ss"] < 0.12 and r["att_ss"] < 0.06, r
+    assert r["inside_3sigma"] > 0.98, r

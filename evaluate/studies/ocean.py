@@ -1,6 +1,6 @@
 """The ocean tiers' results for the docs: a table of every policy paired against M4, and one episode per tier.
 
-    python -m evaluate.studies.ocean [--seeds 8] [--docs docs]
+    python -m evaluate ocean [--seeds 8] [--docs docs] [--diagnose [--diagnose-seeds 8]]
 
 For each tier of :data:`rov_gym.TIERS` it runs M1-M4 and the shipped learned policies on the first ``--seeds``
 of the tier's test seeds (identical episodes for every policy), and writes
@@ -9,7 +9,8 @@ of the tier's test seeds (identical episodes for every policy), and writes
   ``docs/ocean.md``: per policy the mean position and attitude RMSE over t >= t_ss and the per-episode paired
   relative difference against M4 (95 % CI, episodes where neither diverged), and the diverged episodes;
 * ``docs/figures/ocean_<tier>.png``: one M4 episode (the first test seed) with the current and the wave
-  velocity at the vehicle, the sensor samples against the truth and the estimate's error.
+  velocity at the vehicle, the sensor samples against the truth and the estimate's error;
+* with ``--diagnose``, the ``ocean-nav`` diagnosis table (:mod:`evaluate.studies.ocean_navigation`).
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ def _cell(rel: dict[str, float]) -> str:
 
 def table(results: dict[str, dict[str, dict[str, np.ndarray]]], n_seeds: int, seconds: float) -> str:
     """The Markdown table of every tier and policy."""
-    lines = [f"Measured by `python -m evaluate.studies.ocean --seeds {n_seeds}` on the first {n_seeds} test seeds "
+    lines = [f"Measured by `python -m evaluate ocean --seeds {n_seeds}` on the first {n_seeds} test seeds "
              f"of each tier ({seconds:.0f} s wall). Mean over the episodes that did not diverge; the relative "
              f"columns are the per-episode paired difference against {BASE} (95 % CI).", "",
              "| tier | policy | " + " | ".join(f"{name}" for _, name in COLUMNS) + " | "
@@ -151,13 +152,27 @@ def figure(tier: str, ep: dict[str, np.ndarray], path: Path) -> None:
     plt.close(fig)
 
 
-def write_table(doc: Path, text: str) -> None:
-    """Replace the marked table of ``doc``."""
+def write_table(doc: Path, text: str, start: str = TABLE_START, end: str = TABLE_END) -> None:
+    """Replace the table of ``doc`` between the markers ``start`` and ``end``."""
     body = doc.read_text()
-    pattern = re.compile(re.escape(TABLE_START) + ".*?" + re.escape(TABLE_END), re.S)
+    pattern = re.compile(re.escape(start) + ".*?" + re.escape(end), re.S)
     if not pattern.search(body):
-        raise SystemExit(f"{doc} has no {TABLE_START} ... {TABLE_END} markers")
-    doc.write_text(pattern.sub(lambda _: f"{TABLE_START}\n{text}\n{TABLE_END}", body))
+        raise SystemExit(f"{doc} has no {start} ... {end} markers")
+    doc.write_text(pattern.sub(lambda _: f"{start}\n{text}\n{end}", body))
+
+
+def diagnose(doc: Path, n_seeds: int) -> None:
+    """Run the ``ocean-nav`` diagnosis cases and write their table into ``doc``."""
+    from evaluate.studies import ocean_navigation as nav
+
+    t0 = time.perf_counter()
+    results = []
+    for case in nav.CASES:
+        results.append((case, nav.run_case(case, n_seeds)))
+        print(f"diagnosis: {case.label}: {results[-1][1]}", flush=True)
+    write_table(doc, nav.diagnosis_table(n_seeds, time.perf_counter() - t0, results), nav.TABLE_START,
+                nav.TABLE_END)
+    print(f"diagnosis table written into {doc}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -166,12 +181,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--docs", type=Path, default=Path("docs"), help="docs directory (ocean.md, figures/)")
     parser.add_argument("--policies", nargs="+", default=list(POLICIES))
     parser.add_argument("--no-table", action="store_true", help="figures only")
+    parser.add_argument("--no-figures", action="store_true", help="no per-tier figures")
+    parser.add_argument("--diagnose", action="store_true", help="also the ocean-nav diagnosis table")
+    parser.add_argument("--diagnose-seeds", type=int, default=8, help="test seeds of the diagnosis (default 8)")
     args = parser.parse_args(argv)
     if args.seeds < 2:
         parser.error(f"--seeds must be >= 2 (paired CIs), got {args.seeds}")
     if BASE not in args.policies:
         parser.error(f"--policies must include the base {BASE}")
-    for tier in rov_gym.TIERS:
+    if args.diagnose:
+        if args.diagnose_seeds < 1:
+            parser.error(f"--diagnose-seeds must be >= 1, got {args.diagnose_seeds}")
+        diagnose(args.docs / "ocean.md", args.diagnose_seeds)
+    for tier in (() if args.no_figures else rov_gym.TIERS):
         figure(tier, episode(tier, rov_gym.get_scenario(tier).test_seeds[0]), args.docs / "figures" /
                f"ocean_{tier.split('-', 1)[1]}.png")
         print(f"figure of {tier} written", flush=True)
