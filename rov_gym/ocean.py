@@ -7,7 +7,7 @@ An :class:`OceanConditions` is attached to a :class:`~rov_gym.scenarios.Scenario
   processes (Fossen 2021, ch. 10), stepped by the exact discrete equivalent, with a depth profile;
 * :class:`WaveModel` -- linear (Airy) deep-water waves from a JONSWAP / Pierson-Moskowitz spectrum;
 * :class:`ThrusterFault` -- loss of effectiveness or a stuck thruster from a random onset time;
-* :class:`Navigation` -- AHRS, gyro, DVL, pressure depth and USBL sensors (:class:`SensorSpec`: rate,
+* :class:`Navigation` -- AHRS, gyro, DVL, pressure depth, USBL and accelerometer (:class:`SensorSpec`: rate,
   latency, noise, bias, dropouts) and what the controller observes (``true+noise``, ``raw``, ``estimator``).
 
 The NumPy functions here (spectrum, wave components, orbital kinematics, Gauss-Markov step, depth profile)

@@ -7,7 +7,7 @@ replaced by the tier's conditions, and its own disjoint seed sets (disjoint from
 ==================  =====================================================================================
 ``ocean-current``   Gauss-Markov current (speed, direction, vertical angle), power-law profile above a 30 m seabed
 ``ocean-waves``     + JONSWAP waves (Hs 0.5 m, Tp 6 s, spread), felt near the surface the helix starts from
-``ocean-nav``       + navigation sensors (AHRS, gyro, DVL, depth, USBL) and the shipped estimator observed
+``ocean-nav``       + navigation sensors (AHRS, gyro, accelerometer, DVL, depth, USBL), the shipped estimator observed
 ``ocean-fault``     + one thruster losing 30-80 % of its effectiveness from a random time in 5-20 s
 ==================  =====================================================================================
 
@@ -37,8 +37,8 @@ _DESCRIPTIONS = {
     "ocean-current": "field with a Gauss-Markov current (mean 0.2 m/s, random direction, 1/7 power-law profile "
                      "above a 30 m seabed) instead of its sinusoidal one.",
     "ocean-waves": "ocean-current + JONSWAP waves (Hs 0.5 m, Tp 6 s, cos^20 spreading) near the surface.",
-    "ocean-nav": "ocean-waves + AHRS, gyro, DVL, pressure depth and USBL sensors; the controller sees the "
-                 "shipped Kalman filter's estimate.",
+    "ocean-nav": "ocean-waves + AHRS, gyro, accelerometer, DVL, pressure depth and USBL sensors; the controller "
+                 "sees the shipped Kalman filter's estimate.",
     "ocean-fault": "ocean-nav + one thruster losing 30-80 % of its effectiveness from a random onset in 5-20 s.",
 }
 
