@@ -366,7 +366,7 @@ def _shear_columns(P, h, f0, f1, f2, f3, rows):
             P[c, 3] += f3 * P[c, 4]
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(**_JIT)
 def _predict(x, P, Pv, h, q, q_heading, acc):
     """One step of both position filters with the accelerometer's NED acceleration ``acc`` (rotated with the
     AHRS-referenced attitude) as input.
@@ -400,7 +400,7 @@ def _predict(x, P, Pv, h, q, q_heading, acc):
     Pv[2] = p11 + q11
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(**_JIT)
 def _update_horizontal(x, P, c0, c4, innov, r, ph):
     """Scalar Kalman update of the horizontal filter observing ``x[c0] + c4 d`` (``H = e_c0 + c4 e_4``) with
     innovation ``innov`` and variance ``r``; ``ph``: scratch (5)."""
@@ -432,7 +432,7 @@ def _update_vertical(x, Pv, which, z, r):
     x[X_VZ] += k1 * innov
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(**_JIT)
 def _position_measurements(x, P, Pv, m, r_dvl, r_depth, var_heading, ph):
     """Apply one step's DVL (NED, rotated with the AHRS-referenced attitude) and depth measurements ``m``
     (layout ``H_*``).
@@ -480,7 +480,7 @@ def _load(hist_i, slot, x, P, Pv):
         Pv[j] = row[H_PV + j]
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(**_JIT)
 def _usbl_update(x, P, Pv, z, r, gate, ph):
     """Gated update of the position with a USBL fix ``z`` (NED); False if rejected."""
     ex, ey, ez = z[0] - x[X_PX], z[1] - x[X_PY], z[2] - x[X_PZ]
@@ -514,7 +514,7 @@ def _save_estimate(est_i, x, P):
             est_i[E_PH + N_H * a + b] = P[a, b]
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(**_JIT)
 def _attitude_filter(i, est, est_P, held, new_ahrs, sens_cfg, h, trig, heading_bias):
     """Angle/gyro-bias filters per Euler angle: predict with ``T(Theta)(gyro - b)``, update with the AHRS (the
     heading follows the AHRS's, bias included)."""
@@ -604,7 +604,7 @@ def navigation_variance(idx, est, est_P, out):
         _write_variance(est[idx[r]], est_P[idx[r]], out[r])
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(**_JIT)
 def _write_nav_info(i, mode, held, valid, est, est_P, faults, icol, info):
     if icol[IC_RAW_ETA] >= 0:
         c = icol[IC_RAW_ETA]
@@ -630,7 +630,7 @@ def _write_nav_info(i, mode, held, valid, est, est_P, faults, icol, info):
         info[i, c] = active
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(**_JIT)
 def _sample_sensors(i, k, h, truth, sens_cfg, water_depth, bias, held, valid, bad, rng, new, row):
     """Every sensor due at step ``k`` samples the true state of its measurement time ``k - latency``;
     ``new[s]``: a valid sample of sensor ``s`` arrived."""
@@ -652,7 +652,7 @@ def _sample_sensors(i, k, h, truth, sens_cfg, water_depth, bias, held, valid, ba
             new[s] = valid[i, s] > 0.0
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(**_JIT)
 def _delayed_measurements(i, k, new, held, sens_cfg, hist_i, x, trig, m_row):
     """The step's DVL (rotated to NED) and depth measurements into ``m_row``, each shifted to step ``k``.
 
@@ -675,7 +675,7 @@ def _delayed_measurements(i, k, new, held, sens_cfg, hist_i, x, trig, m_row):
         m_row[H_DEPTH] = held[i, S_DEPTH, 0] + (0.0 if lat == 0 else x[X_PZ] - past[H_X + X_PZ])
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(**_JIT)
 def _usbl_fix(i, k, held, sens_cfg, nav_cfg, est, hist_i, x, P, Pv, h, r_dvl, r_depth, var_psi, z, r_usbl, ph):
     """A USBL fix measured ``L`` steps ago updates the stored posterior of its measurement time (chi-square gated);
     the ``L`` steps since are predicted (stored accelerations) and updated (stored measurements) again."""
@@ -704,7 +704,7 @@ def _usbl_fix(i, k, held, sens_cfg, nav_cfg, est, hist_i, x, P, Pv, h, r_dvl, r_
         _load(hist_i, k % n_hist, x, P, Pv)
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(**_JIT)
 def _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist_i, h, r_dvl, r_depth, work, P):
     """One control step of the filter (docs/ocean.md, "The estimator"); ``work`` (6 x 8), ``P`` (5 x 5): scratch."""
     trig0, trig, prev, x, acc, z, r_usbl, ph = (work[0, :6], work[1, :6], work[2, :6], work[3, :N_X], work[4, :3],
@@ -813,7 +813,7 @@ def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, ba
         _reset_estimate(i, state, nav_cfg, sens_cfg, held, valid, est, est_P, hist, trig, x, P)
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(**_JIT)
 def _reset_estimate(i, state, nav_cfg, sens_cfg, held, valid, est, est_P, hist, trig, x, P):
     """The filter of environment ``i`` started from the sensors' initial fixes (``d = 0`` with the AHRS heading
     bias's variance)."""
