@@ -54,8 +54,10 @@ WS_SIZE = 7
 # sensors (rows of sens_cfg, in the order of rov_gym.ocean.SENSOR_NAMES)
 S_AHRS, S_GYRO, S_DVL, S_DEPTH, S_USBL, S_ACCEL = 0, 1, 2, 3, 4, 5
 N_SENSORS = 6
-#: Width of the row a sensor samples: the navigation state ``[eta, nu]`` and the specific force (body, 3).
-TRUTH_ROW = NAV_STATES + 3
+#: A row of the truth ring: the navigation state ``[eta, nu]``, its NED velocity (3) and the specific force over the
+#: step that ended there (body, 3).
+T_VNED, T_FORCE = NAV_STATES, NAV_STATES + 3
+TRUTH_ROW = NAV_STATES + 6
 SC_ON, SC_PERIOD, SC_LATENCY, SC_NOISE, SC_BIAS_DECAY, SC_BIAS_INNOV = 0, 1, 2, 3, 6, 7
 SC_DROPOUT, SC_P_ENTER, SC_P_LEAVE, SC_MAX_ALT, SC_RANGE_NOISE, SC_OUTLIER_P, SC_OUTLIER_STD, SC_BIAS0 = (
     10, 11, 12, 13, 14, 15, 16, 17)
@@ -278,7 +280,7 @@ def _truth_index(s):
     if s == S_DEPTH:
         return 2
     if s == S_ACCEL:
-        return NAV_STATES
+        return T_FORCE
     return 0
 
 
@@ -325,20 +327,22 @@ def _sample(i, s, truth, sens_cfg, water_depth, bias, held, valid, bad, rng, ini
 
 
 @nb.njit(inline="always", **_JIT)
-def _truth_row(now, before, h, row):
-    """``row[:12] = now``; ``row[12:15]`` the specific force in the body frame at ``now``,
-    ``f = R(Theta)^T (a - g e_z)``, ``a`` the mean NED acceleration over the step ``before -> now`` (what an IMU's
-    integrated delta-velocity gives)."""
-    trig_now, trig_before = np.empty(6), np.empty(6)
-    attitude_trig(now, trig_now)
-    attitude_trig(before, trig_before)
-    v1 = _rotate(trig_now, now[NU0], now[NU0 + 1], now[NU0 + 2], False)
-    v0 = _rotate(trig_before, before[NU0], before[NU0 + 1], before[NU0 + 2], False)
-    f = _rotate(trig_now, (v1[0] - v0[0]) / h, (v1[1] - v0[1]) / h, (v1[2] - v0[2]) / h - GRAVITY, True)
+def _write_truth(row, before, state_i, h, start):
+    """Truth ring row of a step: ``[eta, nu]`` of ``state_i``, its NED velocity, and the specific force in the body
+    frame ``f = R(Theta)^T (a - g e_z)``, ``a`` the mean NED acceleration since the row ``before`` (what an IMU's
+    integrated delta-velocity gives); ``start``: the first row of an episode (``a = 0``)."""
+    trig = np.empty(6)
     for j in range(NAV_STATES):
-        row[j] = now[j]
+        row[j] = state_i[j]
+    attitude_trig(row, trig)
+    v = _rotate(trig, row[NU0], row[NU0 + 1], row[NU0 + 2], False)
+    a = np.empty(3)
     for j in range(3):
-        row[NAV_STATES + j] = f[j]
+        a[j] = 0.0 if start else (v[j] - before[T_VNED + j]) / h
+        row[T_VNED + j] = v[j]
+    f = _rotate(trig, a[0], a[1], a[2] - GRAVITY, True)
+    for j in range(3):
+        row[T_FORCE + j] = f[j]
 
 
 # ------------------------------------------------------------------ estimator
@@ -631,7 +635,7 @@ def _write_nav_info(i, mode, held, valid, est, est_P, faults, icol, info):
 
 
 @nb.njit(**_JIT)
-def _sample_sensors(i, k, h, truth, sens_cfg, water_depth, bias, held, valid, bad, rng, new, row):
+def _sample_sensors(i, k, truth, sens_cfg, water_depth, bias, held, valid, bad, rng, new):
     """Every sensor due at step ``k`` samples the true state of its measurement time ``k - latency``;
     ``new[s]``: a valid sample of sensor ``s`` arrived."""
     n_ring = truth.shape[1]
@@ -642,13 +646,7 @@ def _sample_sensors(i, k, h, truth, sens_cfg, water_depth, bias, held, valid, ba
             continue
         m = k - int(cfg[SC_LATENCY])
         if m >= 0 and m % int(cfg[SC_PERIOD]) == 0:
-            now = truth[i, m % n_ring]
-            if s == S_ACCEL:
-                _truth_row(now, truth[i, max(m - 1, 0) % n_ring], h, row)
-            else:
-                for j in range(NAV_STATES):
-                    row[j] = now[j]
-            _sample(i, s, row, sens_cfg, water_depth, bias, held, valid, bad, rng, False)
+            _sample(i, s, truth[i, m % n_ring], sens_cfg, water_depth, bias, held, valid, bad, rng, False)
             new[s] = valid[i, s] > 0.0
 
 
@@ -745,7 +743,6 @@ def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, trut
     mode = int(nav_cfg[NC_MODE])
     h = nav_cfg[NC_DT]
     n_ring = truth.shape[1]
-    row = np.empty(TRUTH_ROW)
     work, P = np.empty((6, 8)), np.empty((N_H, N_H))
     new = np.zeros(N_SENSORS, dtype=np.bool_)
     r_dvl = sens_cfg[S_DVL, SC_NOISE] ** 2
@@ -754,10 +751,8 @@ def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, trut
         if not active[i]:
             continue
         k = step_count[i]
-        slot = k % n_ring
-        for j in range(NAV_STATES):
-            truth[i, slot, j] = state[i, j]
-        _sample_sensors(i, k, h, truth, sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, new, row)
+        _write_truth(truth[i, k % n_ring], truth[i, (k - 1) % n_ring], state[i], h, False)
+        _sample_sensors(i, k, truth, sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, new)
         if mode == MODE_ESTIMATOR:
             _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist[i], h, r_dvl, r_depth, work, P)
         _observe_row(i, i, mode, held, est, est[i, E_TRIG:E_TRIG + 6], obs)
@@ -795,12 +790,12 @@ def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, ba
     outlier), the truth ring filled with the initial state, the filter started from the fixes."""
     trig = np.empty(6)
     x, P = np.empty(N_X), np.empty((N_H, N_H))
-    row = np.empty(TRUTH_ROW)
     for i in idx:
-        for slot in range(truth.shape[1]):
-            for j in range(NAV_STATES):
-                truth[i, slot, j] = state[i, j]
-        _truth_row(truth[i, 0], truth[i, 0], nav_cfg[NC_DT], row)  # at rest: the specific force is -g e_z
+        row = truth[i, 0]
+        _write_truth(row, row, state[i], nav_cfg[NC_DT], True)  # no acceleration before the start: f = -g e_z in NED
+        for slot in range(1, truth.shape[1]):
+            for j in range(TRUTH_ROW):
+                truth[i, slot, j] = row[j]
         for s in range(N_SENSORS):
             bad[i, s] = 0.0
             for j in range(3):

@@ -135,11 +135,11 @@ class OceanRuntime:
                 self.sens_cfg[s] = _sensor_row(spec, dt)
         self.nav_cfg[ok.NC_DEPTH], self.nav_cfg[ok.NC_DT] = c.water_depth, dt
         self.mode = int(self.nav_cfg[ok.NC_MODE])
-        # the accelerometer differences the true velocity of its measurement step and the one before
-        ring = int(self.sens_cfg[:, ok.SC_LATENCY].max()) + 2
+        # at least two rows: each step's specific force differences its NED velocity with the step before's
+        ring = max(int(self.sens_cfg[:, ok.SC_LATENCY].max()) + 1, 2)
         hist = int(self.sens_cfg[[ok.S_DVL, ok.S_DEPTH, ok.S_USBL], ok.SC_LATENCY].max()) + 1 if nav is not None else 1
         m = n
-        self.truth = np.zeros((m, ring, _kernels.NAV_STATES))
+        self.truth = np.zeros((m, ring, ok.TRUTH_ROW))
         self.bias = np.zeros((m, ok.N_SENSORS, 3))
         self.held = np.zeros((m, ok.N_SENSORS, 3))
         self.valid = np.zeros((m, ok.N_SENSORS))
