@@ -7,7 +7,7 @@ An :class:`OceanConditions` is attached to a :class:`~rov_gym.scenarios.Scenario
   processes (Fossen 2021, ch. 10), stepped by the exact discrete equivalent, with a depth profile;
 * :class:`WaveModel` -- linear (Airy) deep-water waves from a JONSWAP / Pierson-Moskowitz spectrum;
 * :class:`ThrusterFault` -- loss of effectiveness or a stuck thruster from a random onset time;
-* :class:`Navigation` -- AHRS, gyro, DVL, pressure depth and USBL sensors (:class:`SensorSpec`: rate,
+* :class:`Navigation` -- AHRS, gyro, DVL, pressure depth, USBL and accelerometer (:class:`SensorSpec`: rate,
   latency, noise, bias, dropouts) and what the controller observes (``true+noise``, ``raw``, ``estimator``).
 
 The NumPy functions here (spectrum, wave components, orbital kinematics, Gauss-Markov step, depth profile)
@@ -28,7 +28,7 @@ import numpy as np
 
 from rov_gym import validation
 
-#: Gravity of the sea (m/s^2) in the deep-water dispersion relation ``omega^2 = g k``.
+#: Gravity (m/s^2): the deep-water dispersion relation ``omega^2 = g k``, the accelerometer's specific force.
 GRAVITY = 9.81
 
 CURRENT_PROFILES = ("uniform", "linear", "power")
@@ -37,7 +37,7 @@ FAULT_KINDS = ("loss", "stuck")
 BIAS_KINDS = ("none", "random_walk", "gauss_markov")
 DROPOUT_KINDS = ("none", "iid", "burst")
 OBSERVATION_MODES = ("true+noise", "raw", "estimator")
-SENSOR_NAMES = ("ahrs", "gyro", "dvl", "depth", "usbl")
+SENSOR_NAMES = ("ahrs", "gyro", "dvl", "depth", "usbl", "accel")
 
 
 def _number(obj: Any, key: str, prefix: str, **bounds: Any) -> None:
@@ -386,6 +386,7 @@ DEFAULT_DVL = SensorSpec(rate=8.0, latency=0.05, noise=0.01, dropout="burst", dr
 DEFAULT_DEPTH = SensorSpec(rate=20.0, noise=0.002)
 DEFAULT_USBL = SensorSpec(rate=1.0, latency=0.5, noise=0.05, range_noise=0.01, dropout="iid",
                           dropout_probability=0.05, outlier_probability=0.03, outlier_std=2.0)
+DEFAULT_ACCEL = SensorSpec(rate=100.0, noise=0.02, bias="gauss_markov", bias_std=0.03, bias_tau=300.0)
 
 
 @dataclass(frozen=True)
@@ -393,16 +394,29 @@ class EstimatorConfig:
     """Tuning of the shipped navigation filter (:mod:`rov_gym._ocean_kernels`, equations in docs/ocean.md).
 
     Attributes:
-        accel_psd: Spectral density of the white-noise acceleration of the position filters ((m/s^2)^2 / Hz).
+        accel_psd: Spectral density of the white acceleration error of the position filters ((m/s^2)^2 / Hz): what
+            the accelerometer input does not explain (its unestimated bias, noise, gravity leaking through attitude
+            errors). The default covers a 0.03 m/s^2 accelerometer bias over a 3 s DVL gap (``b^2 T``).
         gate: Chi-square gate of a USBL fix (3 degrees of freedom; 16.27 = the 99.9 % quantile).
+        accelerometer: Predict with the accelerometer (``True``), or with a constant NED velocity (``False``: the
+            velocity is then a random walk of density ``accel_psd``; an ablation, docs/ocean.md "Diagnosis").
+        heading_bias: Estimate the AHRS heading bias in the horizontal filter (``True``), or treat it as part of the
+            heading's white noise (``False``: an ablation).
     """
 
-    accel_psd: float = 0.05
+    accel_psd: float = 3e-3
     gate: float = 16.27
+    accelerometer: bool = True
+    heading_bias: bool = True
 
     def __post_init__(self) -> None:
-        _number(self, "accel_psd", "conditions.navigation.estimator", minimum=0.0, strict_minimum=True)
-        _number(self, "gate", "conditions.navigation.estimator", minimum=0.0, strict_minimum=True)
+        p = "conditions.navigation.estimator"
+        _number(self, "accel_psd", p, minimum=0.0, strict_minimum=True)
+        _number(self, "gate", p, minimum=0.0, strict_minimum=True)
+        for key in ("accelerometer", "heading_bias"):
+            if not isinstance(getattr(self, key), (bool, np.bool_)):
+                raise TypeError(f"{p}.{key} must be a bool, got {validation.describe(getattr(self, key))}")
+            object.__setattr__(self, key, bool(getattr(self, key)))
 
 
 @dataclass(frozen=True)
@@ -414,7 +428,8 @@ class Navigation:
             simulated and reported in ``info`` only), ``"raw"`` (the latest sensor samples, held:
             USBL x, y, pressure depth, AHRS attitude, DVL velocity, gyro rates) or ``"estimator"`` (the shipped
             Kalman filter's estimate). In the last two the scenario's observation noise is not applied.
-        ahrs, gyro, dvl, depth, usbl: The sensors (:class:`SensorSpec` or a dict of its fields).
+        ahrs, gyro, dvl, depth, usbl, accel: The sensors (:class:`SensorSpec` or a dict of its fields); ``accel``
+            is the IMU's accelerometer (specific force in the body frame), the filter's prediction input.
         estimator: The filter's tuning.
     """
 
@@ -424,6 +439,7 @@ class Navigation:
     dvl: SensorSpec = DEFAULT_DVL
     depth: SensorSpec = DEFAULT_DEPTH
     usbl: SensorSpec = DEFAULT_USBL
+    accel: SensorSpec = DEFAULT_ACCEL
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
 
     def __post_init__(self) -> None:
