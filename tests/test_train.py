@@ -143,3 +143,38 @@ def test_from_scratch_run_exports_a_numpy_policy(algo, tmp_path):
     feats = residual_features(obs, np.zeros((2, 6)), np.zeros((2, 6)), policy.config)
     expected, _ = model.predict(feats, deterministic=True)
     assert np.allclose(a, np.clip(expected, -1, 1), atol=1e-5) and np.abs(a).max() > 0
+
+
+def test_start_leakage_starts_the_policy_at_m4_with_that_leakage_and_nothing_else():
+    """``--start-leakage``: the fresh PPO's deterministic action maps to exactly the added leakage asked for (the
+    other multipliers identity, no wrench residual); the zero action stays M4 (the map is unchanged)."""
+    from agents.residual_features import modulation_multipliers
+    from train.cli import initial_action, residual_config
+
+    args = build_parser().parse_args(["--out", "x", "--authority", "0.5", "0.5", "0.5", "0", "0", "0",
+                                      "--modulation", "gamma", "leakage", "surface", "reaching",
+                                      "--start-leakage", "1", "1", "1", "0", "0", "0"])
+    residual, _ = residual_config(args)
+    start = initial_action(residual, args.start_leakage)
+    wrench, modulation = residual.split(start[None])
+    assert np.array_equal(wrench, np.zeros((1, 6)))
+    mult = modulation_multipliers(modulation, residual)[0]
+    identity = modulation_multipliers(np.zeros_like(modulation), residual)[0]
+    np.testing.assert_allclose(mult[1], [1, 1, 1, 0, 0, 0])  # row "leakage"
+    np.testing.assert_array_equal(np.delete(mult, 1, axis=0), np.delete(identity, 1, axis=0))
+    env = make_train_env(2, residual, train_duration=0.5)
+    hp = hyperparameters("ppo", {"net_arch": {"pi": [16], "vf": [16]}}, n_envs=2)
+    model = build_model("ppo", env, hp, seed=0, start_action=start)
+    action, _ = model.predict(features(dim=model.observation_space.shape[0]), deterministic=True)
+    np.testing.assert_allclose(action, np.broadcast_to(start, action.shape), atol=1e-7)
+
+
+@pytest.mark.parametrize(("extra", "message"), [
+    (["--start-leakage", "1"], "--start-leakage needs --modulation with 'leakage'"),
+    (["--modulation", "leakage", "--start-leakage", "3"], "--start-leakage must lie in [0, leakage_max = 2]"),
+    (["--modulation", "leakage", "--start-leakage", "1", "1"], "--start-leakage takes 1 or 6 values, got 2"),
+])
+def test_bad_start_leakage_is_refused(tmp_path, cli_error, extra, message):
+    status, line = cli_error(main, ["--steps", "100", "--out", str(tmp_path / "run"), "--no-progress", *extra])
+    assert status == 2 and message in line
+    assert list(tmp_path.iterdir()) == []

@@ -82,8 +82,9 @@ def hyperparameters(algo: str, overrides: dict[str, Any] | None = None, n_envs: 
 
 
 def build_model(algo: str, env: Any, hp: dict[str, Any], *, seed: int | None = None, verbose: int = 0,
-                device: str = "cpu") -> BaseAlgorithm:
-    """A fresh SB3 model on ``env`` with hyper-parameters ``hp`` (from :func:`hyperparameters`), zero-initialised."""
+                device: str = "cpu", start_action: Any = None) -> BaseAlgorithm:
+    """A fresh SB3 model on ``env`` with hyper-parameters ``hp`` (from :func:`hyperparameters`), zero-initialised
+    (with ``start_action``, PPO's deterministic action starts there instead: :func:`zero_init_actor`)."""
     algo = algo.lower()
     hp = dict(hp)
     net_arch = hp.pop("net_arch")
@@ -100,13 +101,17 @@ def build_model(algo: str, env: Any, hp: dict[str, Any], *, seed: int | None = N
         hp["action_noise"] = NormalActionNoise(np.zeros(n_act), sigma * np.ones(n_act)) if sigma > 0 else None
     model = ALGORITHMS[algo]("MlpPolicy", env, policy_kwargs=policy_kwargs, seed=seed, verbose=verbose,
                              device=device, **hp)
-    zero_init_actor(model, init_log_std=init_log_std)
+    zero_init_actor(model, init_log_std=init_log_std, start_action=start_action)
     return model
 
 
 @th.no_grad()
-def zero_init_actor(model: BaseAlgorithm, init_log_std: float | None = None) -> None:
-    """Zero the actor's output layer so that the deterministic residual is exactly 0 (see module docstring)."""
+def zero_init_actor(model: BaseAlgorithm, init_log_std: float | None = None, start_action: Any = None) -> None:
+    """Zero the actor's output layer so that the deterministic residual is exactly 0 (see module docstring);
+    ``start_action`` (PPO only, ``(action_dim,)`` in ``[-1, 1]``): the output bias, so that the deterministic action
+    is that constant at the start (the action-mean net's weights stay zero)."""
+    if start_action is not None and not isinstance(model, PPO):
+        raise ValueError(f"start_action is implemented for PPO only, got {type(model).__name__}")
     policy = model.policy
     if isinstance(model, SAC):
         actor = policy.actor
@@ -124,5 +129,11 @@ def zero_init_actor(model: BaseAlgorithm, init_log_std: float | None = None) -> 
     elif isinstance(model, PPO):
         policy.action_net.weight.zero_()
         policy.action_net.bias.zero_()
+        if start_action is not None:
+            bias = th.as_tensor(start_action, dtype=policy.action_net.bias.dtype)
+            if bias.shape != policy.action_net.bias.shape:
+                raise ValueError(f"start_action must have shape {tuple(policy.action_net.bias.shape)} (the action), "
+                                 f"got {tuple(bias.shape)}")
+            policy.action_net.bias.copy_(bias)
     else:  # pragma: no cover
         raise TypeError(f"unsupported model {type(model).__name__}")

@@ -43,8 +43,11 @@ import shlex
 import signal
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from agents.residual_features import MODULATED_PARAMETERS, ResidualConfig, ZeroPolicy
 from agents.training_run import RUN_FORMAT, resume_command, training_run_state
@@ -94,6 +97,10 @@ def build_parser() -> argparse.ArgumentParser:
     for name in ("leakage_max", "gain_range"):
         p.add_argument("--" + name.replace("_", "-"), type=real_type(0.0, strict_minimum=True), default=None,
                        help=f"ResidualConfig.{name} (the modulation maps)")
+    p.add_argument("--start-leakage", type=real_type(0.0), nargs="+", default=None, metavar="L",
+                   help="with --modulation leakage: the new policy's deterministic action starts at this added "
+                        "leakage (1 or 6 values, per DOF, at most leakage_max; the zero action stays M4): training "
+                        "starts from M4 with sigma-modification instead of from M4")
     for name in ("reward_scale", "env_weight", "effort_weight", "l1_weight", "log_weight", "log_pos_scale",
                  "log_att_scale", "log_att_weight", "window_start", "divergence_penalty"):
         p.add_argument("--" + name.replace("_", "-"), type=real_type(0.0), default=None,
@@ -182,6 +189,32 @@ def residual_config(args: argparse.Namespace) -> tuple[ResidualConfig, RewardSha
     return ResidualConfig(**res_kwargs), RewardShaping(**rew_kwargs)
 
 
+def start_action(args: argparse.Namespace) -> list[float] | None:
+    """The deterministic action a new policy starts at (``--start-leakage``; ``None``: the zero action, M4)."""
+    if getattr(args, "start_leakage", None) is None:
+        return None
+    residual, _ = residual_config(args)
+    return initial_action(residual, args.start_leakage).tolist()
+
+
+def initial_action(residual: ResidualConfig, start_leakage: Sequence[float]) -> np.ndarray:
+    """The learner's action ``(action_dim,)`` whose modulation is an added leakage ``start_leakage`` (1 or 6 values)
+    and nothing else: zero wrench residual, identity multipliers (the leakage map of
+    :func:`agents.residual_features.modulation_multipliers` inverted: ``start_leakage / leakage_max``)."""
+    if "leakage" not in residual.modulation:
+        raise ValueError(f"--start-leakage needs --modulation with 'leakage', got modulation {residual.modulation!r}")
+    values = np.broadcast_to(np.asarray(start_leakage, dtype=float), (6,)) if len(start_leakage) in (1, 6) else None
+    if values is None:
+        raise ValueError(f"--start-leakage takes 1 or 6 values, got {len(start_leakage)}")
+    if np.any(values < 0) or np.any(values > residual.leakage_max):
+        raise ValueError(f"--start-leakage must lie in [0, leakage_max = {residual.leakage_max:g}], "
+                         f"got {list(map(float, values))}")
+    action = np.zeros(residual.action_dim)
+    first = residual.residual_dim + 6 * residual.modulation.index("leakage")
+    action[first:first + 6] = values / residual.leakage_max
+    return action
+
+
 def check_arguments(args: argparse.Namespace) -> None:
     """Refuse bad arguments before anything is written or trained (:func:`main` makes them exit status 2)."""
     from train.algos import hyperparameters
@@ -194,6 +227,7 @@ def check_arguments(args: argparse.Namespace) -> None:
         raise ValueError("--steps is required for a new run (the total RL steps; --resume reads the run's)")
     residual_config(args)
     hyperparameters(args.algo, _parse_hp(args.hp), n_envs=args.n_envs)
+    start_action(args)
     n_seeds = len(get_scenario(args.scenario).validation_seeds)
     if args.eval_freq > 0 and args.n_eval > n_seeds:
         raise ValueError(f"--n-eval must be at most {n_seeds} (the validation_seeds of scenario "
@@ -300,7 +334,8 @@ def _new_config(args: argparse.Namespace, replaces: Path | None) -> dict[str, An
         "eval": {"n_episodes": args.n_eval, "validation_seeds": list(sc.validation_seeds[:args.n_eval]),
                  "eval_freq": args.eval_freq, "deterministic": True},
         "checkpoint_freq": args.checkpoint_freq, "threads": args.threads, "vecnormalize": False,
-        "feature_dim": residual.feature_dim, "num_timesteps": 0, "segments": [], "wall_time_s": 0.0,
+        "feature_dim": residual.feature_dim, "start_action": start_action(args),
+        "num_timesteps": 0, "segments": [], "wall_time_s": 0.0,
         **({"replaces": str(replaces)} if replaces is not None else {}),
     }
 
@@ -368,7 +403,8 @@ def _model(config: dict[str, Any], train_env: Any, checkpoint: Any) -> Any:
     from train.algos import ALGORITHMS, build_model
 
     if checkpoint is None:
-        return build_model(config["algo"], train_env, config["hyperparameters"], seed=int(config["seed"]))
+        return build_model(config["algo"], train_env, config["hyperparameters"], seed=int(config["seed"]),
+                           start_action=config.get("start_action"))
     model = ALGORITHMS[config["algo"]].load(checkpoint.model, env=train_env, device="cpu")
     if checkpoint.replay_buffer is not None:
         model.load_replay_buffer(checkpoint.replay_buffer)

@@ -1,15 +1,18 @@
-"""The learned-baselines table on the test seeds: ``python -m evaluate learned --out DIR`` (= ``make learned``).
+"""The learned-baselines tables on the test seeds: ``python -m evaluate learned --out DIR`` (= ``make learned``).
 
-Runs, on the ``field`` scenario's ``test_seeds`` (never used for training, validation or selection; the same
-episodes for every policy): M1-M4, the classical fixes ``M4:leakage=1`` and ``M4`` with no adaptation on the
-position DOFs, the shipped ``M4+residual``, ``PPO`` and ``SAC``, and every shipped training seed of the learned
-ones. Writes into ``DIR`` (refused if it exists, unless ``--overwrite``):
+Runs, on each task's ``test_seeds`` (never used for training, validation or selection; the same episodes for every
+policy; default the suite's per-family tasks, :data:`rov_gym.suite.BENCHMARK_TASKS`, the held-out family included;
+``--scenarios field`` for ``field``): M1-M4, the classical fixes ``M4:leakage=1``, ``M4`` with no adaptation on the
+position DOFs and ``M4`` with leakage on the position DOFs only (``M4+RL``'s starting point), the shipped
+``M4+RL``, ``M4+residual``, ``PPO`` and ``SAC``, and every shipped training seed of the learned ones. Writes into
+``DIR`` (refused if it exists, unless ``--overwrite``):
 
-* ``learned.md`` / ``learned.csv``: per policy, diverged episodes, mean position and attitude RMSE over the whole
-  run, ``t >= Tc`` and ``t >= t_ss`` and effort, each with its paired per-episode difference against M4
-  (relative, 95 % Student-t CI over episodes); for the learned policies, across training seeds, the IQM of the
-  per-episode relative improvement over M4 with its stratified-bootstrap 95 % CI and the probability of
-  improvement over M4 (:mod:`evaluate.metrics.rl_stats`);
+* ``learned.md`` / ``learned.csv``: per task, and pooled over the training families when there are several, per
+  policy: diverged episodes, mean position and attitude RMSE over the whole run, ``t >= Tc`` and ``t >= t_ss`` and
+  effort, each with its paired per-episode difference against M4 (relative, 95 % Student-t CI over episodes) and,
+  for the learned policies, against each classical fix; across training seeds, the IQM of the per-episode relative
+  improvement over M4 with its stratified-bootstrap 95 % CI and the probability of improvement over M4
+  (:mod:`evaluate.metrics.rl_stats`);
 * ``episodes.json``: every per-episode figure; ``config.json``: policies, seeds, versions, git revision,
   command line, machine, wall time.
 """
@@ -38,10 +41,14 @@ from evaluate.output.tables import csv_text, markdown_table
 #: The classical rows: the paper's four, sigma-modification, and M4 without adaptation on x, y, z (both one-line
 #: changes of M4's options, the simplest classical fixes of its wind-up).
 GAMMA_FIX = "M4:gamma=(0,0,0,1.6,1.6,1.6)"
-CLASSICAL = ("M1", "M2", "M3", "M4", "M4:leakage=1", GAMMA_FIX)
+#: Sigma-modification on x, y, z only: where ``M4+RL``'s training starts (``--start-leakage 1 1 1 0 0 0``).
+LEAKAGE_XYZ = "M4:leakage=(1,1,1,0,0,0)"
+CLASSICAL = ("M1", "M2", "M3", "M4", "M4:leakage=1", GAMMA_FIX, LEAKAGE_XYZ)
 #: The classical fixes every learned row is also compared with, paired per episode (the shipped residual's base
-#: controller is the second: the residual's own contribution is its difference to it).
-REFERENCES = ("M4:leakage=1", GAMMA_FIX)
+#: controller is the second, M4+RL's starting point the third: what a policy adds is its difference to them).
+REFERENCES = ("M4:leakage=1", GAMMA_FIX, LEAKAGE_XYZ)
+#: The pooled section's name (every training-family task's episodes together).
+POOLED = "training families, pooled"
 LEARNED = ("M4+RL", "M4+residual", "PPO", "SAC")
 #: The learning-curve figure: validation metrics of every shipped training seed against RL steps, one panel each.
 CURVE_METRICS = (("pos_rmse_tc", "position RMSE, t ≥ Tc (m)"), ("pos_rmse_ss", "position RMSE, t ≥ t_ss (m)"),
@@ -180,10 +187,9 @@ def _fmt(v: float, rel: dict[str, float] | None = None) -> str:
     return text
 
 
-def write_tables(rows: dict[str, dict[str, Any]], seeds_stats: dict[str, dict[str, Any]], out: Path,
-                 meta: dict[str, Any]) -> None:
-    """``learned.md`` and ``learned.csv`` from the per-policy summaries (:func:`evaluate.output.tables.markdown_table`,
-    :func:`evaluate.output.tables.csv_text`)."""
+def section_lines(title: str, rows: dict[str, dict[str, Any]], seeds_stats: dict[str, dict[str, Any]]
+                  ) -> tuple[list[str], list[dict[str, str]]]:
+    """One task's markdown section and its CSV rows, from the per-policy summaries (:func:`summarize`)."""
     head = ["policy", "diverged"] + [c[3] for c in COLUMNS]
     rel_fields = [f"{c[0]}_rel{s}" for c in COLUMNS for s in ("", "_low", "_high")]
     table, csv_rows = [], []
@@ -193,18 +199,15 @@ def write_tables(rows: dict[str, dict[str, Any]], seeds_stats: dict[str, dict[st
         table.append(cells)
         rel = [row["vs_m4"][c[0]].get(k, float("nan")) if label != "M4" else 0.0
                for c in COLUMNS for k in ("relative", "low", "high")]
-        csv_rows.append({"policy": label, "diverged": str(row["diverged"]),
+        csv_rows.append({"task": title, "policy": label, "diverged": str(row["diverged"]),
                          **{c[0]: f"{row['mean'][c[0]]:.6g}" for c in COLUMNS},
                          **{f: f"{v:.6g}" for f, v in zip(rel_fields, rel, strict=True)}})
-    lines = [f"# Learned baselines on `field`, {meta['n_episodes']} test episodes (seeds {meta['seeds']})", "",
-             "Mean over episodes; in brackets the paired per-episode difference against M4 (relative, 95 % CI over "
-             "episodes). Windows: whole run, t ≥ Tc = {tc:g} s, t ≥ t_ss = {tss:g} s.".format(**meta), "",
-             markdown_table(head, table)]
+    lines = [f"## {title}", "", markdown_table(head, table)]
     for ref in REFERENCES:
         learned = [lab for lab in rows if lab in LEARNED and ref in rows[lab].get("vs", {})]
         if not learned:
             continue
-        lines += ["", f"## Learned policies against `{ref}` (paired per episode, relative, 95 % CI)", ""]
+        lines += ["", f"Learned policies against `{ref}` (paired per episode, relative, 95 % CI):", ""]
         ref_rows = []
         for lab in learned:
             rel = rows[lab]["vs"][ref]
@@ -212,10 +215,10 @@ def write_tables(rows: dict[str, dict[str, Any]], seeds_stats: dict[str, dict[st
                                      f"{100 * rel[c[0]]['high']:+.1f}]" for c in COLUMNS])
         lines.append(markdown_table(["policy", *(c[3] for c in COLUMNS)], ref_rows))
     if seeds_stats:
-        lines += ["", "## Across training seeds", "",
-                  "Per test episode, the relative improvement over M4 `(M4 - policy) / M4` (positive: better); its "
-                  "interquartile mean over all (training seed, episode) pairs with a stratified-bootstrap 95 % CI, "
-                  "and the probability that a training seed's policy beats M4 on an episode, with its 95 % CI.", ""]
+        lines += ["", "Across training seeds: per test episode the relative improvement over M4 `(M4 - policy) / M4` "
+                  "(positive: better), its interquartile mean over all (training seed, episode) pairs with a "
+                  "stratified-bootstrap 95 % CI, and the probability that a training seed's policy beats M4 on an "
+                  "episode, with its 95 % CI:", ""]
         seed_rows = []
         for label, st in seeds_stats.items():
             cells = [label, str(st["n_runs"])]
@@ -229,19 +232,60 @@ def write_tables(rows: dict[str, dict[str, Any]], seeds_stats: dict[str, dict[st
                              f"; P(better) {pi['value']:.2f} [{pi['low']:.2f}, {pi['high']:.2f}]")
             seed_rows.append(cells)
         lines.append(markdown_table(["policy", "training seeds", *(c[3] for c in COLUMNS)], seed_rows))
-    lines += ["", f"Wall time {meta['wall_time_s']:.0f} s ({meta['command']})."]
+    return lines + [""], csv_rows
+
+
+def write_tables(sections: dict[str, tuple[dict[str, Any], dict[str, Any]]], out: Path, meta: dict[str, Any]) -> None:
+    """``learned.md`` and ``learned.csv``: one section per task (:func:`section_lines`)."""
+    lines = [f"# Learned baselines on {meta['tasks']}", "",
+             "Mean over each task's test episodes; in brackets the paired per-episode difference against M4 "
+             "(relative, 95 % CI over episodes). Windows: whole run, t ≥ Tc = {tc:g} s, t ≥ t_ss = {tss:g} s. "
+             "Test seeds: {seeds}.".format(**meta), ""]
+    csv_rows: list[dict[str, str]] = []
+    for title, (rows, seeds_stats) in sections.items():
+        sec, rows_csv = section_lines(title, rows, seeds_stats)
+        lines += sec
+        csv_rows += rows_csv
+    lines += [f"Wall time {meta['wall_time_s']:.0f} s ({meta['command']})."]
     (out / "learned.md").write_text("\n".join(lines) + "\n")
-    (out / "learned.csv").write_text(csv_text(csv_rows, ["policy", "diverged", *(c[0] for c in COLUMNS), *rel_fields]))
+    rel_fields = [f"{c[0]}_rel{s}" for c in COLUMNS for s in ("", "_low", "_high")]
+    (out / "learned.csv").write_text(csv_text(csv_rows, ["task", "policy", "diverged", *(c[0] for c in COLUMNS),
+                                                         *rel_fields]))
+
+
+def summarize(eps: dict[str, dict[str, np.ndarray]], policies: Sequence[str], seed_runs: dict[str, list[int]]
+              ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """One task's per-policy summaries (means, paired differences against M4 and the classical fixes) and the
+    across-training-seed statistics, from its per-episode columns ``eps`` (label -> :func:`per_episode`)."""
+    if "M4" not in eps:
+        raise SystemExit("the table compares against M4: keep it in --policies")
+    base = eps["M4"]
+    rows = {lab: {"n": len(eps[lab]["diverged"]), "diverged": int(eps[lab]["diverged"].sum()),
+                  "mean": {c[0]: float(np.nanmean(eps[lab][c[0]])) for c in COLUMNS},
+                  "vs_m4": compare(base, eps[lab]),
+                  "vs": {ref: compare(eps[ref], eps[lab]) for ref in REFERENCES if ref in eps and lab in LEARNED}}
+            for lab in policies}
+    seeds_stats = {n: across_seeds(base, [eps[f"{n}:seed={k}"] for k in ks]) for n, ks in seed_runs.items() if ks}
+    return rows, seeds_stats
+
+
+def pooled(per_task: Sequence[dict[str, dict[str, np.ndarray]]]) -> dict[str, dict[str, np.ndarray]]:
+    """The per-episode columns of several tasks concatenated, label by label (the same labels in each)."""
+    return {lab: {k: np.concatenate([t[lab][k] for t in per_task]) for k in per_task[0][lab]} for lab in per_task[0]}
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m evaluate learned", description=__doc__.split("\n\n")[0])
     p.add_argument("--out", required=True, help="output directory (refused if it exists, unless --overwrite)")
     p.add_argument("--overwrite", action="store_true")
-    p.add_argument("--episodes", type=int, default=None, help="first N test seeds (default all)")
+    p.add_argument("--scenarios", nargs="+", default=None, metavar="TASK",
+                   help="the tasks (scenario names; default the suite's per-family tasks, held-out one included)")
+    p.add_argument("--episodes", type=int, default=None, help="first N test seeds of each task (default all)")
     p.add_argument("--workers", type=int, default=None, help="processes (default min(2, CPUs))")
     p.add_argument("--policies", nargs="+", default=None, help="override the policy list")
     p.add_argument("--no-seeds", action="store_true", help="skip the per-training-seed runs")
+    p.add_argument("--seeds-of", nargs="+", default=None, metavar="POLICY",
+                   help="run the shipped training seeds of these learned policies only (default: all of them)")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -250,42 +294,52 @@ def main(argv: Sequence[str] | None = None) -> int:
     import os
 
     from rov_gym import get_scenario
+    from rov_gym.suite import BENCHMARK_TASKS, HELD_OUT_TASK
 
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     out = Path(args.out)
     prepare_out_dir(out, args.overwrite)
-    sc = get_scenario("field")
-    seeds = list(sc.test_seeds[:args.episodes] if args.episodes else sc.test_seeds)
+    tasks = list(args.scenarios or BENCHMARK_TASKS)
+    scenarios = {name: get_scenario(name) for name in tasks}
+    seeds = {name: list(sc.test_seeds[:args.episodes] if args.episodes else sc.test_seeds)
+             for name, sc in scenarios.items()}
     policies = list(args.policies or (*CLASSICAL, *shipped_learned()))
-    seed_runs = {} if args.no_seeds else {name: shipped_seeds(name) for name in LEARNED if name in policies}
+    seed_runs = {} if args.no_seeds else {name: shipped_seeds(name) for name in LEARNED if name in policies
+                                          and (args.seeds_of is None or name in args.seeds_of)}
     labels = policies + [f"{n}:seed={k}" for n, ks in seed_runs.items() for k in ks]
-    specs = [RunSpec("field", lab, seeds=seeds, label=lab, decimate=100, experiment="learned") for lab in labels]
+    specs = [RunSpec(task, lab, seeds=seeds[task], label=lab, decimate=100, experiment="learned", variant=task)
+             for task in tasks for lab in labels]
     workers = max(1, args.workers if args.workers is not None else min(2, os.cpu_count() or 1))
     t0 = time.perf_counter()
     results = run_many(specs, workers=workers, progress=not args.no_progress, desc="learned")
     wall = time.perf_counter() - t0
-    eps = {lab: per_episode(r) for lab, r in zip(labels, results, strict=True)}
-    if "M4" not in eps:
-        raise SystemExit("the table compares against M4: keep it in --policies")
-    base = eps["M4"]
-    rows = {lab: {"n": len(seeds), "diverged": int(eps[lab]["diverged"].sum()),
-                  "mean": {c[0]: float(np.nanmean(eps[lab][c[0]])) for c in COLUMNS},
-                  "vs_m4": compare(base, eps[lab]),
-                  "vs": {ref: compare(eps[ref], eps[lab]) for ref in REFERENCES if ref in eps and lab in LEARNED}}
-            for lab in policies}
-    seeds_stats = {n: across_seeds(base, [eps[f"{n}:seed={k}"] for k in ks]) for n, ks in seed_runs.items() if ks}
+    eps = {task: {} for task in tasks}
+    for spec, r in zip(specs, results, strict=True):
+        eps[spec.scenario][spec.label] = per_episode(r)
+    sections = {(f"`{task}` (held out)" if task == HELD_OUT_TASK else f"`{task}`"): summarize(eps[task], policies,
+                                                                                              seed_runs)
+                for task in tasks}
+    training = [task for task in tasks if task in BENCHMARK_TASKS and task != HELD_OUT_TASK]
+    if len(training) > 1:
+        sections[POOLED] = summarize(pooled([eps[t] for t in training]), policies, seed_runs)
     command = "python -m evaluate learned " + " ".join(shlex.quote(a) for a in argv)
-    meta = {"n_episodes": len(seeds), "seeds": f"{seeds[0]}..{seeds[-1]}", "tc": sc.tc, "tss": sc.t_ss,
+    first = scenarios[tasks[0]]
+    meta = {"tasks": ", ".join(f"`{t}`" for t in tasks), "tc": first.tc, "tss": first.t_ss,
+            "seeds": "; ".join(f"`{t}` {s[0]}..{s[-1]} ({len(s)})" for t, s in seeds.items()),
             "wall_time_s": wall, "command": command}
-    config = {"scenario": "field", "seeds": seeds, "policies": labels, "summary": rows, "across_seeds": seeds_stats,
+    config = {"scenarios": tasks, "seeds": seeds, "policies": labels,
+              "summary": {t: sec[0] for t, sec in sections.items()},
+              "across_seeds": {t: sec[1] for t, sec in sections.items()},
               **provenance(["python -m evaluate learned", *argv]), "wall_time_s": round(wall, 1),
-              "policy_params": {lab: r.policy for lab, r in zip(labels, results, strict=True)}}
+              "policy_params": {spec.label: r.policy for spec, r in zip(specs, results, strict=True)
+                                if spec.scenario == tasks[0]}}
     with results_directory(out, args.overwrite) as tmp:
-        write_tables(rows, seeds_stats, tmp, meta)
+        write_tables(sections, tmp, meta)
         (tmp / "episodes.json").write_text(json.dumps(
-            {lab: {k: [None if not np.isfinite(v) else float(v) for v in np.asarray(a, dtype=float)]
-                   for k, a in e.items()} for lab, e in eps.items()}, indent=0))
+            {task: {lab: {k: [None if not np.isfinite(v) else float(v) for v in np.asarray(a, dtype=float)]
+                          for k, a in e.items()} for lab, e in by_label.items()} for task, by_label in eps.items()},
+            indent=0))
         (tmp / "config.json").write_text(json.dumps(config, indent=1, default=str))
         add_learning_curves(tmp, [n for n in LEARNED if n in policies])
     print((out / "learned.md").read_text())
