@@ -77,7 +77,14 @@ def test_validation_curve_is_shipped_sorted_and_drawn(tmp_path, monkeypatch):
     assert np.isnan(curve["effort"]).all()
     assert validation_curve(tmp_path / "missing") == {}
     arrays = {k: np.asarray(v) for k, v in curve.items()}
-    monkeypatch.setattr(learned, "validation_curves", lambda name: [{"seed": 0, **arrays}] if name == "M4+RL" else [])
-    png = learned.plot_learning_curves(["M4+RL", "PPO"], tmp_path / "figures" / "curves.png")
+    run_info = {"seed": 0, "scenario": "field", "validation_seeds": [100000, 100001]}
+    other = {"seed": 0, "scenario": "suite-mixed", "validation_seeds": [5100000]}
+    monkeypatch.setattr(learned, "validation_curves", lambda name: [{**run_info, **arrays}] if name == "M4+RL"
+                        else [{**other, **arrays}] if name == "SAC" else [])
+    asked = []
+    monkeypatch.setattr(learned, "base_on_validation", lambda sc, seeds, workers=1: asked.append((sc, seeds)) or
+                        {"pos_rmse_tc": 0.05, "pos_rmse_ss": 0.02, "att_rmse_tc": 0.01, "effort": 5e4})
+    png = learned.plot_learning_curves(["M4+RL", "SAC", "PPO"], tmp_path / "figures" / "curves.png")
+    assert asked == [("field", [100000, 100001])]  # M4 on the first policy's validation episodes
     assert png is not None and png.stat().st_size > 10_000
     assert learned.plot_learning_curves(["PPO"], tmp_path / "none.png") is None

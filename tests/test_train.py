@@ -33,6 +33,11 @@ def cli(algo: str, out, steps: int, *extra: str) -> list[str]:
     return args
 
 
+#: M4+RL's action (wrench residual and modulation of M4's law).
+TRAIN_RESIDUAL = {"authority": (0.5, 0.5, 0.5, 0, 0, 0), "modulation": ("gamma", "leakage", "surface", "reaching"),
+                  "base_state": True, "error_integral": True}
+
+
 def features(n: int = 32, dim: int = FEATURE_DIM) -> np.ndarray:
     return np.random.default_rng(0).uniform(-3, 3, (n, dim)).astype(np.float32)
 
@@ -178,3 +183,24 @@ def test_bad_start_leakage_is_refused(tmp_path, cli_error, extra, message):
     status, line = cli_error(main, ["--steps", "100", "--out", str(tmp_path / "run"), "--no-progress", *extra])
     assert status == 2 and message in line
     assert list(tmp_path.iterdir()) == []
+
+
+def test_m4_line_of_the_learning_curves_is_the_training_validation_of_the_zero_action():
+    """The figure's M4 level (``evaluate.studies.learned.base_on_validation``, through the evaluation runner) is
+    what the training validation measures for the zero action on M4 (M4 exactly) on the same episodes."""
+    from evaluate.studies.learned import CURVE_METRICS, base_on_validation
+    from rov_gym import get_scenario
+    from train.envs import make_eval_env
+
+    seeds = list(get_scenario("field").validation_seeds[:2])
+    env = make_eval_env(2, ResidualConfig(**TRAIN_RESIDUAL), duration=12.0)
+    env.reset()
+    metrics: dict[int, dict] = {}
+    while len(metrics) < 2:
+        _, _, done, infos = env.step(np.zeros((2, env.action_space.shape[0]), dtype=np.float32))
+        for i in np.flatnonzero(done):
+            metrics.setdefault(int(i), infos[i]["episode_metrics"])
+    m4 = base_on_validation("field", seeds, duration=12.0)
+    for key, _ in CURVE_METRICS:  # the runner's effort leaves out the last step's interval (zero-order hold)
+        assert m4[key] == pytest.approx(np.mean([metrics[i][key] for i in (0, 1)]),
+                                        rel=1e-3 if key == "effort" else 1e-9), key

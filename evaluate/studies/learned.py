@@ -50,6 +50,8 @@ REFERENCES = ("M4:leakage=1", GAMMA_FIX, LEAKAGE_XYZ)
 #: The pooled section's name (every training-family task's episodes together).
 POOLED = "training families, pooled"
 LEARNED = ("M4+RL", "M4+residual", "PPO", "SAC")
+#: The learning-curve figure's default policies: the learner on M4 and the one from scratch (sample efficiency).
+CURVES = ("M4+RL", "PPO")
 #: The learning-curve figure: validation metrics of every shipped training seed against RL steps, one panel each.
 CURVE_METRICS = (("pos_rmse_tc", "position RMSE, t ≥ Tc (m)"), ("pos_rmse_ss", "position RMSE, t ≥ t_ss (m)"),
                  ("att_rmse_tc", "attitude RMSE, t ≥ Tc (rad)"), ("effort", "effort, applied (N² s)"))
@@ -80,9 +82,10 @@ def shipped_learned() -> tuple[str, ...]:
     return tuple(name for name in LEARNED if SHIPPED[name].exists())
 
 
-def validation_curves(name: str) -> list[dict[str, np.ndarray]]:
+def validation_curves(name: str) -> list[dict[str, Any]]:
     """Each shipped training seed's validation record (``run.validation_curve`` of its ``.json``, written by
-    ``train.ship``), as arrays; seeds shipped without one are left out."""
+    ``train.ship``), as arrays, with the run's ``scenario`` and validation ``seeds``; seeds shipped without one are
+    left out."""
     from agents.residual import PRETRAINED_DIR, SHIPPED
 
     stem = SHIPPED[name].stem
@@ -91,17 +94,46 @@ def validation_curves(name: str) -> list[dict[str, np.ndarray]]:
         meta = json.loads((PRETRAINED_DIR / "seeds" / f"{stem}_seed{seed}.json").read_text())
         curve = meta.get("run", {}).get("validation_curve")
         if curve:
-            out.append({"seed": seed, **{k: np.asarray(v, dtype=float) for k, v in curve.items()}})
+            out.append({"seed": seed, "scenario": meta.get("scenario", "field"),
+                        "validation_seeds": list(meta.get("run", {}).get("eval", {}).get("validation_seeds", [])),
+                        **{k: np.asarray(v, dtype=float) for k, v in curve.items()}})
     return out
 
 
-def plot_learning_curves(names: Sequence[str], out_png: Path) -> Path | None:
-    """One figure, one panel per :data:`CURVE_METRICS`: every shipped training seed of ``names`` against RL steps
-    (validation seeds), M4's value (the step-0 point of a policy on M4 with the zero action) dashed."""
+#: The runner's figure (metric, window role) behind each validation metric of :data:`CURVE_METRICS` (the training
+#: callback's ``effort`` is the applied wrench's).
+CURVE_SOURCES = {"pos_rmse_tc": ("rmse_position", "tc"), "pos_rmse_ss": ("rmse_position", "ss"),
+                 "att_rmse_tc": ("rmse_attitude", "tc"), "effort": ("effort_applied", None)}
+
+
+def base_on_validation(scenario: str, seeds: Sequence[int], workers: int = 1, duration: float | None = None
+                       ) -> dict[str, float]:
+    """M4's mean of each :data:`CURVE_METRICS` on ``scenario``'s validation ``seeds`` (the episodes the training runs
+    validate on; ``duration`` shortens them), through the evaluation runner: the level a curve must get below."""
+    overrides = {} if duration is None else {"duration": float(duration)}
+    (result,) = run_many([RunSpec(scenario, "M4", seeds=list(seeds), label="M4", decimate=100, overrides=overrides,
+                                  experiment="learned-validation")], workers=workers, progress=False, desc="M4")
+    out = {}
+    for metric, (key, role) in CURVE_SOURCES.items():
+        values = np.asarray(result.metrics[key], dtype=float) if role is None else result.windowed(key, role)
+        out[metric] = float(np.mean(values))
+    return out
+
+
+def plot_learning_curves(names: Sequence[str], out_png: Path, workers: int = 1) -> Path | None:
+    """One figure, one panel per :data:`CURVE_METRICS`: every shipped training seed of ``names`` trained on the same
+    scenario as the first of them against RL steps (its validation seeds), M4's value on those seeds dashed
+    (:func:`base_on_validation`)."""
     curves = {name: validation_curves(name) for name in names}
     curves = {k: v for k, v in curves.items() if v}
     if not curves:
         return None
+    first = next(iter(curves.values()))[0]
+    scenario, seeds = first["scenario"], first["validation_seeds"]
+    curves = {k: [r for r in v if r["scenario"] == scenario and r["validation_seeds"] == seeds]
+              for k, v in curves.items()}
+    curves = {k: v for k, v in curves.items() if v}
+    m4_value = base_on_validation(scenario, seeds, workers) if seeds else {}
     import matplotlib
 
     matplotlib.use("Agg")
@@ -109,13 +141,10 @@ def plot_learning_curves(names: Sequence[str], out_png: Path) -> Path | None:
 
     fig, axes = plt.subplots(1, len(CURVE_METRICS), figsize=(4.3 * len(CURVE_METRICS), 3.6))
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    m4_value: dict[str, float] = {}
     drawn: set[str] = set()
     for c, (name, runs) in enumerate(curves.items()):
         for k, run in enumerate(runs):
             steps = run["timesteps"]
-            if steps[0] == 0 and name.startswith("M4+"):
-                m4_value = {m: float(run[m][0]) for m, _ in CURVE_METRICS if m in run}
             for ax, (metric, _) in zip(axes, CURVE_METRICS, strict=True):
                 if metric in run and np.any(np.isfinite(run[metric]) & (run[metric] > 0)):
                     drawn.add(metric)
@@ -131,7 +160,8 @@ def plot_learning_curves(names: Sequence[str], out_png: Path) -> Path | None:
         ax.set_title(label, fontsize=9)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
-    fig.suptitle("Validation learning curves (first 50 validation seeds, every shipped training seed)", fontsize=10)
+    fig.suptitle(f"Validation learning curves on `{scenario}` ({len(seeds)} validation seeds, every shipped training "
+                 "seed)", fontsize=10)
     fig.tight_layout()
     out_png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out_png, dpi=110)
@@ -286,6 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-seeds", action="store_true", help="skip the per-training-seed runs")
     p.add_argument("--seeds-of", nargs="+", default=None, metavar="POLICY",
                    help="run the shipped training seeds of these learned policies only (default: all of them)")
+    p.add_argument("--curves", nargs="+", default=list(CURVES), metavar="POLICY",
+                   help="the learned policies in the learning-curve figure (those trained on the first one's "
+                        f"scenario; default {' '.join(CURVES)})")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -341,15 +374,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                           for k, a in e.items()} for lab, e in by_label.items()} for task, by_label in eps.items()},
             indent=0))
         (tmp / "config.json").write_text(json.dumps(config, indent=1, default=str))
-        add_learning_curves(tmp, [n for n in LEARNED if n in policies])
+        add_learning_curves(tmp, [n for n in args.curves if n in policies], workers)
     print((out / "learned.md").read_text())
     return 0
 
 
-def add_learning_curves(out: Path, learned: Sequence[str]) -> None:
+def add_learning_curves(out: Path, learned: Sequence[str], workers: int = 1) -> None:
     """``out/figures/learned_learning_curves.png`` (validation curves of the shipped policies against RL steps) and
     its section in ``out/learned.md``; ``python -m evaluate docs learned=OUT`` publishes both."""
-    figure = plot_learning_curves(learned, out / "figures" / "learned_learning_curves.png")
+    figure = plot_learning_curves(learned, out / "figures" / "learned_learning_curves.png", workers)
     if figure is not None:
         with (out / "learned.md").open("a") as f:
             f.write("\n## Validation learning curves\n\n![validation learning curves of the shipped learned "
