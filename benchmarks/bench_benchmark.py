@@ -2,7 +2,8 @@
 
     python benchmarks/bench_benchmark.py [--out DIR] [extra arguments of python -m evaluate benchmark]
 
-Runs ``python -m evaluate benchmark --policies`` M1-M4, the two one-line M4 variants and the shipped learned policies
+Runs ``python -m evaluate benchmark --policies`` M1-M4, the three one-line M4 variants (the last one, leakage on
+x, y, z only, is where ``M4+RL``'s training starts) and the shipped learned policies
 on every task's test seeds in a
 fresh process (as a user would) and prints its wall time, the machine's CPU count and the load average before
 and after (on a shared machine the figure depends on the other jobs).
@@ -19,8 +20,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-POLICIES = ("M1", "M2", "M3", "M4", "M4:leakage=1", "M4:gamma=(0,0,0,1.6,1.6,1.6)", "M4+RL", "M4+residual", "PPO",
-            "SAC")
+POLICIES = ("M1", "M2", "M3", "M4", "M4:leakage=1", "M4:gamma=(0,0,0,1.6,1.6,1.6)", "M4:leakage=(1,1,1,0,0,0)", "M4+RL",
+            "M4+residual", "PPO", "SAC")
 
 
 def main(argv: list[str] | None = None) -> int:

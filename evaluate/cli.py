@@ -37,7 +37,7 @@ from evaluate.cli_common import (
 
 #: The studies with their own command line: ``python -m evaluate <name> -h``.
 STUDIES = {
-    "learned": ("evaluate.studies.learned", "the learned-baselines table on field's test seeds"),
+    "learned": ("evaluate.studies.learned", "the learned-baselines tables on the suite's test seeds"),
     "robustness": ("evaluate.studies.robustness", "Monte Carlo on field and M4 under current and parameter error"),
     "compare": ("evaluate.studies.compare", "a learned policy against its base on identical held-out episodes"),
     "ablation": ("evaluate.studies.ablation", "why the residual on M4 is hard: M4's terms removed one by one"),
