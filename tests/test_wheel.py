@@ -94,8 +94,8 @@ def test_list_and_a_short_run(installed: tuple[Path, Path, dict[str, str]]) -> N
 def test_the_learned_table_from_the_shipped_seeds(installed: tuple[Path, Path, dict[str, str]]) -> None:
     python, work, env = installed
     out = work / "learned"
-    _run([str(python), "-m", "evaluate", "learned", "--out", str(out), "--episodes", "2", "--policies", "M4",
-          "M4+residual", "--workers", "1", "--no-progress"], work, env)
+    _run([str(python), "-m", "evaluate", "learned", "--out", str(out), "--episodes", "2", "--scenarios", "suite-helix",
+          "--policies", "M4", "M4+residual", "--workers", "1", "--no-progress"], work, env)
     table = (out / "learned.md").read_text()
     assert "M4+residual" in table and "training seeds" in table, table
 
