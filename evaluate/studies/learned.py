@@ -1,15 +1,18 @@
-"""The learned-baselines table on the test seeds: ``python -m evaluate learned --out DIR`` (= ``make learned``).
+"""The learned-baselines tables on the test seeds: ``python -m evaluate learned --out DIR`` (= ``make learned``).
 
-Runs, on the ``field`` scenario's ``test_seeds`` (never used for training, validation or selection; the same
-episodes for every policy): M1-M4, the classical fixes ``M4:leakage=1`` and ``M4`` with no adaptation on the
-position DOFs, the shipped ``M4+residual``, ``PPO`` and ``SAC``, and every shipped training seed of the learned
-ones. Writes into ``DIR`` (refused if it exists, unless ``--overwrite``):
+Runs, on each task's ``test_seeds`` (never used for training, validation or selection; the same episodes for every
+policy; default the suite's per-family tasks, :data:`rov_gym.suite.BENCHMARK_TASKS`, the held-out family included;
+``--scenarios field`` for ``field``): M1-M4, the classical fixes ``M4:leakage=1``, ``M4`` with no adaptation on the
+position DOFs and ``M4`` with leakage on the position DOFs only (``M4+RL``'s starting point), the shipped
+``M4+RL``, ``M4+residual``, ``PPO`` and ``SAC``, and every shipped training seed of the learned ones. Writes into
+``DIR`` (refused if it exists, unless ``--overwrite``):
 
-* ``learned.md`` / ``learned.csv``: per policy, diverged episodes, mean position and attitude RMSE over the whole
-  run, ``t >= Tc`` and ``t >= t_ss`` and effort, each with its paired per-episode difference against M4
-  (relative, 95 % Student-t CI over episodes); for the learned policies, across training seeds, the IQM of the
-  per-episode relative improvement over M4 with its stratified-bootstrap 95 % CI and the probability of
-  improvement over M4 (:mod:`evaluate.metrics.rl_stats`);
+* ``learned.md`` / ``learned.csv``: per task, and pooled over the training families when there are several, per
+  policy: diverged episodes, mean position and attitude RMSE over the whole run, ``t >= Tc`` and ``t >= t_ss`` and
+  effort, each with its paired per-episode difference against M4 (relative, 95 % Student-t CI over episodes) and,
+  for the learned policies, against each classical fix; across training seeds, the IQM of the per-episode relative
+  improvement over M4 with its stratified-bootstrap 95 % CI and the probability of improvement over M4
+  (:mod:`evaluate.metrics.rl_stats`);
 * ``episodes.json``: every per-episode figure; ``config.json``: policies, seeds, versions, git revision,
   command line, machine, wall time.
 """
@@ -38,11 +41,17 @@ from evaluate.output.tables import csv_text, markdown_table
 #: The classical rows: the paper's four, sigma-modification, and M4 without adaptation on x, y, z (both one-line
 #: changes of M4's options, the simplest classical fixes of its wind-up).
 GAMMA_FIX = "M4:gamma=(0,0,0,1.6,1.6,1.6)"
-CLASSICAL = ("M1", "M2", "M3", "M4", "M4:leakage=1", GAMMA_FIX)
+#: Sigma-modification on x, y, z only: where ``M4+RL``'s training starts (``--start-leakage 1 1 1 0 0 0``).
+LEAKAGE_XYZ = "M4:leakage=(1,1,1,0,0,0)"
+CLASSICAL = ("M1", "M2", "M3", "M4", "M4:leakage=1", GAMMA_FIX, LEAKAGE_XYZ)
 #: The classical fixes every learned row is also compared with, paired per episode (the shipped residual's base
-#: controller is the second: the residual's own contribution is its difference to it).
-REFERENCES = ("M4:leakage=1", GAMMA_FIX)
+#: controller is the second, M4+RL's starting point the third: what a policy adds is its difference to them).
+REFERENCES = ("M4:leakage=1", GAMMA_FIX, LEAKAGE_XYZ)
+#: The pooled section's name (every training-family task's episodes together).
+POOLED = "training families, pooled"
 LEARNED = ("M4+RL", "M4+residual", "PPO", "SAC")
+#: The learning-curve figure's default policies: the learner on M4 and the one from scratch (sample efficiency).
+CURVES = ("M4+RL", "PPO")
 #: The learning-curve figure: validation metrics of every shipped training seed against RL steps, one panel each.
 CURVE_METRICS = (("pos_rmse_tc", "position RMSE, t ≥ Tc (m)"), ("pos_rmse_ss", "position RMSE, t ≥ t_ss (m)"),
                  ("att_rmse_tc", "attitude RMSE, t ≥ Tc (rad)"), ("effort", "effort, applied (N² s)"))
@@ -73,9 +82,10 @@ def shipped_learned() -> tuple[str, ...]:
     return tuple(name for name in LEARNED if SHIPPED[name].exists())
 
 
-def validation_curves(name: str) -> list[dict[str, np.ndarray]]:
+def validation_curves(name: str) -> list[dict[str, Any]]:
     """Each shipped training seed's validation record (``run.validation_curve`` of its ``.json``, written by
-    ``train.ship``), as arrays; seeds shipped without one are left out."""
+    ``train.ship``), as arrays, with the run's ``scenario`` and validation ``seeds``; seeds shipped without one are
+    left out."""
     from agents.residual import PRETRAINED_DIR, SHIPPED
 
     stem = SHIPPED[name].stem
@@ -84,17 +94,46 @@ def validation_curves(name: str) -> list[dict[str, np.ndarray]]:
         meta = json.loads((PRETRAINED_DIR / "seeds" / f"{stem}_seed{seed}.json").read_text())
         curve = meta.get("run", {}).get("validation_curve")
         if curve:
-            out.append({"seed": seed, **{k: np.asarray(v, dtype=float) for k, v in curve.items()}})
+            out.append({"seed": seed, "scenario": meta.get("scenario", "field"),
+                        "validation_seeds": list(meta.get("run", {}).get("eval", {}).get("validation_seeds", [])),
+                        **{k: np.asarray(v, dtype=float) for k, v in curve.items()}})
     return out
 
 
-def plot_learning_curves(names: Sequence[str], out_png: Path) -> Path | None:
-    """One figure, one panel per :data:`CURVE_METRICS`: every shipped training seed of ``names`` against RL steps
-    (validation seeds), M4's value (the step-0 point of a policy on M4 with the zero action) dashed."""
+#: The runner's figure (metric, window role) behind each validation metric of :data:`CURVE_METRICS` (the training
+#: callback's ``effort`` is the applied wrench's).
+CURVE_SOURCES = {"pos_rmse_tc": ("rmse_position", "tc"), "pos_rmse_ss": ("rmse_position", "ss"),
+                 "att_rmse_tc": ("rmse_attitude", "tc"), "effort": ("effort_applied", None)}
+
+
+def base_on_validation(scenario: str, seeds: Sequence[int], workers: int = 1, duration: float | None = None
+                       ) -> dict[str, float]:
+    """M4's mean of each :data:`CURVE_METRICS` on ``scenario``'s validation ``seeds`` (the episodes the training runs
+    validate on; ``duration`` shortens them), through the evaluation runner: the level a curve must get below."""
+    overrides = {} if duration is None else {"duration": float(duration)}
+    (result,) = run_many([RunSpec(scenario, "M4", seeds=list(seeds), label="M4", decimate=100, overrides=overrides,
+                                  experiment="learned-validation")], workers=workers, progress=False, desc="M4")
+    out = {}
+    for metric, (key, role) in CURVE_SOURCES.items():
+        values = np.asarray(result.metrics[key], dtype=float) if role is None else result.windowed(key, role)
+        out[metric] = float(np.mean(values))
+    return out
+
+
+def plot_learning_curves(names: Sequence[str], out_png: Path, workers: int = 1) -> Path | None:
+    """One figure, one panel per :data:`CURVE_METRICS`: every shipped training seed of ``names`` trained on the same
+    scenario as the first of them against RL steps (its validation seeds), M4's value on those seeds dashed
+    (:func:`base_on_validation`)."""
     curves = {name: validation_curves(name) for name in names}
     curves = {k: v for k, v in curves.items() if v}
     if not curves:
         return None
+    first = next(iter(curves.values()))[0]
+    scenario, seeds = first["scenario"], first["validation_seeds"]
+    curves = {k: [r for r in v if r["scenario"] == scenario and r["validation_seeds"] == seeds]
+              for k, v in curves.items()}
+    curves = {k: v for k, v in curves.items() if v}
+    m4_value = base_on_validation(scenario, seeds, workers) if seeds else {}
     import matplotlib
 
     matplotlib.use("Agg")
@@ -102,13 +141,10 @@ def plot_learning_curves(names: Sequence[str], out_png: Path) -> Path | None:
 
     fig, axes = plt.subplots(1, len(CURVE_METRICS), figsize=(4.3 * len(CURVE_METRICS), 3.6))
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    m4_value: dict[str, float] = {}
     drawn: set[str] = set()
     for c, (name, runs) in enumerate(curves.items()):
         for k, run in enumerate(runs):
             steps = run["timesteps"]
-            if steps[0] == 0 and name.startswith("M4+"):
-                m4_value = {m: float(run[m][0]) for m, _ in CURVE_METRICS if m in run}
             for ax, (metric, _) in zip(axes, CURVE_METRICS, strict=True):
                 if metric in run and np.any(np.isfinite(run[metric]) & (run[metric] > 0)):
                     drawn.add(metric)
@@ -124,7 +160,8 @@ def plot_learning_curves(names: Sequence[str], out_png: Path) -> Path | None:
         ax.set_title(label, fontsize=9)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
-    fig.suptitle("Validation learning curves (first 50 validation seeds, every shipped training seed)", fontsize=10)
+    fig.suptitle(f"Validation learning curves on `{scenario}` ({len(seeds)} validation seeds, every shipped training "
+                 "seed)", fontsize=10)
     fig.tight_layout()
     out_png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out_png, dpi=110)
@@ -180,10 +217,9 @@ def _fmt(v: float, rel: dict[str, float] | None = None) -> str:
     return text
 
 
-def write_tables(rows: dict[str, dict[str, Any]], seeds_stats: dict[str, dict[str, Any]], out: Path,
-                 meta: dict[str, Any]) -> None:
-    """``learned.md`` and ``learned.csv`` from the per-policy summaries (:func:`evaluate.output.tables.markdown_table`,
-    :func:`evaluate.output.tables.csv_text`)."""
+def section_lines(title: str, rows: dict[str, dict[str, Any]], seeds_stats: dict[str, dict[str, Any]]
+                  ) -> tuple[list[str], list[dict[str, str]]]:
+    """One task's markdown section and its CSV rows, from the per-policy summaries (:func:`summarize`)."""
     head = ["policy", "diverged"] + [c[3] for c in COLUMNS]
     rel_fields = [f"{c[0]}_rel{s}" for c in COLUMNS for s in ("", "_low", "_high")]
     table, csv_rows = [], []
@@ -193,18 +229,15 @@ def write_tables(rows: dict[str, dict[str, Any]], seeds_stats: dict[str, dict[st
         table.append(cells)
         rel = [row["vs_m4"][c[0]].get(k, float("nan")) if label != "M4" else 0.0
                for c in COLUMNS for k in ("relative", "low", "high")]
-        csv_rows.append({"policy": label, "diverged": str(row["diverged"]),
+        csv_rows.append({"task": title, "policy": label, "diverged": str(row["diverged"]),
                          **{c[0]: f"{row['mean'][c[0]]:.6g}" for c in COLUMNS},
                          **{f: f"{v:.6g}" for f, v in zip(rel_fields, rel, strict=True)}})
-    lines = [f"# Learned baselines on `field`, {meta['n_episodes']} test episodes (seeds {meta['seeds']})", "",
-             "Mean over episodes; in brackets the paired per-episode difference against M4 (relative, 95 % CI over "
-             "episodes). Windows: whole run, t ≥ Tc = {tc:g} s, t ≥ t_ss = {tss:g} s.".format(**meta), "",
-             markdown_table(head, table)]
+    lines = [f"## {title}", "", markdown_table(head, table)]
     for ref in REFERENCES:
         learned = [lab for lab in rows if lab in LEARNED and ref in rows[lab].get("vs", {})]
         if not learned:
             continue
-        lines += ["", f"## Learned policies against `{ref}` (paired per episode, relative, 95 % CI)", ""]
+        lines += ["", f"Learned policies against `{ref}` (paired per episode, relative, 95 % CI):", ""]
         ref_rows = []
         for lab in learned:
             rel = rows[lab]["vs"][ref]
@@ -212,10 +245,10 @@ def write_tables(rows: dict[str, dict[str, Any]], seeds_stats: dict[str, dict[st
                                      f"{100 * rel[c[0]]['high']:+.1f}]" for c in COLUMNS])
         lines.append(markdown_table(["policy", *(c[3] for c in COLUMNS)], ref_rows))
     if seeds_stats:
-        lines += ["", "## Across training seeds", "",
-                  "Per test episode, the relative improvement over M4 `(M4 - policy) / M4` (positive: better); its "
-                  "interquartile mean over all (training seed, episode) pairs with a stratified-bootstrap 95 % CI, "
-                  "and the probability that a training seed's policy beats M4 on an episode, with its 95 % CI.", ""]
+        lines += ["", "Across training seeds: per test episode the relative improvement over M4 `(M4 - policy) / M4` "
+                  "(positive: better), its interquartile mean over all (training seed, episode) pairs with a "
+                  "stratified-bootstrap 95 % CI, and the probability that a training seed's policy beats M4 on an "
+                  "episode, with its 95 % CI:", ""]
         seed_rows = []
         for label, st in seeds_stats.items():
             cells = [label, str(st["n_runs"])]
@@ -229,19 +262,63 @@ def write_tables(rows: dict[str, dict[str, Any]], seeds_stats: dict[str, dict[st
                              f"; P(better) {pi['value']:.2f} [{pi['low']:.2f}, {pi['high']:.2f}]")
             seed_rows.append(cells)
         lines.append(markdown_table(["policy", "training seeds", *(c[3] for c in COLUMNS)], seed_rows))
-    lines += ["", f"Wall time {meta['wall_time_s']:.0f} s ({meta['command']})."]
+    return lines + [""], csv_rows
+
+
+def write_tables(sections: dict[str, tuple[dict[str, Any], dict[str, Any]]], out: Path, meta: dict[str, Any]) -> None:
+    """``learned.md`` and ``learned.csv``: one section per task (:func:`section_lines`)."""
+    lines = [f"# Learned baselines on {meta['tasks']}", "",
+             "Mean over each task's test episodes; in brackets the paired per-episode difference against M4 "
+             "(relative, 95 % CI over episodes). Windows: whole run, t ≥ Tc = {tc:g} s, t ≥ t_ss = {tss:g} s. "
+             "Test seeds: {seeds}.".format(**meta), ""]
+    csv_rows: list[dict[str, str]] = []
+    for title, (rows, seeds_stats) in sections.items():
+        sec, rows_csv = section_lines(title, rows, seeds_stats)
+        lines += sec
+        csv_rows += rows_csv
+    lines += [f"Wall time {meta['wall_time_s']:.0f} s ({meta['command']})."]
     (out / "learned.md").write_text("\n".join(lines) + "\n")
-    (out / "learned.csv").write_text(csv_text(csv_rows, ["policy", "diverged", *(c[0] for c in COLUMNS), *rel_fields]))
+    rel_fields = [f"{c[0]}_rel{s}" for c in COLUMNS for s in ("", "_low", "_high")]
+    (out / "learned.csv").write_text(csv_text(csv_rows, ["task", "policy", "diverged", *(c[0] for c in COLUMNS),
+                                                         *rel_fields]))
+
+
+def summarize(eps: dict[str, dict[str, np.ndarray]], policies: Sequence[str], seed_runs: dict[str, list[int]]
+              ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """One task's per-policy summaries (means, paired differences against M4 and the classical fixes) and the
+    across-training-seed statistics, from its per-episode columns ``eps`` (label -> :func:`per_episode`)."""
+    if "M4" not in eps:
+        raise SystemExit("the table compares against M4: keep it in --policies")
+    base = eps["M4"]
+    rows = {lab: {"n": len(eps[lab]["diverged"]), "diverged": int(eps[lab]["diverged"].sum()),
+                  "mean": {c[0]: float(np.nanmean(eps[lab][c[0]])) for c in COLUMNS},
+                  "vs_m4": compare(base, eps[lab]),
+                  "vs": {ref: compare(eps[ref], eps[lab]) for ref in REFERENCES if ref in eps and lab in LEARNED}}
+            for lab in policies}
+    seeds_stats = {n: across_seeds(base, [eps[f"{n}:seed={k}"] for k in ks]) for n, ks in seed_runs.items() if ks}
+    return rows, seeds_stats
+
+
+def pooled(per_task: Sequence[dict[str, dict[str, np.ndarray]]]) -> dict[str, dict[str, np.ndarray]]:
+    """The per-episode columns of several tasks concatenated, label by label (the same labels in each)."""
+    return {lab: {k: np.concatenate([t[lab][k] for t in per_task]) for k in per_task[0][lab]} for lab in per_task[0]}
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m evaluate learned", description=__doc__.split("\n\n")[0])
     p.add_argument("--out", required=True, help="output directory (refused if it exists, unless --overwrite)")
     p.add_argument("--overwrite", action="store_true")
-    p.add_argument("--episodes", type=int, default=None, help="first N test seeds (default all)")
+    p.add_argument("--scenarios", nargs="+", default=None, metavar="TASK",
+                   help="the tasks (scenario names; default the suite's per-family tasks, held-out one included)")
+    p.add_argument("--episodes", type=int, default=None, help="first N test seeds of each task (default all)")
     p.add_argument("--workers", type=int, default=None, help="processes (default min(2, CPUs))")
     p.add_argument("--policies", nargs="+", default=None, help="override the policy list")
     p.add_argument("--no-seeds", action="store_true", help="skip the per-training-seed runs")
+    p.add_argument("--seeds-of", nargs="+", default=None, metavar="POLICY",
+                   help="run the shipped training seeds of these learned policies only (default: all of them)")
+    p.add_argument("--curves", nargs="+", default=list(CURVES), metavar="POLICY",
+                   help="the learned policies in the learning-curve figure (those trained on the first one's "
+                        f"scenario; default {' '.join(CURVES)})")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -250,52 +327,62 @@ def main(argv: Sequence[str] | None = None) -> int:
     import os
 
     from rov_gym import get_scenario
+    from rov_gym.suite import BENCHMARK_TASKS, HELD_OUT_TASK
 
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     out = Path(args.out)
     prepare_out_dir(out, args.overwrite)
-    sc = get_scenario("field")
-    seeds = list(sc.test_seeds[:args.episodes] if args.episodes else sc.test_seeds)
+    tasks = list(args.scenarios or BENCHMARK_TASKS)
+    scenarios = {name: get_scenario(name) for name in tasks}
+    seeds = {name: list(sc.test_seeds[:args.episodes] if args.episodes else sc.test_seeds)
+             for name, sc in scenarios.items()}
     policies = list(args.policies or (*CLASSICAL, *shipped_learned()))
-    seed_runs = {} if args.no_seeds else {name: shipped_seeds(name) for name in LEARNED if name in policies}
+    seed_runs = {} if args.no_seeds else {name: shipped_seeds(name) for name in LEARNED if name in policies
+                                          and (args.seeds_of is None or name in args.seeds_of)}
     labels = policies + [f"{n}:seed={k}" for n, ks in seed_runs.items() for k in ks]
-    specs = [RunSpec("field", lab, seeds=seeds, label=lab, decimate=100, experiment="learned") for lab in labels]
+    specs = [RunSpec(task, lab, seeds=seeds[task], label=lab, decimate=100, experiment="learned", variant=task)
+             for task in tasks for lab in labels]
     workers = max(1, args.workers if args.workers is not None else min(2, os.cpu_count() or 1))
     t0 = time.perf_counter()
     results = run_many(specs, workers=workers, progress=not args.no_progress, desc="learned")
     wall = time.perf_counter() - t0
-    eps = {lab: per_episode(r) for lab, r in zip(labels, results, strict=True)}
-    if "M4" not in eps:
-        raise SystemExit("the table compares against M4: keep it in --policies")
-    base = eps["M4"]
-    rows = {lab: {"n": len(seeds), "diverged": int(eps[lab]["diverged"].sum()),
-                  "mean": {c[0]: float(np.nanmean(eps[lab][c[0]])) for c in COLUMNS},
-                  "vs_m4": compare(base, eps[lab]),
-                  "vs": {ref: compare(eps[ref], eps[lab]) for ref in REFERENCES if ref in eps and lab in LEARNED}}
-            for lab in policies}
-    seeds_stats = {n: across_seeds(base, [eps[f"{n}:seed={k}"] for k in ks]) for n, ks in seed_runs.items() if ks}
+    eps = {task: {} for task in tasks}
+    for spec, r in zip(specs, results, strict=True):
+        eps[spec.scenario][spec.label] = per_episode(r)
+    sections = {(f"`{task}` (held out)" if task == HELD_OUT_TASK else f"`{task}`"): summarize(eps[task], policies,
+                                                                                              seed_runs)
+                for task in tasks}
+    training = [task for task in tasks if task in BENCHMARK_TASKS and task != HELD_OUT_TASK]
+    if len(training) > 1:
+        sections[POOLED] = summarize(pooled([eps[t] for t in training]), policies, seed_runs)
     command = "python -m evaluate learned " + " ".join(shlex.quote(a) for a in argv)
-    meta = {"n_episodes": len(seeds), "seeds": f"{seeds[0]}..{seeds[-1]}", "tc": sc.tc, "tss": sc.t_ss,
+    first = scenarios[tasks[0]]
+    meta = {"tasks": ", ".join(f"`{t}`" for t in tasks), "tc": first.tc, "tss": first.t_ss,
+            "seeds": "; ".join(f"`{t}` {s[0]}..{s[-1]} ({len(s)})" for t, s in seeds.items()),
             "wall_time_s": wall, "command": command}
-    config = {"scenario": "field", "seeds": seeds, "policies": labels, "summary": rows, "across_seeds": seeds_stats,
+    config = {"scenarios": tasks, "seeds": seeds, "policies": labels,
+              "summary": {t: sec[0] for t, sec in sections.items()},
+              "across_seeds": {t: sec[1] for t, sec in sections.items()},
               **provenance(["python -m evaluate learned", *argv]), "wall_time_s": round(wall, 1),
-              "policy_params": {lab: r.policy for lab, r in zip(labels, results, strict=True)}}
+              "policy_params": {spec.label: r.policy for spec, r in zip(specs, results, strict=True)
+                                if spec.scenario == tasks[0]}}
     with results_directory(out, args.overwrite) as tmp:
-        write_tables(rows, seeds_stats, tmp, meta)
+        write_tables(sections, tmp, meta)
         (tmp / "episodes.json").write_text(json.dumps(
-            {lab: {k: [None if not np.isfinite(v) else float(v) for v in np.asarray(a, dtype=float)]
-                   for k, a in e.items()} for lab, e in eps.items()}, indent=0))
+            {task: {lab: {k: [None if not np.isfinite(v) else float(v) for v in np.asarray(a, dtype=float)]
+                          for k, a in e.items()} for lab, e in by_label.items()} for task, by_label in eps.items()},
+            indent=0))
         (tmp / "config.json").write_text(json.dumps(config, indent=1, default=str))
-        add_learning_curves(tmp, [n for n in LEARNED if n in policies])
+        add_learning_curves(tmp, [n for n in args.curves if n in policies], workers)
     print((out / "learned.md").read_text())
     return 0
 
 
-def add_learning_curves(out: Path, learned: Sequence[str]) -> None:
+def add_learning_curves(out: Path, learned: Sequence[str], workers: int = 1) -> None:
     """``out/figures/learned_learning_curves.png`` (validation curves of the shipped policies against RL steps) and
     its section in ``out/learned.md``; ``python -m evaluate docs learned=OUT`` publishes both."""
-    figure = plot_learning_curves(learned, out / "figures" / "learned_learning_curves.png")
+    figure = plot_learning_curves(learned, out / "figures" / "learned_learning_curves.png", workers)
     if figure is not None:
         with (out / "learned.md").open("a") as f:
             f.write("\n## Validation learning curves\n\n![validation learning curves of the shipped learned "
