@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 
 from rov_gym.ocean import CurrentModel, Navigation, OceanConditions, ThrusterFault, WaveModel
+from rov_gym.seed_sets import TIER_FIRST_BLOCK, seed_block
 
 _CURRENT = OceanConditions(name="ocean-current", current=CurrentModel(profile="power"), water_depth=30.0)
 _WAVES = dataclasses.replace(_CURRENT, name="ocean-waves", waves=WaveModel())
@@ -44,11 +45,9 @@ _DESCRIPTIONS = {
 
 
 def tier_seeds(index: int) -> dict[str, tuple[int, ...]]:
-    """Training, validation and test seeds of tier ``index`` (0, 1, ...): disjoint across tiers and from ``field``."""
-    base = 1_000_000 * (index + 1)
-    return {"train_seeds": tuple(range(base, base + 1000)),
-            "validation_seeds": tuple(range(base + 100_000, base + 100_100)),
-            "test_seeds": tuple(range(base + 300_000, base + 300_200))}
+    """Training, validation and test seeds of tier ``index`` (0, 1, ...): seed block ``TIER_FIRST_BLOCK + index``
+    (:mod:`rov_gym.seed_sets`), disjoint from every other task's."""
+    return seed_block(TIER_FIRST_BLOCK + index, 1000, 100, 200)
 
 
 def tier_scenarios(field_scenario):

@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from rov_gym.references import FAMILIES, HELD_OUT_FAMILY, MIXED, TRAINING_FAMILIES
+from rov_gym.seed_sets import SUITE_FIRST_BLOCK, seed_block
 
 #: Task name per family (``suite-<family>``, the helix family is ``suite-helix``).
 FAMILY_TASKS = {family: "suite-" + family.removesuffix("-family") for family in FAMILIES}
@@ -19,16 +20,12 @@ MIXED_TASK = "suite-mixed"
 HELD_OUT_TASK = FAMILY_TASKS[HELD_OUT_FAMILY]
 #: The benchmark's default tasks: every family (the held-out one included), in registry order.
 BENCHMARK_TASKS = tuple(FAMILY_TASKS.values())
-#: Seeds per set; each task's block starts at ``SEED_BLOCK * (k + 1)`` (``field`` uses 0 .. 300,199).
-SEED_BLOCK = 1_000_000
+#: Seeds per set; task ``k`` has the seed block ``SUITE_FIRST_BLOCK + k`` (:mod:`rov_gym.seed_sets`).
 N_TRAIN, N_VALIDATION, N_TEST = 1000, 100, 50
 
 
 def _seed_sets(k: int) -> dict[str, tuple[int, ...]]:
-    base = SEED_BLOCK * (k + 1)
-    return {"train_seeds": tuple(range(base, base + N_TRAIN)),
-            "validation_seeds": tuple(range(base + 100_000, base + 100_000 + N_VALIDATION)),
-            "test_seeds": tuple(range(base + 300_000, base + 300_000 + N_TEST))}
+    return seed_block(SUITE_FIRST_BLOCK + k, N_TRAIN, N_VALIDATION, N_TEST)
 
 
 _DESCRIPTIONS = {

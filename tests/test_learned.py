@@ -88,3 +88,13 @@ def test_validation_curve_is_shipped_sorted_and_drawn(tmp_path, monkeypatch):
     assert asked == [("field", [100000, 100001])]  # M4 on the first policy's validation episodes
     assert png is not None and png.stat().st_size > 10_000
     assert learned.plot_learning_curves(["PPO"], tmp_path / "none.png") is None
+
+
+def test_no_seed_of_one_scenario_is_in_another_scenarios_sets():
+    """rov_gym.seed_sets: each randomised task's seeds in its own block (train, validation and test, all tasks)."""
+    owner: dict[int, str] = {}
+    for name in sorted(SCENARIOS):
+        sc = SCENARIOS[name]
+        for seed in {*sc.train_seeds, *sc.validation_seeds, *sc.test_seeds}:
+            assert owner.setdefault(seed, name) == name, (seed, owner[seed], name)
+    assert len({o for o in owner.values()}) >= 12  # field, the suite's tasks and the ocean tiers
