@@ -27,7 +27,7 @@ import rov_gym
 from evaluate.engine.runner import RunSpec, run_group
 from evaluate.studies.learned import compare, per_episode
 
-POLICIES = ("M1", "M2", "M3", "M4", "M4+residual", "PPO", "SAC")
+POLICIES = ("M1", "M2", "M3", "M4", "M4+RL", "M4+residual", "PPO", "SAC")
 BASE = "M4"
 TABLE_START, TABLE_END = "<!-- ocean-table:start -->", "<!-- ocean-table:end -->"
 COLUMNS = (("pos_ss", "position RMSE t ≥ t_ss (m)"), ("att_ss", "attitude RMSE t ≥ t_ss (rad)"))
