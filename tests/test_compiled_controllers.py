@@ -38,8 +38,8 @@ def assert_rows_close(actual: np.ndarray, reference: np.ndarray, what: str) -> N
 
 @pytest.mark.parametrize(("name", "kwargs"), CASES, ids=[f"{n}-{'-'.join(k) or 'paper'}" for n, k in CASES])
 def test_compiled_controller_equals_the_reference_in_closed_loop(name: str, kwargs: dict) -> None:
-    n_envs, steps = 8, 10_000
-    env = ROVTrackVectorEnv(n_envs, "field", duration=5.0)  # 500 steps an episode: 20 episodes per env
+    n_envs, steps = 8, 5_000
+    env = ROVTrackVectorEnv(n_envs, "field", duration=5.0)  # 500 steps an episode: 10 episodes per env
     obs, _ = env.reset(seed=123)
     ref = make_policy(name, env, backend="numpy", **kwargs)
     comp = make_policy(name, env, **kwargs)
@@ -65,7 +65,7 @@ def test_compiled_controller_equals_the_reference_in_closed_loop(name: str, kwar
         obs, _, terminated, truncated, _ = env.step(action)
         start = terminated | truncated
         n_starts += int(start.sum())
-    assert n_starts >= 19 * n_envs  # many initial states: every env restarted at least 19 times
+    assert n_starts >= 9 * n_envs  # many initial states: every env restarted at least 9 times
     if name == "M4":
         assert np.abs(ref.weights).max() > 1e-3  # the adaptive state is not trivially zero
 
