@@ -82,7 +82,8 @@ def test_the_readme_fits_on_a_screen() -> None:
 HISTORY = re.compile(r"\bissue \d+|\bold default|SPEC\.md|\bwas about\b|\bbefore issue\b|\bnow the default", re.I)
 
 
-@pytest.mark.parametrize("page", [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))], ids=lambda p: p.name)
+@pytest.mark.parametrize("page", [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")),
+                                  *sorted((ROOT / "docs" / "results").glob("*.md"))], ids=lambda p: p.name)
 def test_the_written_pages_state_what_is(page: Path) -> None:
     found = [m.group(0) for m in HISTORY.finditer(page.read_text(encoding="utf-8"))]
     assert not found, f"{page.name} tells history or cites a file outside the repository: {found}"
