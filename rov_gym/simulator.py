@@ -307,14 +307,14 @@ class BatchSimulator:
                          added_mass=added)
 
     # ------------------------------------------------------------------ step
-    def current(self, step_count: np.ndarray | None = None) -> np.ndarray:
-        """Current in NED ``(N, 3)`` at mid-period of each environment's step ``step_count`` (default: the current
-        steps), i.e. at ``t = (k + 1/2) dt``: the current held over the coming control period."""
+    def current(self) -> np.ndarray:
+        """Current in NED ``(N, 3)`` at mid-period of each environment's current step ``k``, i.e. at
+        ``t = (k + 1/2) dt``: the current held over the coming control period."""
         if not self._varying_current:
             return self.current_base
         rnd = self.scenario.randomization
         out = np.empty((self.n, 3))
-        _kernels.sinusoidal_current(self.step_count if step_count is None else step_count, self.dt,
+        _kernels.sinusoidal_current(self.step_count, self.dt,
                                     self.current_params, self.current_base, 2 * np.pi / rnd.current_period,
                                     rnd.current_variation, rnd.current_turn, out)
         return out

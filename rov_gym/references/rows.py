@@ -182,7 +182,8 @@ class MixtureRows(ReferenceRows):
         if idx is not None:  # a subset: group it on the fly
             out = np.empty((len(idx), 18))
             picks = self.choice[idx]
-            groups = [(np.flatnonzero(picks == f), idx[picks == f]) for f in range(len(self.parts))]
+            rows_of = [np.flatnonzero(picks == f) for f in range(len(self.parts))]
+            groups = [(rows, idx[rows]) for rows in rows_of]
         else:
             out = np.empty((self.n, 18))
             groups = [(m, m) for m in self._members]
