@@ -64,6 +64,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import episode_start_mask
+from rov_gym import validation
 from rov_gym.kinematics import rotation_matrix, ssa
 from rov_gym.spaces import OBS_DIM, split_observation
 
@@ -233,11 +234,7 @@ class ResidualConfig:
         for key in ("authority", "modulation"):
             if isinstance(d.get(key), list):
                 d[key] = tuple(d[key])
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(f"unknown ResidualConfig field(s) {unknown}; valid: {sorted(names)}")
-        return cls(**d)
+        return validation.dataclass_from(cls, d, "ResidualConfig")
 
 
 # ---------------------------------------------------------------------------------------------- features

@@ -17,10 +17,8 @@ ones per environment and is tested against them.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -59,13 +57,7 @@ def _vector3(obj: Any, key: str, prefix: str) -> None:
 
 def _as_part(cls: type, value: Any, name: str) -> Any:
     """An instance of ``cls`` from itself, ``None`` or a dict of its fields (unknown keys raise ``ValueError``)."""
-    if value is None or isinstance(value, cls):
-        return value
-    keys = [f.name for f in dataclasses.fields(cls)]
-    if not isinstance(value, Mapping):
-        raise TypeError(f"{name} must be a {cls.__name__}, None or a dict with keys from {sorted(keys)}, got "
-                        f"{validation.describe(value)}")
-    return cls(**validation.mapping(value, name, keys))
+    return validation.dataclass_from(cls, value, name, allow_none=True)
 
 
 # ------------------------------------------------------------------------------------------ current
@@ -445,14 +437,8 @@ class Navigation:
     def __post_init__(self) -> None:
         _choice(self, "mode", "conditions.navigation", OBSERVATION_MODES)
         for name in SENSOR_NAMES:
-            spec = getattr(self, name)
-            if isinstance(spec, Mapping):
-                base = getattr(type(self), name)
-                spec = dataclasses.replace(base, **validation.mapping(
-                    spec, f"conditions.navigation.{name}", [f.name for f in dataclasses.fields(SensorSpec)]))
-            elif not isinstance(spec, SensorSpec):
-                raise TypeError(f"conditions.navigation.{name} must be a SensorSpec or a dict, got "
-                                f"{validation.describe(spec)}")
+            spec = validation.dataclass_from(SensorSpec, getattr(self, name), f"conditions.navigation.{name}",
+                                             base=getattr(type(self), name))  # a dict changes the defaults
             object.__setattr__(self, name, spec.validate(name))
         object.__setattr__(self, "estimator", _as_part(EstimatorConfig, self.estimator,
                                                        "conditions.navigation.estimator"))

@@ -111,19 +111,10 @@ _RELATIVE_HALF_WIDTHS = ("damping_rel", "added_mass_rel", "mass_rel")
 
 
 def _as_config(cls: type, value: Any, name: str, base: Any = None) -> Any:
-    """A :class:`RewardConfig` / :class:`Randomization` from an instance or a dict of its fields.
-
-    A dict changes the given keys of ``base`` (the scenario's current configuration), or of the
-    class defaults when there is none; unknown keys raise ``ValueError`` listing the valid ones.
-    """
-    if isinstance(value, cls):
-        return value
-    keys = [f.name for f in dataclasses.fields(cls)]
-    if not isinstance(value, Mapping):
-        raise TypeError(f"{name} must be a {cls.__name__} or a dict with keys from {sorted(keys)}, got "
-                        f"{validation.describe(value)}")
-    changes = validation.mapping(value, name, keys)
-    return dataclasses.replace(base, **changes) if base is not None else cls(**changes)
+    """A :class:`RewardConfig` / :class:`Randomization` / ``OceanConditions`` from an instance or a dict of its
+    fields: a dict changes the given keys of ``base`` (the scenario's current configuration), or of the class
+    defaults when there is none; unknown keys raise ``ValueError`` listing the valid ones."""
+    return validation.dataclass_from(cls, value, name, base=base)
 
 
 @dataclass(frozen=True)

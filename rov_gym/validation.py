@@ -15,6 +15,7 @@ test and one shape test).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 from collections.abc import Iterable, Mapping
@@ -176,6 +177,25 @@ def mapping(value: Any, name: str, valid: Iterable[str]) -> dict[str, Any]:
     if unknown:
         raise ValueError(f"unknown {name} key(s) {unknown}; valid keys: {valid}")
     return dict(value)
+
+
+def dataclass_from(cls: type, value: Any, name: str, base: Any = None, allow_none: bool = False) -> Any:
+    """An instance of the dataclass ``cls`` from an instance, a dict of its fields or (``allow_none``) ``None``.
+
+    A dict changes the given fields of ``base`` when one is given, else of the class defaults.
+
+    Raises:
+        TypeError: when ``value`` is neither (naming ``name``, the class and the valid keys).
+        ValueError: for unknown keys, listing the valid ones.
+    """
+    if isinstance(value, cls) or (allow_none and value is None):
+        return value
+    keys = sorted(f.name for f in dataclasses.fields(cls))
+    if not isinstance(value, Mapping):
+        kinds = f"a {cls.__name__}, None" if allow_none else f"a {cls.__name__}"
+        raise TypeError(f"{name} must be {kinds} or a dict with keys from {keys}, got {describe(value)}")
+    changes = mapping(value, name, keys)
+    return dataclasses.replace(base, **changes) if base is not None else cls(**changes)
 
 
 def check_size(name: str, count: float, limit: float, what: str, hint: str = "") -> None:

@@ -497,3 +497,22 @@ def test_results_directory_moves_into_place_only_when_complete(tmp_path: Path) -
     with pytest.raises(OutputExistsError, match="holds no config.json"), results_directory(mine, overwrite=True):
         pass
     assert (mine / "notes.txt").read_text() == "keep"
+
+
+def test_a_config_dataclass_from_a_dict_changes_its_base_and_names_unknown_keys_and_wrong_kinds() -> None:
+    from rov_gym.validation import dataclass_from
+    from train.residual_env import RewardShaping
+
+    base = RewardConfig(w_effort=0.5)
+    changed = dataclass_from(RewardConfig, {"w_position": 2.0}, "reward", base=base)
+    assert (changed.w_position, changed.w_effort) == (2.0, 0.5)
+    assert dataclass_from(RewardConfig, base, "reward") is base
+    assert dataclass_from(RewardConfig, None, "reward", allow_none=True) is None
+    with pytest.raises(ValueError, match=r"unknown reward key\(s\) \['w_pos'\]; valid keys: \['divergence_penalty'"):
+        dataclass_from(RewardConfig, {"w_pos": 1.0}, "reward")
+    with pytest.raises(TypeError, match=r"reward must be a RewardConfig or a dict with keys from"):
+        dataclass_from(RewardConfig, None, "reward")
+    with pytest.raises(ValueError, match=r"unknown RewardShaping key\(s\) \['env_wieght'\]"):
+        RewardShaping.from_dict({"env_wieght": 1.0})
+    with pytest.raises(ValueError, match=r"conditions.navigation.dvl.*unknown|unknown conditions.navigation.dvl"):
+        get_scenario("ocean-nav").replace(conditions={"navigation": {"dvl": {"rat": 8.0}}})

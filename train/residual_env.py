@@ -115,12 +115,7 @@ class RewardShaping:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any] | None) -> RewardShaping:
-        d = dict(d or {})
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(f"unknown RewardShaping field(s) {unknown}; valid: {sorted(names)}")
-        return cls(**d)
+        return validation.dataclass_from(cls, dict(d or {}), "RewardShaping")
 
     def step_reward(self, env_reward: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         """The shaped reward of one control step ``(n,)`` (before ``reward_scale``) from the native env's reward
