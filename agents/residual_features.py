@@ -15,28 +15,17 @@ environments (:mod:`train.residual_env`) and :class:`agents.residual.ResidualPol
 
 Learner observation (:func:`residual_features`, ``float32``, :data:`FEATURE_DIM` = 39 values)
 --------------------------------------------------------------------------------------------
-All in the body frame (``R`` = body-to-NED rotation, ``T`` = Euler-rate matrix, ``T^-1`` maps Euler rates
-to body rates and is never singular):
+====== ======================================================== ==========================================
+slice  feature                                                  map
+====== ======================================================== ==========================================
+0:27   body-frame errors, feed-forward and gravity direction    :func:`rov_gym.features.tracking_features`
+       (the table of :mod:`rov_gym.features`)                   with the config's symlog scales
+27:33  the base controller's command (normalised, in [-1, 1])   as is
+33:39  the previous residual ``r`` (in [-1, 1])                 as is
+====== ======================================================== ==========================================
 
-====== ===================================================================== ============
-slice  feature                                                               map
-====== ===================================================================== ============
-0:3    position error ``R^T (p - p_d)``                                      symlog, 0.05 m
-3:6    attitude error ``T^-1 ssa(Theta - Theta_d)``                          symlog, 0.02 rad
-6:9    linear velocity error ``v - R^T p_d_dot``                             symlog, 0.05 m/s
-9:12   angular velocity error ``omega - T^-1 Theta_d_dot``                   symlog, 0.05 rad/s
-12:15  reference velocity ``R^T p_d_dot`` (feed-forward)                     symlog, 0.1 m/s
-15:18  reference angular velocity ``T^-1 Theta_d_dot``                       symlog, 0.1 rad/s
-18:21  reference acceleration ``R^T p_d_ddot``                               symlog, 0.01 m/s^2
-21:24  reference angular acceleration ``T^-1 Theta_d_ddot``                  symlog, 0.01 rad/s^2
-24:27  gravity direction in the body frame ``R^T e_z``                       as is
-27:33  the base controller's command (normalised, in [-1, 1])                as is
-33:39  the previous residual ``r`` (in [-1, 1])                              as is
-====== ===================================================================== ============
-
-``symlog(x; s) = sign(x) log(1 + |x| / s)``: linear below the scale ``s``, logarithmic above, so that
-errors from a millimetre to metres (the ``field`` scenario starts about 3 m off) stay O(1); every
-feature is finally clipped to ``[-obs_clip, obs_clip]``. The scales are fixed (in
+The symlog maps keep errors from a millimetre to metres (the ``field`` scenario starts about 3 m off)
+O(1); every feature is finally clipped to ``[-obs_clip, obs_clip]``. The scales are fixed (in
 :class:`ResidualConfig`) rather than running statistics, so a saved policy needs nothing else.
 Features are built from the (noisy) measured observation the base controller sees, and the base
 command in them is the one the next control step applies.
@@ -65,8 +54,16 @@ import numpy as np
 
 from agents.base import episode_start_mask
 from rov_gym import validation
+from rov_gym.features import (
+    TRACKING_FEATURE_DIM,
+    TRACKING_SCALES,
+    euler_rate_to_body,
+    rotate_in,
+    symlog,
+    tracking_features,
+)
 from rov_gym.kinematics import rotation_matrix, ssa
-from rov_gym.spaces import OBS_DIM, split_observation
+from rov_gym.spaces import OBS_DIM
 
 FEATURE_DIM = 39
 #: Feature names, in order (see the module docstring).
@@ -238,22 +235,6 @@ class ResidualConfig:
 
 
 # ---------------------------------------------------------------------------------------------- features
-def _symlog(x: np.ndarray, scale: float) -> np.ndarray:
-    return np.sign(x) * np.log1p(np.abs(x) / scale)
-
-
-def _rotate_in(R: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``R^T x`` for batches ``(n, 3, 3)``, ``(n, 3)``."""
-    return np.einsum("nji,nj->ni", R, x)
-
-
-def _euler_rate_to_body(phi: np.ndarray, theta: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``T(phi, theta)^-1 x``: ``[[1, 0, -s_theta], [0, c_phi, c_theta s_phi], [0, -s_phi, c_theta c_phi]] x``."""
-    cf, sf, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
-    return np.stack([x[:, 0] - st * x[:, 2], cf * x[:, 1] + ct * sf * x[:, 2], -sf * x[:, 1] + ct * cf * x[:, 2]],
-                    axis=-1)
-
-
 def residual_features(observation: np.ndarray, base_action: np.ndarray, prev_residual: np.ndarray,
                       config: ResidualConfig | None = None) -> np.ndarray:
     """The learner's observation (module docstring) from raw observations ``(31,)``/``(n, 31)``, the base
@@ -270,24 +251,8 @@ def residual_features(observation: np.ndarray, base_action: np.ndarray, prev_res
     n = obs.shape[0]
     base = np.broadcast_to(np.asarray(base_action, dtype=float).reshape(-1, 6), (n, 6))
     prev = np.broadcast_to(np.asarray(prev_residual, dtype=float).reshape(-1, 6), (n, 6))
-    parts = split_observation(obs)
-    eta, nu = parts["eta"], parts["nu"]
-    eta_d, eta_d_dot, eta_d_ddot = parts["eta_d"], parts["eta_d_dot"], parts["eta_d_ddot"]
-    phi, theta, psi = eta[:, 3], eta[:, 4], eta[:, 5]
-    R = rotation_matrix(phi, theta, psi)
-    e_att = ssa(eta[:, 3:] - eta_d[:, 3:])
-    v_d = _rotate_in(R, eta_d_dot[:, :3])
-    w_d = _euler_rate_to_body(phi, theta, eta_d_dot[:, 3:])
     out = np.empty((n, FEATURE_DIM))
-    out[:, 0:3] = _symlog(_rotate_in(R, eta[:, :3] - eta_d[:, :3]), cfg.pos_scale)
-    out[:, 3:6] = _symlog(_euler_rate_to_body(phi, theta, e_att), cfg.att_scale)
-    out[:, 6:9] = _symlog(nu[:, :3] - v_d, cfg.lin_vel_scale)
-    out[:, 9:12] = _symlog(nu[:, 3:] - w_d, cfg.ang_vel_scale)
-    out[:, 12:15] = _symlog(v_d, cfg.ref_lin_vel_scale)
-    out[:, 15:18] = _symlog(w_d, cfg.ref_ang_vel_scale)
-    out[:, 18:21] = _symlog(_rotate_in(R, eta_d_ddot[:, :3]), cfg.ref_lin_acc_scale)
-    out[:, 21:24] = _symlog(_euler_rate_to_body(phi, theta, eta_d_ddot[:, 3:]), cfg.ref_ang_acc_scale)
-    out[:, 24:27] = R[:, 2, :]  # R^T e_z: the third row of R
+    out[:, :TRACKING_FEATURE_DIM] = tracking_features(obs, **{k: getattr(cfg, k) for k in TRACKING_SCALES})
     out[:, 27:33] = base
     out[:, 33:39] = prev
     np.clip(out, -cfg.obs_clip, cfg.obs_clip, out=out)
@@ -316,7 +281,7 @@ def base_state_features(base: Any, observation: np.ndarray, weights: np.ndarray,
     terms = base.control_terms(obs, weights) if modulation is None else base.control_terms(obs, weights, modulation)
     estimate, eta = terms["fuzzy_estimate"], terms["eta"]
     R = rotation_matrix(eta[:, 3], eta[:, 4], eta[:, 5])
-    body = np.concatenate([_rotate_in(R, estimate[:, :3]), _euler_rate_to_body(eta[:, 3], eta[:, 4], estimate[:, 3:])],
+    body = np.concatenate([rotate_in(R, estimate[:, :3]), euler_rate_to_body(eta[:, 3], eta[:, 4], estimate[:, 3:])],
                           axis=1)
     scale = np.asarray(base.action_scale, dtype=float)
     fuzzy = -body * np.asarray(base.nominal.mass_diagonal) / scale
@@ -324,7 +289,7 @@ def base_state_features(base: Any, observation: np.ndarray, weights: np.ndarray,
     out = np.empty((obs.shape[0], 18))
     out[:, :6] = np.clip(command - fuzzy, -1.0, 1.0) - np.clip(command, -1.0, 1.0)
     out[:, 6:12] = fuzzy
-    out[:, 12:] = _symlog(terms["s"], cfg.surface_scale)
+    out[:, 12:] = symlog(terms["s"], cfg.surface_scale)
     return out
 
 
@@ -354,9 +319,9 @@ def error_integral_features(integral: np.ndarray, observation: np.ndarray, confi
     eta = np.asarray(observation, dtype=float)[:, 0:6]
     R = rotation_matrix(eta[:, 3], eta[:, 4], eta[:, 5])
     out = np.empty((eta.shape[0], 6))
-    out[:, :3] = _rotate_in(R, integral[:, :3])
-    out[:, 3:] = _euler_rate_to_body(eta[:, 3], eta[:, 4], integral[:, 3:])
-    return _symlog(out, config.integral_scale)
+    out[:, :3] = rotate_in(R, integral[:, :3])
+    out[:, 3:] = euler_rate_to_body(eta[:, 3], eta[:, 4], integral[:, 3:])
+    return symlog(out, config.integral_scale)
 
 
 def combine_actions(base_action: np.ndarray, residual: np.ndarray, authority: np.ndarray) -> np.ndarray:

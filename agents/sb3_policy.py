@@ -37,7 +37,7 @@ import json
 import pickle
 import re
 import zipfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import observation_batch
-from rov_gym.wrappers import is_reward_only
+from rov_gym.wrappers import is_reward_only, replayed_observation
 
 SB3_ALGORITHMS = ("SAC", "TD3", "PPO", "A2C", "DDPG")
 #: Model files of a plain directory, in the order a directory means them.
@@ -229,6 +229,8 @@ class ZooRun:
     normalize: Any = None
     env_changing: dict[str, Any] = field(default_factory=dict)
     problems: list[str] = field(default_factory=list)
+    #: The run's observation-function wrappers (``rov_gym.wrappers.TrackingFeatures``), in order: ``(name, kwargs)``.
+    observation_wrappers: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
 
     @classmethod
     def read(cls, params: Path) -> ZooRun:
@@ -248,14 +250,25 @@ class ZooRun:
         env_kwargs = dict(args.get("env_kwargs") or config.get("env_kwargs") or {})
         eval_kwargs = dict(args.get("eval_env_kwargs") or args.get("env_kwargs") or {})
         changing = {k: config[k] for k in ZOO_ENV_CHANGING_KEYS if config.get(k) is not None}
+        replayed: list[tuple[str, dict[str, Any]]] = []
         if "env_wrapper" in changing:
-            kept = [w for w in _wrapper_entries(changing["env_wrapper"]) if not is_reward_only(_wrapper_name(w))]
+            kept = []
+            for w in _wrapper_entries(changing["env_wrapper"]):
+                name = _wrapper_name(w)
+                if is_reward_only(name):
+                    continue
+                kwargs = dict(w[name] or {}) if isinstance(w, Mapping) else {}
+                # an observation function replays only while no wrapper the evaluation cannot apply precedes it
+                if not kept and replayed_observation(name, kwargs) is not None:
+                    replayed.append((name, kwargs))
+                else:
+                    kept.append(w)
             if kept:
                 changing["env_wrapper"] = kept
             else:
                 del changing["env_wrapper"]
         return cls(str(args.get("env") or params.name), env_kwargs, eval_kwargs, config.get("normalize"), changing,
-                   problems)
+                   problems, replayed)
 
 
 def _wrapper_entries(value: Any) -> list[Any]:
@@ -400,12 +413,16 @@ class SB3Policy:
         path: Where the model was loaded from.
         files: What :func:`find_sb3_files` resolved (recorded by :meth:`get_params`).
         warnings: Reasons the results may not mean what they seem (for reports).
+        observation_map: The batched map of the observation-function wrappers the model was trained behind
+            (``rov_gym.wrappers.replayed_observation``), applied before the statistics.
     """
 
     def __init__(self, model: Any, obs_normalizer: Any = None, path: str | None = None, *,
-                 files: SB3Files | None = None, warnings: Sequence[str] = ()) -> None:
+                 files: SB3Files | None = None, warnings: Sequence[str] = (),
+                 observation_map: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
         self.model = model
         self.obs_normalizer = obs_normalizer
+        self.observation_map = observation_map
         self.path = path
         self.files = files
         self.warnings = list(warnings)
@@ -424,6 +441,9 @@ class SB3Policy:
         files = find_sb3_files(path, which=which, stats=stats)
         model = load_sb3_model(files.model)
         env_obs, env_act = env_spaces(env)
+        observation_map = _observation_map(files)
+        if observation_map is not None:
+            env_obs = observation_map.observation_space
         check_spaces(model.observation_space, model.action_space, env_obs, env_act, f"model {str(files.model)!r}")
         normalizer = load_statistics(files.statistics) if files.statistics is not None else None
         if normalizer is not None and normalizer.norm_obs:
@@ -432,12 +452,14 @@ class SB3Policy:
                 raise ValueError(f"statistics {str(files.statistics)!r} are for observations of shape {shape}; "
                                  f"the environment's observation space is {env_obs}")
         return cls(model, normalizer, str(files.model), files=files,
-                   warnings=_warnings(files, getattr(env, "scenario", None)))
+                   warnings=_warnings(files, getattr(env, "scenario", None)), observation_map=observation_map)
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         observation_batch(observation)  # NaN, inf or |x| > 1e9 refused, named, as for every agent
         obs = np.asarray(observation)
+        if self.observation_map is not None:
+            obs = self.observation_map(obs.reshape(-1, obs.shape[-1])).reshape(*obs.shape[:-1], -1)
         if self.obs_normalizer is not None:
             obs = self.obs_normalizer.normalize_obs(obs)
         action, state = self.model.predict(obs, state=state, episode_start=episode_start, deterministic=True)
@@ -465,7 +487,21 @@ class SB3Policy:
                 "statistics_file": str(f.statistics) if f and f.statistics else None,
                 "statistics": self.statistics_text(),
                 "statistics_searched": [str(p) for p in f.searched] if f else [],
-                "vecnormalize": self.obs_normalizer is not None, "warnings": list(self.warnings)}
+                "vecnormalize": self.obs_normalizer is not None,
+                "observation_map": None if self.observation_map is None else repr(self.observation_map),
+                "warnings": list(self.warnings)}
+
+
+def _observation_map(files: SB3Files) -> Any:
+    """The composed batched map of an rl_zoo3 run's observation-function wrappers, else ``None``."""
+    zoo = ZooRun.read(files.zoo_params) if files.zoo_params is not None else None
+    if zoo is None or not zoo.observation_wrappers:
+        return None
+    maps = [replayed_observation(name, kwargs) for name, kwargs in zoo.observation_wrappers]
+    if len(maps) > 1:
+        raise ValueError(f"rl_zoo3 run {str(files.zoo_params)!r} stacks {len(maps)} observation wrappers "
+                         f"{[n for n, _ in zoo.observation_wrappers]}; one is supported")
+    return maps[0]
 
 
 def _warnings(files: SB3Files, scenario: Any) -> list[str]:

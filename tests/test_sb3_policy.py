@@ -265,3 +265,64 @@ def test_a_checkpoint_with_the_runs_final_statistics_is_warned(tmp_path: Path, a
     best = resolve_policy(f"{run}:which=best", env).params["warnings"]
     assert any("best_model.zip runs with the final statistics" in w for w in best), best
     assert resolve_policy(str(run), env).params["warnings"] == []  # the final model: its own statistics
+
+
+# ---------------------------------------------------------------- observation-function wrappers
+def test_tracking_features_are_the_residual_learners_and_do_not_depend_on_where_the_path_is_or_the_time() -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    from agents.residual_features import ResidualConfig, residual_features
+    from rov_gym.features import TRACKING_FEATURE_DIM
+    from rov_gym.wrappers import TrackingFeatures, replayed_observation
+
+    env = TrackingFeatures(ROVTrackEnv(**SHORT), clip=8.0, pos_scale=0.03)
+    check_env(env, skip_render_check=True)
+    raw = ROVTrackEnv(**SHORT)
+    o_raw, _ = raw.reset(seed=5)
+    o_feat, _ = env.reset(seed=5)
+    cfg = ResidualConfig(pos_scale=0.03, obs_clip=8.0)
+    learner = residual_features(o_raw, np.zeros(6), np.zeros(6), cfg)[:TRACKING_FEATURE_DIM]
+    np.testing.assert_array_equal(o_feat, learner)  # one implementation for both
+    moved = o_raw.copy()
+    moved[[0, 1, 2, 12, 13, 14]] += [40.0, -7.0, 3.0, 40.0, -7.0, 3.0]  # pose and reference shifted together
+    moved[30] += 35.0  # later in the episode
+    np.testing.assert_allclose(env.transform(moved[None])[0], o_feat, atol=1e-6)
+    on_path = o_raw.copy()
+    on_path[:3] = on_path[12:15]
+    off_path = on_path.copy()
+    off_path[0] += 0.01
+    assert np.abs(env.transform(off_path[None]) - env.transform(on_path[None]))[0, :3].max() > 0.2  # 1 cm shows
+    assert replayed_observation("rov_gym.wrappers.SurvivalBonus") is None
+    assert replayed_observation("gymnasium.wrappers.TimeLimit", {"max_episode_steps": 3}) is None
+    with pytest.raises(ValueError, match=r"unknown feature scale\(s\) \['pos'\]"):
+        TrackingFeatures(ROVTrackEnv(**SHORT), pos=0.1)
+    with pytest.raises(ValueError, match="clip must be a finite number > 0"):
+        TrackingFeatures(ROVTrackEnv(**SHORT), clip=0)
+
+
+def test_a_zoo_run_trained_behind_tracking_features_is_evaluated_behind_them(tmp_path: Path) -> None:
+    from rov_gym.wrappers import TrackingFeatures
+
+    wrapped = TrackingFeatures(ROVTrackEnv(**SHORT), clip=6.0)
+    model = sb3.PPO("MlpPolicy", wrapped, n_steps=16, batch_size=16, device="cpu", seed=0)
+    a = {"model": tmp_path / "m.zip", "other": tmp_path / "m.zip", "stats": tmp_path / "s.pkl"}
+    model.save(a["model"])
+    venv = VecNormalize(DummyVecEnv([lambda: TrackingFeatures(ROVTrackEnv(**SHORT), clip=6.0)]))
+    venv.reset()
+    for _ in range(30):
+        venv.step(np.full((1, 6), 0.4, dtype=np.float32))
+    venv.save(a["stats"])
+    run = zoo_run(tmp_path, a, config_extra={"env_wrapper": [{"rov_gym.wrappers.SurvivalBonus": {"bonus": 5.0}},
+                                                             {"rov_gym.wrappers.TrackingFeatures": {"clip": 6.0}}]})
+    env = ROVTrackEnv(**SHORT)
+    obs, _ = env.reset(seed=9)
+    pol = resolve_policy(str(run), env).policy
+    assert pol.get_params()["warnings"] == []  # replayed, so nothing to warn about
+    stats = VecNormalize.load(str(a["stats"]), DummyVecEnv([lambda: wrapped]))
+    expected, _ = model.predict(stats.normalize_obs(wrapped.transform(obs[None])), deterministic=True)
+    np.testing.assert_array_equal(pol.predict(obs[None])[0], expected)
+    # a wrapper the evaluation cannot apply before it: not replayed, and warned
+    other = zoo_run(tmp_path / "b", a, config_extra={"env_wrapper": [
+        {"gymnasium.wrappers.TimeLimit": {"max_episode_steps": 9}}, {"rov_gym.wrappers.TrackingFeatures": {}}]})
+    with pytest.raises(ValueError, match="observation space"):
+        resolve_policy(str(other), env)
