@@ -70,12 +70,14 @@ NC_MODE, NC_DEPTH, NC_ACCEL_PSD, NC_GATE, NC_DT, NC_HEADING_PSD, NC_ACCELEROMETE
 NC_SIZE = 8
 MODE_TRUE_NOISE, MODE_RAW, MODE_ESTIMATOR = 0, 1, 2
 # estimate (est): position NED, velocity NED, attitude (AHRS-referenced: it carries the AHRS heading bias), gyro
-# bias; E_TRIG: cos/sin of that attitude (6); E_REJECTED: USBL fixes rejected in a row; E_HEADING: the estimated
-# AHRS heading bias d (the observed heading is psi - d); E_PH: covariance (5 x 5, row-major) of the horizontal
-# filter [x, y, v_x, v_y, d]. Two-state covariances (est_P, rows [P00, P01, P11]): the vertical filter
+# bias of the Euler-angle rates (beta = T(Theta) b); E_TRIG: cos/sin of that attitude (6); E_REJECTED: USBL fixes
+# rejected in a row; E_HEADING: the estimated AHRS heading bias d (the observed heading is psi - d); E_PH: covariance
+# (5 x 5, row-major) of the horizontal filter [x, y, v_x, v_y, d]; E_GYRO: the last gyro sample (the attitude
+# prediction's trapezoid). Two-state covariances (est_P, rows [P00, P01, P11]): the vertical filter
 # [z, v_z] (row 0), then phi, theta, psi angle / gyro bias (rows 1-3).
 E_POS, E_VEL, E_ATT, E_BIAS, E_TRIG, E_REJECTED, E_HEADING, E_PH = 0, 3, 6, 9, 12, 18, 19, 20
-EST_SIZE = 45
+E_GYRO = 45
+EST_SIZE = 48
 P_VERTICAL, P_ATT = 0, 1
 P_ROWS = 4
 # the filter's working state x (7): the horizontal filter, then the vertical one
@@ -518,18 +520,43 @@ def _save_estimate(est_i, x, P):
             est_i[E_PH + N_H * a + b] = P[a, b]
 
 
+@nb.njit(inline="always", **_JIT)
+def _euler_rates(cf, sf, ct, st, wx, wy, wz):
+    """``T(Theta) omega``: the Euler-angle rates of the body rates ``omega`` (cos/sin of roll and pitch)."""
+    return wx + (sf * wy + cf * wz) * st / ct, cf * wy - sf * wz, (sf * wy + cf * wz) / ct
+
+
+@nb.njit(inline="always", **_JIT)
+def _cos_sin_shifted(c, s, d):
+    """cos and sin of ``angle + d`` from those of ``angle`` for a small ``|d|`` (half a control step's turn,
+    ~1e-2 rad: the series' error ``d^4 / 24`` is far below the filter's noise)."""
+    d2 = d * d
+    cd, sd = 1.0 - 0.5 * d2, d * (1.0 - d2 / 6.0)
+    return c * cd - s * sd, s * cd + c * sd
+
+
 @nb.njit(**_JIT)
 def _attitude_filter(i, est, est_P, held, new_ahrs, sens_cfg, h, trig, heading_bias):
-    """Angle/gyro-bias filters per Euler angle: predict with ``T(Theta)(gyro - b)``, update with the AHRS (the
-    heading follows the AHRS's, bias included)."""
+    """Angle / Euler-rate gyro bias filters per Euler angle: predict with ``T(Theta_mid) omega_bar - beta``, update
+    with the AHRS (the heading follows the AHRS's, bias included).
+
+    ``omega_bar``: the mean of this step's and the last step's gyro samples (trapezoid); ``Theta_mid``: the
+    attitude half a step ahead (``T`` changes fast in a turn: ``r tan(theta)`` couples the yaw rate into the roll
+    rate). ``beta_j``: the bias of the rate of angle ``j`` (``T(Theta) b``, ``b`` the gyro's body-axis bias).
+    """
     g = sens_cfg[S_GYRO]
-    wx = held[i, S_GYRO, 0] - est[i, E_BIAS]
-    wy = held[i, S_GYRO, 1] - est[i, E_BIAS + 1]
-    wz = held[i, S_GYRO, 2] - est[i, E_BIAS + 2]
-    cf, sf, ct, st = trig[0], trig[1], trig[2], trig[3]
-    rates = ((wx + (sf * wy + cf * wz) * st / ct), cf * wy - sf * wz, (sf * wy + cf * wz) / ct)
+    wx = 0.5 * (held[i, S_GYRO, 0] + est[i, E_GYRO])
+    wy = 0.5 * (held[i, S_GYRO, 1] + est[i, E_GYRO + 1])
+    wz = 0.5 * (held[i, S_GYRO, 2] + est[i, E_GYRO + 2])
     for a in range(3):
-        est[i, E_ATT + a] += h * rates[a]
+        est[i, E_GYRO + a] = held[i, S_GYRO, a]
+    cf, sf, ct, st = trig[0], trig[1], trig[2], trig[3]
+    r0, r1, _ = _euler_rates(cf, sf, ct, st, wx, wy, wz)
+    cf, sf = _cos_sin_shifted(cf, sf, 0.5 * h * (r0 - est[i, E_BIAS]))
+    ct, st = _cos_sin_shifted(ct, st, 0.5 * h * (r1 - est[i, E_BIAS + 1]))
+    rates = _euler_rates(cf, sf, ct, st, wx, wy, wz)
+    for a in range(3):
+        est[i, E_ATT + a] += h * (rates[a] - est[i, E_BIAS + a])
         P = est_P[i, P_ATT + a]
         q_angle = (g[SC_NOISE + a] * h) ** 2
         q_bias = g[SC_BIAS_INNOV + a] * g[SC_BIAS_INNOV + a] / g[SC_PERIOD]  # per control step
@@ -565,6 +592,13 @@ def _rotate(trig, v0, v1, v2, transpose):
 
 
 @nb.njit(inline="always", **_JIT)
+def _body_bias(trig, b0, b1, b2):
+    """``T(Theta)^-1 beta``: the gyro bias (body axes) of the Euler-rate bias ``beta``."""
+    cf, sf, ct, st = trig[0], trig[1], trig[2], trig[3]
+    return (b0 - st * b2, cf * b1 + sf * ct * b2, -sf * b1 + cf * ct * b2)
+
+
+@nb.njit(inline="always", **_JIT)
 def _observe_row(i, r, mode, held, est, trig, obs):
     """``obs[r, :12]`` of environment ``i``: the held sensor samples (``raw``) or the estimate (``estimator``)."""
     if mode == MODE_RAW:
@@ -584,7 +618,9 @@ def _observe_row(i, r, mode, held, est, trig, obs):
             obs[r, OBS_ETA + j] = est[i, E_POS + j]
             obs[r, OBS_ETA + 3 + j] = est[i, E_ATT + j]
             obs[r, OBS_NU + j] = vb[j]
-            obs[r, OBS_NU + 3 + j] = held[i, S_GYRO, j] - est[i, E_BIAS + j]
+        bb = _body_bias(trig, est[i, E_BIAS], est[i, E_BIAS + 1], est[i, E_BIAS + 2])
+        for j in range(3):
+            obs[r, OBS_NU + 3 + j] = held[i, S_GYRO, j] - bb[j]
         obs[r, OBS_ETA + 5] -= d
 
 
@@ -818,6 +854,7 @@ def _reset_estimate(i, state, nav_cfg, sens_cfg, held, valid, est, est_P, hist, 
     for a in range(3):
         est[i, E_ATT + a] = held[i, S_AHRS, a]
         est[i, E_BIAS + a] = 0.0
+        est[i, E_GYRO + a] = held[i, S_GYRO, a]
         g = sens_cfg[S_GYRO, SC_BIAS0 + a]
         b2 = sens_cfg[S_AHRS, SC_BIAS0 + a] ** 2 if a < 2 or nav_cfg[NC_HEADING_BIAS] <= 0.0 else 0.0
         est_P[i, P_ATT + a, 0] = sens_cfg[S_AHRS, SC_NOISE + a] ** 2 + b2

@@ -139,18 +139,21 @@ def _inside_3_sigma(r: dict) -> np.ndarray:
 
 
 def test_estimator_tracks_the_true_state_within_its_covariance():
-    """Over 20 s of the ocean-nav sensors, the position and heading errors stay within 3 sigma of the filter's own
-    variance (measured, 16 envs: 99.3-100 % horizontally, 99.8 % in depth, 99.7 % in heading; mean e^2/sigma^2
-    1.24), and the position beats the raw USBL fix by far (0.04 against 0.6 m RMS).
+    """Over 20 s of the ocean-nav sensors, the position and attitude errors stay within 3 sigma of the filter's own
+    variance (measured, 16 envs: 99.4-100 % horizontally, 99.8 % in depth, 98.9 % in roll, 99.8 % in pitch, 99.7 % in
+    heading; mean e^2/sigma^2 1.13 and 1.32 horizontally, 1.22 and 0.96 in roll and pitch), and the position beats
+    the raw USBL fix by far (0.04 against 0.6 m RMS).
 
-    Roll and pitch are over-confident in this manoeuvre (the vehicle spins at ~2 rad/s; ~70 % inside, errors
-    2e-3 rad): the per-angle filters ignore the gyro biases' coupling through T(Theta); not asserted.
+    The manoeuvre spins at ~2 rad/s with ~0.3 rad of pitch: ``r tan(theta)`` couples the yaw rate into the roll
+    rate, so the attitude prediction must take ``T(Theta)`` half a step ahead and the mean of two gyro samples;
+    with ``T`` at the step's start and the last sample alone the roll and pitch errors are 2e-3 rad against a
+    sigma of 5e-4 (~70 % inside, e^2/sigma^2 ~20).
     """
     r = _estimator_errors()
     inside = _inside_3_sigma(r)
-    assert inside[:3].min() > 0.985 and inside[5] > 0.98, inside
-    nees = (r["err"][..., :2] ** 2 / r["var"][..., :2]).mean()
-    assert 0.5 < nees < 1.5, nees
+    assert inside[:5].min() > 0.98 and inside[5] > 0.98, inside
+    nees = (r["err"][..., :5] ** 2 / r["var"][..., [0, 1, 2, 6, 7]]).mean(axis=(0, 1))
+    assert np.all((0.6 < nees) & (nees < 1.6)), nees
     assert np.sqrt(np.mean(r["err"][..., :2] ** 2)) < 0.2 * np.sqrt(np.mean(r["raw_err"] ** 2))
     assert np.sqrt(np.mean(r["err"][..., 6:9] ** 2)) < 0.03
 
