@@ -86,12 +86,21 @@ N_X, N_H = 7, 5
 #: After this many USBL fixes in a row fail the gate, the next one is applied ungated (the gate must not lock
 #: out a filter that has drifted away).
 MAX_REJECTED = 3
-# estimator history (hist: N x ring x HIST_SIZE): posterior of the position filters, the step's measurements (DVL
-# and depth, shifted to the step), the cosines and sines of the step's estimated attitude, and the NED acceleration
-# from the accelerometer the step was predicted with
-# (H_X: the working state x; H_P: the horizontal covariance's upper triangle, row by row; H_PV: the vertical one)
-H_X, H_P, H_PV, H_DVL, H_DVL_OK, H_DEPTH, H_DEPTH_OK, H_TRIG, H_ACC = 0, 7, 22, 25, 28, 29, 30, 31, 37
-HIST_SIZE = 40
+# estimator history (hist: N x ring x HIST_SIZE), a ring over the DVL's and the depth's latency: the working state
+# x after each step and the cosines and sines of the step's estimated attitude
+H_X, H_TRIG = 0, N_X
+HIST_SIZE = N_X + 6
+# one step's DVL (NED) and depth measurements, shifted to the step (a scratch row)
+M_DVL, M_DVL_OK, M_DEPTH, M_DEPTH_OK = 0, 3, 4, 5
+M_SIZE = 6
+# USBL fixes in flight (fix: N x (N_X + 3 n + 1 + FM_SIZE) x 3 n, n slots; the fix measured at step s uses slot
+# (s // period) % n, its clone of the position [x_s, y_s, z_s] the columns 3 slot ... 3 slot + 2). Rows: F_C (N_X rows):
+# Cov(x_k, clone), rows in the order of the working state x; F_S (3 n rows): Cov(clone, clone); F_X (1 row): the
+# clone's estimate given the measurements so far; F_META (FM_SIZE rows, column slot): the measurement step s (-1: no
+# fix in flight), the filtered position at s and its variances (the gate's)
+FM_STEP, FM_GATE_X, FM_GATE_VAR = 0, 1, 4
+FM_SIZE = 7
+F_C = 0
 # info columns (icol): start of each block, -1 if absent
 IC_CURRENT, IC_WAVE, IC_RAW_ETA, IC_RAW_NU, IC_VALID, IC_VARIANCE, IC_FAULT = 0, 1, 2, 3, 4, 5, 6
 IC_SIZE = 7
@@ -380,7 +389,7 @@ def _predict(x, P, Pv, h, q, q_heading, acc):
     Horizontal ``[x, y, v_x, v_y, d]``: ``a = R_z(-d) acc``, ``p <- p + h v + h^2/2 a``, ``v <- v + h a``, ``d`` a
     random walk; ``P <- F P F^T + Q`` with ``dv/dd = -h J a`` (``J = [[0, -1], [1, 0]]``), ``dp/dd = -h^2/2 J a``.
     Vertical ``[z, v_z]`` alike without ``d``. ``Q``: white acceleration error of density ``q`` per axis
-    (``q [[h^3/3, h^2/2], [h^2/2, h]]``), ``q_heading h`` on ``d``.
+    (``q [[h^3/3, h^2/2], [h^2/2, h]]``), ``q_heading h`` on ``d``. Returns ``F``'s ``d`` column (``f0 .. f3``).
     """
     c, s = np.cos(x[X_HEADING]), np.sin(x[X_HEADING])
     ax, ay = c * acc[0] + s * acc[1], -s * acc[0] + c * acc[1]
@@ -404,15 +413,66 @@ def _predict(x, P, Pv, h, q, q_heading, acc):
     Pv[0] = p00 + 2.0 * h * p01 + h * h * p11 + q00
     Pv[1] = p01 + h * p11 + q01
     Pv[2] = p11 + q11
+    return f0, f1, f2, f3
+
+
+@nb.njit(inline="always", **_JIT)
+def _fix_rows(fix_i):
+    """Columns ``3 n`` and the first rows of ``Cov(clone, clone)``, the clone estimate and the slots' data in
+    ``fix_i`` (layout ``F_*``)."""
+    n3 = fix_i.shape[1]
+    return n3, F_C + N_X, F_C + N_X + n3, F_C + N_X + n3 + 1
 
 
 @nb.njit(**_JIT)
-def _update_horizontal(x, P, c0, c4, innov, r, ph):
+def _fixes_in_flight(fix_i):
+    f_meta = _fix_rows(fix_i)[3]
+    for j in range(fix_i.shape[1] // 3):
+        if fix_i[f_meta + FM_STEP, j] >= 0.0:
+            return True
+    return False
+
+
+@nb.njit(**_JIT)
+def _clone_predict(fix_i, h, f0, f1, f2, f3):
+    """``Cov(x_k, clone) <- F Cov(x_k, clone)`` (the prediction's ``F``; the new process noise is not correlated
+    with the clone)."""
+    for c in range(fix_i.shape[1]):
+        C = fix_i[F_C:F_C + N_X, c]
+        C[X_PX] += h * C[X_VX] + f0 * C[X_HEADING]
+        C[X_PY] += h * C[X_VY] + f1 * C[X_HEADING]
+        C[X_VX] += f2 * C[X_HEADING]
+        C[X_VY] += f3 * C[X_HEADING]
+        C[X_PZ] += h * C[X_VZ]
+
+
+@nb.njit(**_JIT)
+def _clone_update(fix_i, c0, c4, first, count, ph, innov, s, w):
+    """The clones' share of a scalar update of the working state observing ``x[c0] + c4 d``: with
+    ``w = Cov(H x_k, clone)``, ``clone_hat += w innov / s``, ``Cov(clone) -= w w^T / s`` and
+    ``Cov(x_k, clone) -= (P H^T) w^T / s``; ``ph``: ``P H^T`` of rows ``first .. first + count`` (the filter
+    observed); ``w``: scratch (3 n). Columns of slots not in flight are carried along (never read)."""
+    n3, f_s, f_x, _ = _fix_rows(fix_i)
+    for c in range(n3):
+        w[c] = fix_i[F_C + c0, c] + c4 * fix_i[F_C + X_HEADING, c]
+    for c in range(n3):
+        g = w[c] / s
+        fix_i[f_x, c] += g * innov
+        for c2 in range(n3):
+            fix_i[f_s + c, c2] -= g * w[c2]
+        for a in range(count):
+            fix_i[F_C + first + a, c] -= ph[a] * g
+
+
+@nb.njit(**_JIT)
+def _update_horizontal(x, P, c0, c4, innov, r, ph, fix_i, in_flight, w):
     """Scalar Kalman update of the horizontal filter observing ``x[c0] + c4 d`` (``H = e_c0 + c4 e_4``) with
-    innovation ``innov`` and variance ``r``; ``ph``: scratch (5)."""
+    innovation ``innov`` and variance ``r``, the USBL clones in flight included; ``ph``: scratch (5)."""
     for a in range(N_H):
         ph[a] = P[a, c0] + c4 * P[a, 4]
     s = ph[c0] + c4 * ph[4] + r
+    if in_flight:
+        _clone_update(fix_i, c0, c4, X_PX, N_H, ph, innov, s, w)
     for a in range(N_H):
         x[a] += ph[a] / s * innov
     for a in range(N_H):
@@ -420,83 +480,130 @@ def _update_horizontal(x, P, c0, c4, innov, r, ph):
             P[a, b] -= ph[a] * ph[b] / s
 
 
-@nb.njit(inline="always", **_JIT)
-def _update_vertical(x, Pv, which, z, r):
-    """Scalar Kalman update of the vertical filter ``[z, v_z]`` observing its state ``which`` (0, 1)."""
+@nb.njit(**_JIT)
+def _update_vertical(x, Pv, which, z, r, fix_i, in_flight, w, ph):
+    """Scalar Kalman update of the vertical filter ``[z, v_z]`` observing its state ``which`` (0, 1), the USBL
+    clones in flight included; ``ph``: scratch (2)."""
     p00, p01, p11 = Pv[0], Pv[1], Pv[2]
     if which == 0:
         s = p00 + r
-        k0, k1 = p00 / s, p01 / s
+        ph[0], ph[1] = p00, p01
         innov = z - x[X_PZ]
-        Pv[0], Pv[1], Pv[2] = p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01
     else:
         s = p11 + r
-        k0, k1 = p01 / s, p11 / s
+        ph[0], ph[1] = p01, p11
         innov = z - x[X_VZ]
+    if in_flight:
+        _clone_update(fix_i, X_PZ + which, 0.0, X_PZ, 2, ph, innov, s, w)
+    k0, k1 = ph[0] / s, ph[1] / s
+    if which == 0:
+        Pv[0], Pv[1], Pv[2] = p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01
+    else:
         Pv[0], Pv[1], Pv[2] = p00 - k0 * p01, p01 - k0 * p11, p11 - k1 * p11
     x[X_PZ] += k0 * innov
     x[X_VZ] += k1 * innov
 
 
 @nb.njit(**_JIT)
-def _position_measurements(x, P, Pv, m, r_dvl, r_depth, var_heading, ph):
+def _position_measurements(x, P, Pv, m, r_dvl, r_depth, var_heading, ph, fix_i, w):
     """Apply one step's DVL (NED, rotated with the AHRS-referenced attitude) and depth measurements ``m``
-    (layout ``H_*``).
+    (layout ``M_*``); the USBL clones in flight (``fix_i``) take their share.
 
     The DVL's horizontal velocity turned by ``-d`` is ``v + (d_true - d) J v``: ``H = [0, 0, 1, 0, -v_y]`` and
     ``[0, 0, 0, 1, v_x]``; its variance adds the white heading noise of the attitude filter (``var_heading |v_h|^2``).
     """
-    if m[H_DVL_OK] > 0.0:
+    if m[M_DVL_OK] <= 0.0 and m[M_DEPTH_OK] <= 0.0:
+        return
+    in_flight = _fixes_in_flight(fix_i)
+    if m[M_DVL_OK] > 0.0:
         c, s = np.cos(x[X_HEADING]), np.sin(x[X_HEADING])
-        zx, zy = c * m[H_DVL] + s * m[H_DVL + 1], -s * m[H_DVL] + c * m[H_DVL + 1]
+        zx, zy = c * m[M_DVL] + s * m[M_DVL + 1], -s * m[M_DVL] + c * m[M_DVL + 1]
         r_h = r_dvl + var_heading * (zx * zx + zy * zy)
-        _update_horizontal(x, P, X_VX, -x[X_VY], zx - x[X_VX], r_h, ph)
-        _update_horizontal(x, P, X_VY, x[X_VX], zy - x[X_VY], r_h, ph)
-        _update_vertical(x, Pv, 1, m[H_DVL + 2], r_dvl)
-    if m[H_DEPTH_OK] > 0.0:
-        _update_vertical(x, Pv, 0, m[H_DEPTH], r_depth)
-
-
-@nb.njit(inline="always", **_JIT)
-def _store(hist_i, slot, x, P, Pv):
-    row = hist_i[slot]
-    for j in range(N_X):
-        row[H_X + j] = x[j]
-    n = H_P
-    for a in range(N_H):
-        for b in range(a, N_H):
-            row[n] = P[a, b]
-            n += 1
-    for j in range(3):
-        row[H_PV + j] = Pv[j]
-
-
-@nb.njit(inline="always", **_JIT)
-def _load(hist_i, slot, x, P, Pv):
-    row = hist_i[slot]
-    for j in range(N_X):
-        x[j] = row[H_X + j]
-    n = H_P
-    for a in range(N_H):
-        for b in range(a, N_H):
-            P[a, b] = row[n]
-            P[b, a] = row[n]
-            n += 1
-    for j in range(3):
-        Pv[j] = row[H_PV + j]
+        _update_horizontal(x, P, X_VX, -x[X_VY], zx - x[X_VX], r_h, ph, fix_i, in_flight, w)
+        _update_horizontal(x, P, X_VY, x[X_VX], zy - x[X_VY], r_h, ph, fix_i, in_flight, w)
+        _update_vertical(x, Pv, 1, m[M_DVL + 2], r_dvl, fix_i, in_flight, w, ph)
+    if m[M_DEPTH_OK] > 0.0:
+        _update_vertical(x, Pv, 0, m[M_DEPTH], r_depth, fix_i, in_flight, w, ph)
 
 
 @nb.njit(**_JIT)
-def _usbl_update(x, P, Pv, z, r, gate, ph):
-    """Gated update of the position with a USBL fix ``z`` (NED); False if rejected."""
-    ex, ey, ez = z[0] - x[X_PX], z[1] - x[X_PY], z[2] - x[X_PZ]
-    d2 = ex * ex / (P[0, 0] + r[0]) + ey * ey / (P[1, 1] + r[1]) + ez * ez / (Pv[0] + r[2])
-    if d2 > gate:
-        return False
-    _update_horizontal(x, P, X_PX, 0.0, ex, r[0], ph)
-    _update_horizontal(x, P, X_PY, 0.0, z[1] - x[X_PY], r[1], ph)
-    _update_vertical(x, Pv, 0, z[2], r[2])
-    return True
+def _clone_open(fix_i, slot, k, x, P, Pv):
+    """Start the clone of slot ``slot`` at step ``k`` (the fix measured now): ``clone = [x, y, z]`` of the
+    posterior, ``Cov(x_k, clone)`` its columns of ``P``, ``Cov(clone, other clones)`` the other clones' rows."""
+    n3, f_s, f_x, f_meta = _fix_rows(fix_i)
+    rows = (X_PX, X_PY, X_PZ)
+    for a in range(3):
+        c = 3 * slot + a
+        for c2 in range(n3):
+            if c2 // 3 != slot:
+                fix_i[f_s + c, c2] = fix_i[F_C + rows[a], c2]
+                fix_i[f_s + c2, c] = fix_i[F_C + rows[a], c2]
+        for b in range(N_X):
+            fix_i[F_C + b, c] = 0.0
+    for a in range(2):
+        for b in range(N_H):
+            fix_i[F_C + b, 3 * slot + a] = P[b, a]
+        for b in range(2):
+            fix_i[f_s + 3 * slot + a, 3 * slot + b] = P[a, b]
+        fix_i[f_s + 3 * slot + a, 3 * slot + 2] = 0.0
+        fix_i[f_s + 3 * slot + 2, 3 * slot + a] = 0.0
+    fix_i[F_C + X_PZ, 3 * slot + 2], fix_i[F_C + X_VZ, 3 * slot + 2] = Pv[0], Pv[1]
+    fix_i[f_s + 3 * slot + 2, 3 * slot + 2] = Pv[0]
+    variances = (P[0, 0], P[1, 1], Pv[0])
+    fix_i[f_meta + FM_STEP, slot] = k
+    for a in range(3):
+        fix_i[f_x, 3 * slot + a] = x[rows[a]]
+        fix_i[f_meta + FM_GATE_X + a, slot] = x[rows[a]]
+        fix_i[f_meta + FM_GATE_VAR + a, slot] = variances[a]
+
+
+@nb.njit(**_JIT)
+def _clone_fix(fix_i, slot, z, r, x, P, Pv, v, w):
+    """Apply the USBL fix ``z`` (variances ``r``) of the clone in ``slot``: per axis a scalar update of the state
+    ``[x_k, clones]`` observing the clone's coordinate, ``s = var(clone_a) + r_a``, ``innov = z_a - clone_hat_a``:
+    ``x_k += Cov(x_k, clone_a) innov / s``, ``P -= Cov(x_k, clone_a) Cov(x_k, clone_a)^T / s``, and the clones'
+    estimate and covariances alike; the slot is closed. ``v`` (N_X), ``w`` (3 n): scratch."""
+    n3, f_s, f_x, f_meta = _fix_rows(fix_i)
+    for a in range(3):
+        c = 3 * slot + a
+        s = fix_i[f_s + c, c] + r[a]
+        innov = z[a] - fix_i[f_x, c]
+        for b in range(N_X):
+            v[b] = fix_i[F_C + b, c]
+        for c2 in range(n3):
+            w[c2] = fix_i[f_s + c, c2]
+        for b in range(N_X):
+            x[b] += v[b] * innov / s
+        if a < 2:
+            for b in range(N_H):
+                for b2 in range(N_H):
+                    P[b, b2] -= v[b] * v[b2] / s
+        else:
+            Pv[0] -= v[X_PZ] * v[X_PZ] / s
+            Pv[1] -= v[X_PZ] * v[X_VZ] / s
+            Pv[2] -= v[X_VZ] * v[X_VZ] / s
+        for c2 in range(n3):
+            g = w[c2] / s
+            fix_i[f_x, c2] += g * innov
+            for c3 in range(n3):
+                fix_i[f_s + c2, c3] -= g * w[c3]
+            for b in range(N_X):
+                fix_i[F_C + b, c2] -= v[b] * g
+    _clone_close(fix_i, slot)
+
+
+@nb.njit(**_JIT)
+def _clone_close(fix_i, slot):
+    """Close the slot: its columns and rows are zeroed (a slot not in flight stays zero under every update)."""
+    n3, f_s, f_x, f_meta = _fix_rows(fix_i)
+    for c in range(3 * slot, 3 * slot + 3):
+        for b in range(N_X):
+            fix_i[F_C + b, c] = 0.0
+        for c2 in range(n3):
+            fix_i[f_s + c, c2] = 0.0
+            fix_i[f_s + c2, c] = 0.0
+        fix_i[f_x, c] = 0.0
+    fix_i[f_meta + FM_STEP, slot] = -1.0
 
 
 @nb.njit(inline="always", **_JIT)
@@ -688,61 +795,63 @@ def _sample_sensors(i, k, truth, sens_cfg, water_depth, bias, held, valid, bad, 
 
 @nb.njit(**_JIT)
 def _delayed_measurements(i, k, new, held, sens_cfg, hist_i, x, trig, m_row):
-    """The step's DVL (rotated to NED) and depth measurements into ``m_row``, each shifted to step ``k``.
+    """The step's DVL (rotated to NED) and depth measurements into ``m_row`` (layout ``M_*``), each shifted to
+    step ``k``.
 
     A sample measured ``L`` steps ago is compared with the estimate of its own time: ``z + (x_k - x_{k-L})``, the
     change of the estimate since (accelerometer-driven) added; the DVL sample is rotated with the attitude
     estimate of its measurement time."""
     n_hist = hist_i.shape[0]
     lat = int(sens_cfg[S_DVL, SC_LATENCY])
-    m_row[H_DVL_OK] = 1.0 if new[S_DVL] else 0.0
+    m_row[M_DVL_OK] = 1.0 if new[S_DVL] else 0.0
     if new[S_DVL]:
         past = hist_i[(k - lat) % n_hist]
         tr = trig if lat == 0 else past[H_TRIG:H_TRIG + 6]
         vn = _rotate(tr, held[i, S_DVL, 0], held[i, S_DVL, 1], held[i, S_DVL, 2], False)
         for j, xj in enumerate((X_VX, X_VY, X_VZ)):
-            m_row[H_DVL + j] = vn[j] + (0.0 if lat == 0 else x[xj] - past[H_X + xj])
+            m_row[M_DVL + j] = vn[j] + (0.0 if lat == 0 else x[xj] - past[H_X + xj])
     lat = int(sens_cfg[S_DEPTH, SC_LATENCY])
-    m_row[H_DEPTH_OK] = 1.0 if new[S_DEPTH] else 0.0
+    m_row[M_DEPTH_OK] = 1.0 if new[S_DEPTH] else 0.0
     if new[S_DEPTH]:
         past = hist_i[(k - lat) % n_hist]
-        m_row[H_DEPTH] = held[i, S_DEPTH, 0] + (0.0 if lat == 0 else x[X_PZ] - past[H_X + X_PZ])
+        m_row[M_DEPTH] = held[i, S_DEPTH, 0] + (0.0 if lat == 0 else x[X_PZ] - past[H_X + X_PZ])
 
 
 @nb.njit(**_JIT)
-def _usbl_fix(i, k, held, sens_cfg, nav_cfg, est, hist_i, x, P, Pv, h, r_dvl, r_depth, var_psi, z, r_usbl, ph):
-    """A USBL fix measured ``L`` steps ago updates the stored posterior of its measurement time (chi-square gated);
-    the ``L`` steps since are predicted (stored accelerations) and updated (stored measurements) again."""
-    n_hist = hist_i.shape[0]
+def _usbl_fix(i, k, held, sens_cfg, nav_cfg, est, fix_i, x, P, Pv, z, r_usbl, v, w):
+    """The USBL fix delivered at step ``k`` (measured ``L`` steps ago), chi-square gated against the filtered
+    position of its measurement time, updates the state through its clone (:func:`_clone_fix`); True if applied."""
     u = sens_cfg[S_USBL]
-    t_fix = k - int(u[SC_LATENCY])
-    _load(hist_i, t_fix % n_hist, x, P, Pv)
+    period = int(u[SC_PERIOD])
+    slot = ((k - int(u[SC_LATENCY])) // period) % (fix_i.shape[1] // 3)
+    f_meta = _fix_rows(fix_i)[3]
     slant = 0.0
     for a in range(3):
         z[a] = held[i, S_USBL, a]
         slant += z[a] * z[a]
     rr = u[SC_RANGE_NOISE] * np.sqrt(slant)
+    d2 = 0.0
     for a in range(3):
         r_usbl[a] = u[SC_NOISE + a] ** 2 + rr * rr
+        e = z[a] - fix_i[f_meta + FM_GATE_X + a, slot]
+        d2 += e * e / (fix_i[f_meta + FM_GATE_VAR + a, slot] + r_usbl[a])
     gate = nav_cfg[NC_GATE] if est[i, E_REJECTED] < MAX_REJECTED else np.inf
-    if _usbl_update(x, P, Pv, z, r_usbl, gate, ph):
-        est[i, E_REJECTED] = 0.0
-        _store(hist_i, t_fix % n_hist, x, P, Pv)
-        for step in range(t_fix + 1, k + 1):
-            row = hist_i[step % n_hist]
-            _predict(x, P, Pv, h, nav_cfg[NC_ACCEL_PSD], nav_cfg[NC_HEADING_PSD], row[H_ACC:H_ACC + 3])
-            _position_measurements(x, P, Pv, row, r_dvl, r_depth, var_psi, ph)
-            _store(hist_i, step % n_hist, x, P, Pv)
-    else:
+    if d2 > gate:
         est[i, E_REJECTED] += 1.0
-        _load(hist_i, k % n_hist, x, P, Pv)
+        _clone_close(fix_i, slot)
+        return False
+    est[i, E_REJECTED] = 0.0
+    _clone_fix(fix_i, slot, z, r_usbl, x, P, Pv, v, w)
+    return True
 
 
 @nb.njit(**_JIT)
-def _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist_i, h, r_dvl, r_depth, work, P):
-    """One control step of the filter (docs/ocean.md, "The estimator"); ``work`` (6 x 8), ``P`` (5 x 5): scratch."""
-    trig0, trig, prev, x, acc, z, r_usbl, ph = (work[0, :6], work[1, :6], work[2, :6], work[3, :N_X], work[4, :3],
-                                                work[4, 3:6], work[5, :3], work[5, 3:8])
+def _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist_i, fix_i, h, r_dvl, r_depth, work, P, w):
+    """One control step of the filter (docs/ocean.md, "The estimator"); ``work`` (9 x 8), ``P`` (5 x 5), ``w``
+    (3 n): scratch."""
+    trig0, trig, prev, x, acc, z, r_usbl, ph, m_row, x_before, v = (
+        work[0, :6], work[1, :6], work[2, :6], work[3, :N_X], work[4, :3], work[4, 3:6], work[5, :3], work[5, 3:8],
+        work[6, :M_SIZE], work[7, :N_X], work[8, :N_X])
     Pv = est_P[i, P_VERTICAL]  # updated in place
     for j in range(6):
         trig0[j] = est[i, E_TRIG + j]
@@ -758,28 +867,39 @@ def _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist_i, h, r
         _ned_acceleration(trig, held[i, S_ACCEL], acc)
     else:
         acc[0], acc[1], acc[2] = 0.0, 0.0, 0.0
-    _predict(x, P, Pv, h, nav_cfg[NC_ACCEL_PSD], nav_cfg[NC_HEADING_PSD], acc)
-    m_row = hist_i[k % hist_i.shape[0]]
-    for j in range(6):
-        m_row[H_TRIG + j] = trig[j]
-    for j in range(3):
-        m_row[H_ACC + j] = acc[j]
+    f0, f1, f2, f3 = _predict(x, P, Pv, h, nav_cfg[NC_ACCEL_PSD], nav_cfg[NC_HEADING_PSD], acc)
+    if _fixes_in_flight(fix_i):
+        _clone_predict(fix_i, h, f0, f1, f2, f3)
     _delayed_measurements(i, k, new, held, sens_cfg, hist_i, x, trig, m_row)
-    var_psi = est_P[i, P_ATT + 2, 0]
-    _position_measurements(x, P, Pv, m_row, r_dvl, r_depth, var_psi, ph)
-    _store(hist_i, k % hist_i.shape[0], x, P, Pv)
-    if new[S_USBL] and k - int(sens_cfg[S_USBL, SC_LATENCY]) >= 0:
-        _usbl_fix(i, k, held, sens_cfg, nav_cfg, est, hist_i, x, P, Pv, h, r_dvl, r_depth, var_psi, z, r_usbl, ph)
+    _position_measurements(x, P, Pv, m_row, r_dvl, r_depth, est_P[i, P_ATT + 2, 0], ph, fix_i, w)
+    u = sens_cfg[S_USBL]
+    n_hist = hist_i.shape[0]
+    if new[S_USBL] and k - int(u[SC_LATENCY]) >= 0:
+        for j in range(N_X):
+            x_before[j] = x[j]
+        if _usbl_fix(i, k, held, sens_cfg, nav_cfg, est, fix_i, x, P, Pv, z, r_usbl, v, w):
+            # the rows of the DVL's and depth's latency window take the fix's correction too
+            for slot in range(n_hist):
+                if slot != k % n_hist:
+                    for j in range(N_X):
+                        hist_i[slot, H_X + j] += x[j] - x_before[j]
+    if u[SC_ON] > 0.0 and k % int(u[SC_PERIOD]) == 0:
+        _clone_open(fix_i, (k // int(u[SC_PERIOD])) % (fix_i.shape[1] // 3), k, x, P, Pv)
+    row = hist_i[k % n_hist]
+    for j in range(N_X):
+        row[H_X + j] = x[j]
+    for j in range(6):
+        row[H_TRIG + j] = trig[j]
     _save_estimate(est[i], x, P)
 
 
 @nb.njit(**_JIT)
 def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est,
-                      est_P, hist, rng, faults, icol, obs, info):
+                      est_P, hist, fix, rng, faults, icol, obs, info):
     mode = int(nav_cfg[NC_MODE])
     h = nav_cfg[NC_DT]
     n_ring = truth.shape[1]
-    work, P = np.empty((6, 8)), np.empty((N_H, N_H))
+    work, P, w = np.empty((9, 8)), np.empty((N_H, N_H)), np.empty(fix.shape[2])
     new = np.zeros(N_SENSORS, dtype=np.bool_)
     r_dvl = sens_cfg[S_DVL, SC_NOISE] ** 2
     r_depth = sens_cfg[S_DEPTH, SC_NOISE] ** 2 + sens_cfg[S_DEPTH, SC_BIAS0] ** 2
@@ -790,38 +910,39 @@ def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, trut
         _write_truth(truth[i, k % n_ring], truth[i, (k - 1) % n_ring], state[i], h, False)
         _sample_sensors(i, k, truth, sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, new)
         if mode == MODE_ESTIMATOR:
-            _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist[i], h, r_dvl, r_depth, work, P)
+            _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist[i], fix[i], h, r_dvl, r_depth, work,
+                            P, w)
         _observe_row(i, i, mode, held, est, est[i, E_TRIG:E_TRIG + 6], obs)
         _write_nav_info(i, mode, held, valid, est, est_P, faults, icol, info)
 
 
 @nb.njit(**_JIT)
 def navigation_step_serial(active, step_count, state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P,
-                           hist, rng, faults, icol, obs, info):
+                           hist, fix, rng, faults, icol, obs, info):
     """Sensors, navigation filter, observation and ``info`` columns after a control step.
 
     The true navigation state of step ``k`` enters the ring buffer ``truth``; sensor ``s`` delivers at step
     ``k`` the sample measured at ``k - latency`` if that step is one of its sampling steps (every
     ``period`` steps from the reset). The filter (``estimator`` mode) then predicts and updates; a USBL fix
-    is applied at its measurement time and the steps since are re-propagated from the history ``hist``.
+    updates the state through the clone of the position its measurement step opened in ``fix``.
     """
     _navigation_range(0, state.shape[0], active, step_count, state, nav_cfg, sens_cfg, truth, bias, held, valid,
-                      bad, est, est_P, hist, rng, faults, icol, obs, info)
+                      bad, est, est_P, hist, fix, rng, faults, icol, obs, info)
 
 
 @nb.njit(parallel=True, **_JIT)
 def navigation_step_parallel(active, step_count, state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P,
-                             hist, rng, faults, icol, obs, info):
+                             hist, fix, rng, faults, icol, obs, info):
     """As :func:`navigation_step_serial`, environments split in chunks across threads."""
     n = state.shape[0]
     n_chunks = min(n, 64)
     for c in nb.prange(n_chunks):
         _navigation_range(c * n // n_chunks, (c + 1) * n // n_chunks, active, step_count, state, nav_cfg, sens_cfg,
-                          truth, bias, held, valid, bad, est, est_P, hist, rng, faults, icol, obs, info)
+                          truth, bias, held, valid, bad, est, est_P, hist, fix, rng, faults, icol, obs, info)
 
 
 @nb.njit(**_JIT)
-def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P, hist, rng):
+def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P, hist, fix, rng):
     """Reset the sensors and the filter of environments ``idx``: an initial fix of every sensor (valid, no
     outlier), the truth ring filled with the initial state, the filter started from the fixes."""
     trig = np.empty(6)
@@ -841,11 +962,11 @@ def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, ba
                 _sample(i, s, row, sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, True)
             else:
                 valid[i, s] = 0.0
-        _reset_estimate(i, state, nav_cfg, sens_cfg, held, valid, est, est_P, hist, trig, x, P)
+        _reset_estimate(i, state, nav_cfg, sens_cfg, held, valid, est, est_P, hist, fix, trig, x, P)
 
 
 @nb.njit(**_JIT)
-def _reset_estimate(i, state, nav_cfg, sens_cfg, held, valid, est, est_P, hist, trig, x, P):
+def _reset_estimate(i, state, nav_cfg, sens_cfg, held, valid, est, est_P, hist, fix, trig, x, P):
     """The filter of environment ``i`` started from the sensors' initial fixes (``d = 0`` with the AHRS heading
     bias's variance)."""
     u = sens_cfg[S_USBL]
@@ -880,11 +1001,16 @@ def _reset_estimate(i, state, nav_cfg, sens_cfg, held, valid, est, est_P, hist, 
     Pv[0], Pv[1], Pv[2] = sens_cfg[S_DEPTH, SC_NOISE] ** 2 + 1e-6, 0.0, var_v
     _save_estimate(est[i], x, P)
     for slot in range(hist.shape[1]):
-        _store(hist[i], slot, x, P, Pv)
-        for j in range(H_DVL, HIST_SIZE):
-            hist[i, slot, j] = 0.0
+        for j in range(N_X):
+            hist[i, slot, H_X + j] = x[j]
         for j in range(6):
             hist[i, slot, H_TRIG + j] = trig[j]
+    fix[i] = 0.0
+    f_meta = _fix_rows(fix[i])[3]
+    for slot in range(fix.shape[2] // 3):
+        fix[i, f_meta + FM_STEP, slot] = -1.0
+    if u[SC_ON] > 0.0:  # the fix measured at step 0, delivered L steps on
+        _clone_open(fix[i], 0, 0, x, P, Pv)
 
 
 @nb.njit(**_JIT)

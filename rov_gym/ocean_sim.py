@@ -137,7 +137,9 @@ class OceanRuntime:
         self.mode = int(self.nav_cfg[ok.NC_MODE])
         # at least two rows: each step's specific force differences its NED velocity with the step before's
         ring = max(int(self.sens_cfg[:, ok.SC_LATENCY].max()) + 1, 2)
-        hist = int(self.sens_cfg[[ok.S_DVL, ok.S_DEPTH, ok.S_USBL], ok.SC_LATENCY].max()) + 1 if nav is not None else 1
+        hist = int(self.sens_cfg[[ok.S_DVL, ok.S_DEPTH], ok.SC_LATENCY].max()) + 1
+        # USBL fixes in flight at once: one per sampling period within the latency
+        slots = int(self.sens_cfg[ok.S_USBL, ok.SC_LATENCY]) // int(self.sens_cfg[ok.S_USBL, ok.SC_PERIOD]) + 1
         m = n
         self.truth = np.zeros((m, ring, ok.TRUTH_ROW))
         self.bias = np.zeros((m, ok.N_SENSORS, 3))
@@ -147,6 +149,7 @@ class OceanRuntime:
         self.est = np.zeros((m, ok.EST_SIZE))
         self.est_P = np.zeros((m, ok.P_ROWS, 3))
         self.hist = np.zeros((m, hist, ok.HIST_SIZE))
+        self.fix = np.zeros((m, ok.N_X + 3 * slots + 1 + ok.FM_SIZE, 3 * slots))
         # info columns
         self.icol = np.full(ok.IC_SIZE, -1, dtype=np.int64)
         self.info_slices: dict[str, slice | int] = {}
@@ -201,7 +204,7 @@ class OceanRuntime:
         faults[idx] = _kernels.healthy_faults(len(idx), self.n_act)
         if c.navigation is not None:
             ok.navigation_reset(idx, state, self.nav_cfg, self.sens_cfg, self.truth, self.bias, self.held, self.valid,
-                                self.bad, self.est, self.est_P, self.hist, self.rng)
+                                self.bad, self.est, self.est_P, self.hist, self.fix, self.rng)
         self._reset_info(idx, state, info)
 
     def _reset_current(self, i: int, rng: np.random.Generator) -> None:
@@ -272,5 +275,5 @@ class OceanRuntime:
         """Sensors, filter, observation and the navigation / fault ``info`` columns."""
         if self.has_navigation_call:
             self._nav_kernel(self.n, active, step_count, state, self.nav_cfg, self.sens_cfg, self.truth, self.bias,
-                             self.held, self.valid, self.bad, self.est, self.est_P, self.hist, self.rng, faults,
-                             self.icol, obs, info)
+                             self.held, self.valid, self.bad, self.est, self.est_P, self.hist, self.fix, self.rng,
+                             faults, self.icol, obs, info)

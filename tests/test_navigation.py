@@ -380,3 +380,77 @@ def test_m4_tracks_under_ocean_nav_about_as_well_as_its_estimate_allows():
     r = run_case(Case("shipped"), 4, duration=20.0)
     assert r["pos_ss"] < 0.12 and r["att_ss"] < 0.06, r
     assert r["inside_3sigma"] > 0.98, r
+
+
+# ------------------------------------------------------------------ the delayed USBL fix
+def _filter_run(x, P, Pv, fix, steps: int, q_heading: float) -> None:
+    """``steps`` prediction / DVL / depth steps of the position filters (the same accelerations and measurements on
+    every call), the clones in flight in ``fix`` carried along."""
+    rng = np.random.default_rng(1)
+    h, ph, w = 0.01, np.empty(5), np.empty(fix.shape[1])
+    for k in range(1, steps + 1):
+        f = ok._predict(x, P, Pv, h, 3e-3, q_heading, rng.normal(0.0, 0.5, 3))
+        if ok._fixes_in_flight(fix):
+            ok._clone_predict(fix, h, *f)
+        m = np.zeros(ok.M_SIZE)
+        m[ok.M_DVL:ok.M_DVL + 3], m[ok.M_DVL_OK] = rng.normal(0.0, 0.3, 3), k % 12 == 0
+        m[ok.M_DEPTH], m[ok.M_DEPTH_OK] = rng.normal(0.0, 1.0), k % 5 == 0
+        ok._position_measurements(x, P, Pv, m, 1e-4, 1e-4, 3e-4, ph, fix, w)
+
+
+def _usbl_update(x, P, Pv, z, r) -> None:
+    """The textbook sequential scalar updates of the position by a fix ``z`` (NumPy, the reference)."""
+    for a in range(2):
+        s = P[a, a] + r[a]
+        k_gain = P[:, a] / s
+        x[:5] += k_gain * (z[a] - x[a])
+        P -= np.outer(P[:, a], P[:, a]) / s
+    s = Pv[0] + r[2]
+    innov = z[2] - x[ok.X_PZ]
+    x[ok.X_PZ] += Pv[0] / s * innov
+    x[ok.X_VZ] += Pv[1] / s * innov
+    Pv[:] = Pv[0] - Pv[0] ** 2 / s, Pv[1] - Pv[0] * Pv[1] / s, Pv[2] - Pv[1] ** 2 / s
+
+
+def _delayed_fix_both_ways(heading_bias: bool, latency: int = 50) -> tuple[list, list, np.ndarray]:
+    """The posterior after a USBL fix measured ``latency`` steps ago: through the clone (the shipped form), and by
+    re-propagation (the fix applied to the posterior of its time, the steps since run again)."""
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(5, 5))
+    P0 = a @ a.T * 0.01 + np.diag([0.04, 0.04, 1e-3, 1e-3, 1e-3])
+    P0[4, :] *= 0.1  # the heading bias d: sigma ~2 deg
+    P0[:, 4] *= 0.1
+    x0 = rng.normal(0.0, 1.0, ok.N_X)
+    q_heading = 1e-4 if heading_bias else 0.0
+    if not heading_bias:  # d = 0, known: the filter is linear
+        x0[ok.X_HEADING], P0[4, :], P0[:, 4] = 0.0, 0.0, 0.0
+    Pv0 = np.array([0.01, 0.002, 0.004])
+    z, r = x0[[ok.X_PX, ok.X_PY, ok.X_PZ]] + np.array([0.3, -0.2, 0.05]), np.array([0.01, 0.01, 4e-4])
+    fix = np.zeros((ok.N_X + 3 + 1 + ok.FM_SIZE, 3))
+    fix[ok.N_X + 4 + ok.FM_STEP] = -1.0
+    idle = fix.copy()  # no clone in flight
+    clone = [x0.copy(), P0.copy(), Pv0.copy()]
+    ok._clone_open(fix, 0, 0, *clone)
+    _filter_run(*clone, fix, latency, q_heading)
+    ok._clone_fix(fix, 0, z, r, *clone, np.empty(ok.N_X), np.empty(3))
+    again = [x0.copy(), P0.copy(), Pv0.copy()]
+    _usbl_update(*again, z, r)
+    _filter_run(*again, idle, latency, q_heading)
+    without = [x0.copy(), P0.copy(), Pv0.copy()]
+    _filter_run(*without, idle, latency, q_heading)
+    return clone, again, without[0]
+
+
+def test_a_late_usbl_fix_through_its_clone_equals_the_re_propagation():
+    """The linear filter (heading bias known): the fix 50 steps late applied in O(1) through the clone's
+    cross-covariance equals applying it at its time and running the 50 steps (predictions, 4 DVL and 10 depth
+    updates) again, to round-off: the estimate and the covariance. With the heading bias estimated (an EKF: the
+    re-propagation re-linearises) the two differ by a small fraction of the fix's correction (d: sigma ~2 deg)."""
+    clone, again, without = _delayed_fix_both_ways(heading_bias=False)
+    assert np.abs(clone[0] - without).max() > 0.05  # the fix moves the estimate
+    for ours, ref in zip(clone, again, strict=True):
+        assert np.allclose(ours, ref, rtol=1e-10, atol=1e-12), np.abs(ours - ref).max()
+    clone, again, without = _delayed_fix_both_ways(heading_bias=True)
+    correction = np.abs(again[0] - without).max()
+    assert np.abs(clone[0] - again[0]).max() < 0.02 * correction  # measured: 0.3 %
+    assert np.abs(clone[1] - again[1]).max() < 2e-3 * np.abs(again[1]).max()  # measured: 2e-4
