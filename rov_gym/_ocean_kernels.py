@@ -1,11 +1,14 @@
 """Compiled per-step code of the ocean and navigation models (:mod:`rov_gym.ocean`), per environment.
 
-Two batched calls wrap the vehicle's control step (:mod:`rov_gym._kernels`):
+One batched call, :func:`ocean_step_serial` (or ``_parallel``), does a scenario's whole control period, per chunk of
+environments:
 
-* :func:`fluid_step_serial` (before it): the Gauss-Markov current at the vehicle's depth and the wave
+* the thruster faults due start;
+* the fluid stage (:func:`fluid_step_serial`): the Gauss-Markov current at the vehicle's depth and the wave
   orbital kinematics at its position, written into the fluid rows the vehicle's RK4 holds over the period;
-* :func:`navigation_step_serial` (after it): the sensors sample the true state (rates, latency ring buffer,
-  noise, bias, dropouts), the navigation filter runs, and the observation and the ``info`` columns are written.
+* the vehicle's control step (:mod:`rov_gym._kernels`);
+* the navigation stage: the sensors sample the true state (rates, latency ring buffer, noise, bias, dropouts),
+  the navigation filter runs, and the observation and the ``info`` columns are written.
 
 Randomness: each environment has its own generator state (``rng``, splitmix64, seeded at reset from the
 environment's NumPy generator), so a run does not depend on how environments are batched. Normal draws use
@@ -18,12 +21,16 @@ import numba as nb
 import numpy as np
 
 from rov_gym._kernels import (
+    C_DT,
     CUR_ACCELERATION,
     CUR_VELOCITY,
     FAULT_GAIN,
     FAULT_STUCK,
+    FAULT_STUCK_VALUE,
     NAV_STATES,
     NU0,
+    _actions_finite,
+    _control_range,
     _rotation,
     _to_body,
     _trig_shift,
@@ -34,6 +41,8 @@ from rov_gym.ocean import GRAVITY
 from rov_gym.spaces import OBS_ETA, OBS_NU
 
 _JIT = dict(nogil=True, cache=True, fastmath=False, error_model="numpy")
+#: Environments per chunk of the whole ocean step (every stage over a chunk before the next chunk).
+OCEAN_CHUNK = 64
 
 # ------------------------------------------------------------------ layouts
 # current configuration (cur_cfg)
@@ -260,17 +269,6 @@ def fluid_step_serial(active, step_count, state, dt, cur_cfg, cur_env, cur_x, wa
     """
     _fluid_range(0, state.shape[0], active, step_count, state, dt, cur_cfg, cur_env, cur_x, wave_cfg, waves,
                  wave_state, rng, base, fluid, icol, info)
-
-
-@nb.njit(parallel=True, **_JIT)
-def fluid_step_parallel(active, step_count, state, dt, cur_cfg, cur_env, cur_x, wave_cfg, waves, wave_state, rng,
-                        base, fluid, icol, info):
-    """As :func:`fluid_step_serial`, environments split in chunks across threads."""
-    n = state.shape[0]
-    n_chunks = min(n, 64)
-    for c in nb.prange(n_chunks):
-        _fluid_range(c * n // n_chunks, (c + 1) * n // n_chunks, active, step_count, state, dt, cur_cfg, cur_env,
-                     cur_x, wave_cfg, waves, wave_state, rng, base, fluid, icol, info)
 
 
 # ------------------------------------------------------------------ sensors
@@ -917,31 +915,6 @@ def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, trut
 
 
 @nb.njit(**_JIT)
-def navigation_step_serial(active, step_count, state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P,
-                           hist, fix, rng, faults, icol, obs, info):
-    """Sensors, navigation filter, observation and ``info`` columns after a control step.
-
-    The true navigation state of step ``k`` enters the ring buffer ``truth``; sensor ``s`` delivers at step
-    ``k`` the sample measured at ``k - latency`` if that step is one of its sampling steps (every
-    ``period`` steps from the reset). The filter (``estimator`` mode) then predicts and updates; a USBL fix
-    updates the state through the clone of the position its measurement step opened in ``fix``.
-    """
-    _navigation_range(0, state.shape[0], active, step_count, state, nav_cfg, sens_cfg, truth, bias, held, valid,
-                      bad, est, est_P, hist, fix, rng, faults, icol, obs, info)
-
-
-@nb.njit(parallel=True, **_JIT)
-def navigation_step_parallel(active, step_count, state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P,
-                             hist, fix, rng, faults, icol, obs, info):
-    """As :func:`navigation_step_serial`, environments split in chunks across threads."""
-    n = state.shape[0]
-    n_chunks = min(n, 64)
-    for c in nb.prange(n_chunks):
-        _navigation_range(c * n // n_chunks, (c + 1) * n // n_chunks, active, step_count, state, nav_cfg, sens_cfg,
-                          truth, bias, held, valid, bad, est, est_P, hist, fix, rng, faults, icol, obs, info)
-
-
-@nb.njit(**_JIT)
 def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P, hist, fix, rng):
     """Reset the sensors and the filter of environments ``idx``: an initial fix of every sensor (valid, no
     outlier), the truth ring filled with the initial state, the filter started from the fixes."""
@@ -1021,3 +994,79 @@ def navigation_observe(idx, mode, held, est, obs_rows):
         i = idx[r]
         attitude_trig(est[i, E_ATT - 3:E_ATT + 3], trig)
         _observe_row(i, r, mode, held, est, trig, obs_rows)
+
+
+# ------------------------------------------------------------------ the whole step
+@nb.njit(**_JIT)
+def _start_faults(lo, hi, active, step_count, fault_onset, fault_mask, fault_loss, stuck, u, faults):
+    """The faults due at this step (``step_count == fault_onset``): a stuck thruster holds its command ``u``, a
+    lossy one gets the gain ``1 - loss``."""
+    for i in range(lo, hi):
+        if not active[i] or step_count[i] != fault_onset[i]:
+            continue
+        for k in range(u.shape[1]):
+            m = fault_mask[i, k]
+            if stuck:
+                faults[i, FAULT_STUCK_VALUE, k] = u[i, k] if m else 0.0
+                faults[i, FAULT_STUCK, k] = 1.0 if m else 0.0
+            else:
+                faults[i, FAULT_GAIN, k] = 1.0 - fault_loss[i, k] if m else 1.0
+
+
+@nb.njit(**_JIT)
+def _ocean_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, faults, params, fluid, step_count, ref_rows,
+                 noise_block, taus, flags, reward, obs, info, base, cur_cfg, cur_env, cur_x, wave_cfg, waves,
+                 wave_state, rng, icol, nav_on, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P, hist, fix,
+                 fault_onset, fault_mask, fault_loss, stuck):
+    dt = cfg[C_DT]
+    for c0 in range(lo, hi, OCEAN_CHUNK):  # each stage over a chunk whose rows stay in cache
+        c1 = min(c0 + OCEAN_CHUNK, hi)
+        _start_faults(c0, c1, active, step_count, fault_onset, fault_mask, fault_loss, stuck, u, faults)
+        _fluid_range(c0, c1, active, step_count, state, dt, cur_cfg, cur_env, cur_x, wave_cfg, waves, wave_state, rng,
+                     base, fluid, icol, info)
+        _control_range(c0, c1, active, action, cfg, mats, u_lim, act, state, u, faults, params, fluid, step_count,
+                       ref_rows, noise_block, taus, flags, reward, obs, info)
+        if nav_on:
+            _navigation_range(c0, c1, active, step_count, state, nav_cfg, sens_cfg, truth, bias, held, valid, bad,
+                              est, est_P, hist, fix, rng, faults, icol, obs, info)
+
+
+@nb.njit(**_JIT)
+def ocean_step_serial(active, action, cfg, mats, u_lim, act, state, u, faults, params, fluid, step_count, ref_rows,
+                      noise_block, taus, flags, reward, obs, info, base, cur_cfg, cur_env, cur_x, wave_cfg, waves,
+                      wave_state, rng, icol, nav_on, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P, hist,
+                      fix, fault_onset, fault_mask, fault_loss, stuck):
+    """One control period of a scenario with ocean conditions, in one call.
+
+    Per environment: the faults due, the fluid rows of the period (:func:`fluid_step_serial`), the vehicle's step
+    (:func:`rov_gym._kernels.control_step_serial`, its arguments first) and, with ``nav_on``, the sensors, filter,
+    observation and ``info`` columns (the true state of step ``k`` enters the ring ``truth``; sensor ``s``
+    delivers at step ``k`` the sample measured at ``k - latency`` if that is one of its sampling steps; a USBL fix
+    updates the filter through the clone of the position its measurement step opened in ``fix``). Returns
+    ``False``, changing nothing, if an active environment's action is not finite.
+    """
+    if not _actions_finite(active, action):
+        return False
+    _ocean_range(0, state.shape[0], active, action, cfg, mats, u_lim, act, state, u, faults, params, fluid, step_count,
+                 ref_rows, noise_block, taus, flags, reward, obs, info, base, cur_cfg, cur_env, cur_x, wave_cfg, waves,
+                 wave_state, rng, icol, nav_on, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P, hist, fix,
+                 fault_onset, fault_mask, fault_loss, stuck)
+    return True
+
+
+@nb.njit(parallel=True, **_JIT)
+def ocean_step_parallel(active, action, cfg, mats, u_lim, act, state, u, faults, params, fluid, step_count, ref_rows,
+                        noise_block, taus, flags, reward, obs, info, base, cur_cfg, cur_env, cur_x, wave_cfg, waves,
+                        wave_state, rng, icol, nav_on, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P,
+                        hist, fix, fault_onset, fault_mask, fault_loss, stuck):
+    """As :func:`ocean_step_serial`, environments split in chunks across threads."""
+    if not _actions_finite(active, action):
+        return False
+    n = state.shape[0]
+    n_chunks = min(n, 64)
+    for c in nb.prange(n_chunks):
+        _ocean_range(c * n // n_chunks, (c + 1) * n // n_chunks, active, action, cfg, mats, u_lim, act, state, u,
+                     faults, params, fluid, step_count, ref_rows, noise_block, taus, flags, reward, obs, info, base,
+                     cur_cfg, cur_env, cur_x, wave_cfg, waves, wave_state, rng, icol, nav_on, nav_cfg, sens_cfg, truth,
+                     bias, held, valid, bad, est, est_P, hist, fix, fault_onset, fault_mask, fault_loss, stuck)
+    return True

@@ -120,6 +120,7 @@ class OceanRuntime:
         self.fault_onset = np.full(n, -1, dtype=np.int64)
         self.fault_mask = np.zeros((n, n_act), dtype=bool)
         self.fault_loss = np.zeros((n, n_act))
+        self._stuck = c.fault is not None and c.fault.kind == "stuck"
         # navigation
         nav = c.navigation
         self.nav_cfg = np.zeros(ok.NC_SIZE)
@@ -175,8 +176,7 @@ class OceanRuntime:
             add("thruster_stuck", -1, n_act)
         self.info_end = col
         self.has_navigation_call = nav is not None or c.fault is not None
-        self._fluid_kernel = SerialOrThreaded(ok.fluid_step_serial, ok.fluid_step_parallel)
-        self._nav_kernel = SerialOrThreaded(ok.navigation_step_serial, ok.navigation_step_parallel)
+        self._step_kernel = SerialOrThreaded(ok.ocean_step_serial, ok.ocean_step_parallel)
 
     @property
     def replaces_observation(self) -> bool:
@@ -252,28 +252,22 @@ class OceanRuntime:
             ok.navigation_observe(np.asarray(rows, dtype=np.int64), self.mode, self.held, self.est, out)
 
     # ------------------------------------------------------------------ step
-    def before_step(self, active: np.ndarray, step_count: np.ndarray, state: np.ndarray, base: np.ndarray,
+    def step(self, active: np.ndarray, action: np.ndarray, vehicle_args: tuple, base: np.ndarray) -> bool:
+        """The whole control period in one compiled call (:func:`rov_gym._ocean_kernels.ocean_step_serial`): faults
+        due, fluid rows, the vehicle's step with ``vehicle_args`` (the arguments of
+        :func:`rov_gym._kernels.control_step_serial` after ``active, action``), sensors, filter, observation and
+        ``info``. ``base``: the scenario's own current (NED). False if an action is not finite (nothing changed)."""
+        return self._step_kernel(
+            self.n, active, action, *vehicle_args, base, self.cur_cfg, self.cur_env, self.cur_x, self.wave_cfg,
+            self.waves, self.wave_state, self.rng, self.icol, self.has_navigation_call, self.nav_cfg, self.sens_cfg,
+            self.truth, self.bias, self.held, self.valid, self.bad, self.est, self.est_P, self.hist, self.fix,
+            self.fault_onset, self.fault_mask, self.fault_loss, self._stuck)
+
+    def fluid_stage(self, active: np.ndarray, step_count: np.ndarray, state: np.ndarray, base: np.ndarray,
                     fluid: np.ndarray, faults: np.ndarray, u: np.ndarray, info: np.ndarray) -> None:
-        """Start due faults, then the fluid rows of the coming period (``base``: the scenario's own current)."""
-        if self.conditions.fault is not None:
-            starting = (step_count == self.fault_onset) & active
-            if starting.any():
-                self._start_faults(np.flatnonzero(starting), faults, u)
-        self._fluid_kernel(self.n, active, step_count, state, self.dt, self.cur_cfg, self.cur_env, self.cur_x,
-                           self.wave_cfg, self.waves, self.wave_state, self.rng, base, fluid, self.icol, info)
-
-    def _start_faults(self, idx: np.ndarray, faults: np.ndarray, u: np.ndarray) -> None:
-        mask = self.fault_mask[idx]
-        if self.conditions.fault.kind == "stuck":
-            faults[idx, _kernels.FAULT_STUCK_VALUE] = np.where(mask, u[idx], 0.0)
-            faults[idx, _kernels.FAULT_STUCK] = mask
-        else:
-            faults[idx, _kernels.FAULT_GAIN] = np.where(mask, 1.0 - self.fault_loss[idx], 1.0)
-
-    def after_step(self, active: np.ndarray, step_count: np.ndarray, state: np.ndarray, faults: np.ndarray,
-                   obs: np.ndarray, info: np.ndarray) -> None:
-        """Sensors, filter, observation and the navigation / fault ``info`` columns."""
-        if self.has_navigation_call:
-            self._nav_kernel(self.n, active, step_count, state, self.nav_cfg, self.sens_cfg, self.truth, self.bias,
-                             self.held, self.valid, self.bad, self.est, self.est_P, self.hist, self.fix, self.rng,
-                             faults, self.icol, obs, info)
+        """The step's first stages alone, the faults due and the fluid rows of the coming period (tests drive the
+        fluid models without a vehicle)."""
+        ok._start_faults(0, self.n, active, step_count, self.fault_onset, self.fault_mask, self.fault_loss,
+                         self._stuck, u, faults)
+        ok.fluid_step_serial(active, step_count, state, self.dt, self.cur_cfg, self.cur_env, self.cur_x, self.wave_cfg,
+                             self.waves, self.wave_state, self.rng, base, fluid, self.icol, info)

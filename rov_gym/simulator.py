@@ -360,17 +360,17 @@ class BatchSimulator:
         if active is not self._all_active:  # the environments not stepped keep their outputs
             idle = ~active
             obs[idle], info[idle] = self.last_obs[idle], self.last_info[idle]
-        if self.ocean is not None:
-            base = self.current()
-            self.ocean.before_step(active, self.step_count, self.state, base, self.fluid, self.faults, self.u, info)
         ref = self.reference_rows.next_rows(self.step_count)  # every environment's reference after this step
-        if not self._step_kernel(self.n, active, action, self._cfg, self._mats, self._u_lim, self._act_k, self.state,
-                                 self.u, self.faults, self.params, self.fluid, self.step_count, ref,
-                                 self._noise_block_k, self._taus, self._flags, self.last_reward, obs, info):
+        vehicle_args = (self._cfg, self._mats, self._u_lim, self._act_k, self.state, self.u, self.faults, self.params,
+                        self.fluid, self.step_count, ref, self._noise_block_k, self._taus, self._flags,
+                        self.last_reward, obs, info)
+        if self.ocean is not None:
+            stepped = self.ocean.step(active, action, vehicle_args, self.current())
+        else:
+            stepped = self._step_kernel(self.n, active, action, *vehicle_args)
+        if not stepped:
             _non_finite_action()
         self.reference_rows.commit(active)
-        if self.ocean is not None:
-            self.ocean.after_step(active, self.step_count, self.state, self.faults, obs, info)
         self._spare_outputs = (self.last_obs, self.last_info)
         self.last_obs, self.last_info, self._outputs_handed_out = obs, info, False
         return self.diverged, self.pitch_singular

@@ -39,7 +39,7 @@ def _runtime(cond: OceanConditions, n: int, dt: float, seed: int = 0) -> tuple[O
 
 
 def _advance(rt: OceanRuntime, a: dict) -> None:
-    rt.before_step(a["active"], a["step"], a["state"], a["base"], a["fluid"], a["faults"], a["u"], a["info"])
+    rt.fluid_stage(a["active"], a["step"], a["state"], a["base"], a["fluid"], a["faults"], a["u"], a["info"])
     a["step"] += 1
 
 
