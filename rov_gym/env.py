@@ -155,6 +155,9 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
         self._rngs: list[np.random.Generator] | None = None
         self._renderer = None
         self._render_every = max(1, int(round(1.0 / (self.metadata["render_fps"] * self.dt))))
+        # (key, part of the info row, whether the part holds 0/1 flags handed out as booleans)
+        self._info_parts = [(key, part, key in BOOL_INFO_KEYS) for key, part in self.sim.info_slices.items()]
+        self._has_flags = any(flag for _, _, flag in self._info_parts)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -187,18 +190,18 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
     def _info(self, diverged: np.ndarray, pitch: np.ndarray) -> dict[str, Any]:
         sim = self.sim
         row = sim.hand_out_outputs()[1][0]  # fresh every step, never written again by the simulator
-        out = {
+        if self._has_flags:
+            flags = row > 0.5  # one comparison for every flag part
+            arrays = {key: (flags if flag else row)[part] for key, part, flag in self._info_parts}
+        else:
+            arrays = {key: row[part] for key, part in sim.info_slices.items()}
+        return {
             "t": int(sim.step_count[0]) * sim.dt,
-            **{key: row[part] for key, part in sim.info_slices.items()},
+            **arrays,
             "saturated": bool(sim.saturated[0]),
             "diverged": bool(diverged[0]),
             "pitch_singular": bool(pitch[0]),
         }
-        if sim.ocean is not None:
-            for key in BOOL_INFO_KEYS:
-                if key in out:
-                    out[key] = out[key] > 0.5
-        return out
 
     # ------------------------------------------------------------------ rendering
     def _record(self) -> None:
