@@ -450,16 +450,24 @@ def _clone_update(fix_i, c0, c4, first, count, ph, innov, s, w):
     ``w = Cov(H x_k, clone)``, ``clone_hat += w innov / s``, ``Cov(clone) -= w w^T / s`` and
     ``Cov(x_k, clone) -= (P H^T) w^T / s``; ``ph``: ``P H^T`` of rows ``first .. first + count`` (the filter
     observed); ``w``: scratch (3 n). Columns of slots not in flight are carried along (never read)."""
-    n3, f_s, f_x, _ = _fix_rows(fix_i)
-    for c in range(n3):
+    for c in range(fix_i.shape[1]):
         w[c] = fix_i[F_C + c0, c] + c4 * fix_i[F_C + X_HEADING, c]
+    _clones_share(fix_i, w, ph, first, count, innov, s)
+
+
+@nb.njit(inline="always", **_JIT)
+def _clones_share(fix_i, w, cov_rows, first, count, innov, s):
+    """A scalar update's effect on the clones, ``w = Cov(observed, clone)`` and ``cov_rows = Cov(x_k[first ..
+    first + count], observed)``: ``clone_hat += w innov / s``, ``Cov(clone) -= w w^T / s``,
+    ``Cov(x_k, clone) -= cov_rows w^T / s``."""
+    n3, f_s, f_x, _ = _fix_rows(fix_i)
     for c in range(n3):
         g = w[c] / s
         fix_i[f_x, c] += g * innov
         for c2 in range(n3):
             fix_i[f_s + c, c2] -= g * w[c2]
         for a in range(count):
-            fix_i[F_C + first + a, c] -= ph[a] * g
+            fix_i[F_C + first + a, c] -= cov_rows[a] * g
 
 
 @nb.njit(**_JIT)
@@ -580,13 +588,7 @@ def _clone_fix(fix_i, slot, z, r, x, P, Pv, v, w):
             Pv[0] -= v[X_PZ] * v[X_PZ] / s
             Pv[1] -= v[X_PZ] * v[X_VZ] / s
             Pv[2] -= v[X_VZ] * v[X_VZ] / s
-        for c2 in range(n3):
-            g = w[c2] / s
-            fix_i[f_x, c2] += g * innov
-            for c3 in range(n3):
-                fix_i[f_s + c2, c3] -= g * w[c3]
-            for b in range(N_X):
-                fix_i[F_C + b, c2] -= v[b] * g
+        _clones_share(fix_i, w, v, 0, N_X, innov, s)
     _clone_close(fix_i, slot)
 
 
