@@ -1,4 +1,4 @@
-"""The per-simulator state of the ocean and navigation models: draws at reset, the two compiled calls per step.
+"""The per-simulator state of the ocean and navigation models: draws at reset, the one compiled call per step.
 
 :class:`OceanRuntime` is owned by :class:`rov_gym.simulator.BatchSimulator` when the scenario has
 ``conditions`` (:class:`rov_gym.ocean.OceanConditions`). Every per-episode draw comes from the environment's

@@ -220,7 +220,7 @@ def test_a_long_dvl_outage_keeps_the_estimate_consistent():
 
 
 def test_estimator_handles_the_usbl_latency():
-    """A USBL fix 0.8 s late, re-propagated from its measurement time, gives about the error of a fix on
+    """A USBL fix 0.8 s late, applied through the clone of its measurement time, gives about the error of a fix on
     time; applied as if current it would be off by the distance travelled in 0.8 s."""
     def position_rms(latency: float) -> tuple[float, float]:
         usbl = {**QUIET, "rate": 1.0, "latency": latency, "noise": 0.02}
