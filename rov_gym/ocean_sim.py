@@ -1,4 +1,4 @@
-"""The per-simulator state of the ocean and navigation models: draws at reset, the two compiled calls per step.
+"""The per-simulator state of the ocean and navigation models: draws at reset, the one compiled call per step.
 
 :class:`OceanRuntime` is owned by :class:`rov_gym.simulator.BatchSimulator` when the scenario has
 ``conditions`` (:class:`rov_gym.ocean.OceanConditions`). Every per-episode draw comes from the environment's
@@ -120,6 +120,7 @@ class OceanRuntime:
         self.fault_onset = np.full(n, -1, dtype=np.int64)
         self.fault_mask = np.zeros((n, n_act), dtype=bool)
         self.fault_loss = np.zeros((n, n_act))
+        self._stuck = c.fault is not None and c.fault.kind == "stuck"
         # navigation
         nav = c.navigation
         self.nav_cfg = np.zeros(ok.NC_SIZE)
@@ -137,7 +138,9 @@ class OceanRuntime:
         self.mode = int(self.nav_cfg[ok.NC_MODE])
         # at least two rows: each step's specific force differences its NED velocity with the step before's
         ring = max(int(self.sens_cfg[:, ok.SC_LATENCY].max()) + 1, 2)
-        hist = int(self.sens_cfg[[ok.S_DVL, ok.S_DEPTH, ok.S_USBL], ok.SC_LATENCY].max()) + 1 if nav is not None else 1
+        hist = int(self.sens_cfg[[ok.S_DVL, ok.S_DEPTH], ok.SC_LATENCY].max()) + 1
+        # USBL fixes in flight at once: one per sampling period within the latency
+        slots = int(self.sens_cfg[ok.S_USBL, ok.SC_LATENCY]) // int(self.sens_cfg[ok.S_USBL, ok.SC_PERIOD]) + 1
         m = n
         self.truth = np.zeros((m, ring, ok.TRUTH_ROW))
         self.bias = np.zeros((m, ok.N_SENSORS, 3))
@@ -147,6 +150,7 @@ class OceanRuntime:
         self.est = np.zeros((m, ok.EST_SIZE))
         self.est_P = np.zeros((m, ok.P_ROWS, 3))
         self.hist = np.zeros((m, hist, ok.HIST_SIZE))
+        self.fix = np.zeros((m, ok.N_X + 3 * slots + 1 + ok.FM_SIZE, 3 * slots))
         # info columns
         self.icol = np.full(ok.IC_SIZE, -1, dtype=np.int64)
         self.info_slices: dict[str, slice | int] = {}
@@ -172,8 +176,7 @@ class OceanRuntime:
             add("thruster_stuck", -1, n_act)
         self.info_end = col
         self.has_navigation_call = nav is not None or c.fault is not None
-        self._fluid_kernel = SerialOrThreaded(ok.fluid_step_serial, ok.fluid_step_parallel)
-        self._nav_kernel = SerialOrThreaded(ok.navigation_step_serial, ok.navigation_step_parallel)
+        self._step_kernel = SerialOrThreaded(ok.ocean_step_serial, ok.ocean_step_parallel)
 
     @property
     def replaces_observation(self) -> bool:
@@ -201,7 +204,7 @@ class OceanRuntime:
         faults[idx] = _kernels.healthy_faults(len(idx), self.n_act)
         if c.navigation is not None:
             ok.navigation_reset(idx, state, self.nav_cfg, self.sens_cfg, self.truth, self.bias, self.held, self.valid,
-                                self.bad, self.est, self.est_P, self.hist, self.rng)
+                                self.bad, self.est, self.est_P, self.hist, self.fix, self.rng)
         self._reset_info(idx, state, info)
 
     def _reset_current(self, i: int, rng: np.random.Generator) -> None:
@@ -249,28 +252,22 @@ class OceanRuntime:
             ok.navigation_observe(np.asarray(rows, dtype=np.int64), self.mode, self.held, self.est, out)
 
     # ------------------------------------------------------------------ step
-    def before_step(self, active: np.ndarray, step_count: np.ndarray, state: np.ndarray, base: np.ndarray,
+    def step(self, active: np.ndarray, action: np.ndarray, vehicle_args: tuple, base: np.ndarray) -> bool:
+        """The whole control period in one compiled call (:func:`rov_gym._ocean_kernels.ocean_step_serial`): faults
+        due, fluid rows, the vehicle's step with ``vehicle_args`` (the arguments of
+        :func:`rov_gym._kernels.control_step_serial` after ``active, action``), sensors, filter, observation and
+        ``info``. ``base``: the scenario's own current (NED). False if an action is not finite (nothing changed)."""
+        return self._step_kernel(
+            self.n, active, action, *vehicle_args, base, self.cur_cfg, self.cur_env, self.cur_x, self.wave_cfg,
+            self.waves, self.wave_state, self.rng, self.icol, self.has_navigation_call, self.nav_cfg, self.sens_cfg,
+            self.truth, self.bias, self.held, self.valid, self.bad, self.est, self.est_P, self.hist, self.fix,
+            self.fault_onset, self.fault_mask, self.fault_loss, self._stuck)
+
+    def fluid_stage(self, active: np.ndarray, step_count: np.ndarray, state: np.ndarray, base: np.ndarray,
                     fluid: np.ndarray, faults: np.ndarray, u: np.ndarray, info: np.ndarray) -> None:
-        """Start due faults, then the fluid rows of the coming period (``base``: the scenario's own current)."""
-        if self.conditions.fault is not None:
-            starting = (step_count == self.fault_onset) & active
-            if starting.any():
-                self._start_faults(np.flatnonzero(starting), faults, u)
-        self._fluid_kernel(self.n, active, step_count, state, self.dt, self.cur_cfg, self.cur_env, self.cur_x,
-                           self.wave_cfg, self.waves, self.wave_state, self.rng, base, fluid, self.icol, info)
-
-    def _start_faults(self, idx: np.ndarray, faults: np.ndarray, u: np.ndarray) -> None:
-        mask = self.fault_mask[idx]
-        if self.conditions.fault.kind == "stuck":
-            faults[idx, _kernels.FAULT_STUCK_VALUE] = np.where(mask, u[idx], 0.0)
-            faults[idx, _kernels.FAULT_STUCK] = mask
-        else:
-            faults[idx, _kernels.FAULT_GAIN] = np.where(mask, 1.0 - self.fault_loss[idx], 1.0)
-
-    def after_step(self, active: np.ndarray, step_count: np.ndarray, state: np.ndarray, faults: np.ndarray,
-                   obs: np.ndarray, info: np.ndarray) -> None:
-        """Sensors, filter, observation and the navigation / fault ``info`` columns."""
-        if self.has_navigation_call:
-            self._nav_kernel(self.n, active, step_count, state, self.nav_cfg, self.sens_cfg, self.truth, self.bias,
-                             self.held, self.valid, self.bad, self.est, self.est_P, self.hist, self.rng, faults,
-                             self.icol, obs, info)
+        """The step's first stages alone, the faults due and the fluid rows of the coming period (tests drive the
+        fluid models without a vehicle)."""
+        ok._start_faults(0, self.n, active, step_count, self.fault_onset, self.fault_mask, self.fault_loss,
+                         self._stuck, u, faults)
+        ok.fluid_step_serial(active, step_count, state, self.dt, self.cur_cfg, self.cur_env, self.cur_x, self.wave_cfg,
+                             self.waves, self.wave_state, self.rng, base, fluid, self.icol, info)
