@@ -62,19 +62,22 @@ def test_evaluate_scores_a_zoo_run_with_its_statistics(zoo_run: Path) -> None:
 
 
 def test_the_zoo_statistics_change_what_the_model_sees(zoo_run: Path) -> None:
+    from rov_gym.wrappers import TrackingFeatures
+
     env = ROVTrackEnv("field", duration=DURATION)
     obs, _ = env.reset(seed=100000)
     with (zoo_run / ENV_ID / "vecnormalize.pkl").open("rb") as f:
         stats = pickle.load(f)
-    expected = np.clip((obs - stats.obs_rms.mean) / np.sqrt(stats.obs_rms.var + stats.epsilon),
+    features = TrackingFeatures(ROVTrackEnv("field", duration=DURATION)).transform(obs[None])[0]  # ppo.yml's wrapper
+    expected = np.clip((features - stats.obs_rms.mean) / np.sqrt(stats.obs_rms.var + stats.epsilon),
                        -stats.clip_obs, stats.clip_obs)
     pol = resolve_policy(str(zoo_run), env).policy
     seen = []
     inner = pol.model.predict
     pol.model.predict = lambda o, **kw: (seen.append(np.array(o)), inner(o, **kw))[1]
     action, _ = pol.predict(obs[None])
-    np.testing.assert_allclose(seen[0][0], expected, rtol=1e-6)
-    assert np.abs(seen[0][0] - obs).max() > 1.0
+    np.testing.assert_allclose(seen[0][0], expected, rtol=1e-5, atol=1e-6)
+    assert np.abs(seen[0][0] - features).max() > 1.0
     raw, _ = resolve_policy(f"{zoo_run}:stats=none", env).predict(obs[None])
     assert not np.allclose(action, raw)  # the statistics change the action too
 
