@@ -567,6 +567,16 @@ def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, faul
         _write_info(i, state, ref, tau_req, tau_app, info)
 
 
+#: Threaded kernels split the environments into at most this many chunks, one ``prange`` iteration each.
+THREAD_CHUNKS = 64
+
+
+@nb.njit(inline="always", **_JIT)
+def chunk_bounds(c, n, n_chunks):
+    """Rows ``[lo, hi)`` of chunk ``c`` of ``n_chunks`` over ``n`` rows."""
+    return c * n // n_chunks, (c + 1) * n // n_chunks
+
+
 @nb.njit(**_JIT)
 def _actions_finite(active, action):
     for i in range(action.shape[0]):
@@ -608,10 +618,11 @@ def control_step_parallel(active, action, cfg, mats, u_lim, act, state, u, fault
     if not _actions_finite(active, action):
         return False
     n = state.shape[0]
-    n_chunks = min(n, 64)
+    n_chunks = min(n, THREAD_CHUNKS)
     for c in nb.prange(n_chunks):
-        _control_range(c * n // n_chunks, (c + 1) * n // n_chunks, active, action, cfg, mats, u_lim, act, state, u,
-                       faults, params, current, step_count, ref_rows, noise_block, taus, flags, reward, obs, info)
+        lo, hi = chunk_bounds(c, n, n_chunks)
+        _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, faults, params, current, step_count,
+                       ref_rows, noise_block, taus, flags, reward, obs, info)
     return True
 
 

@@ -29,12 +29,14 @@ from rov_gym._kernels import (
     FAULT_STUCK_VALUE,
     NAV_STATES,
     NU0,
+    THREAD_CHUNKS,
     _actions_finite,
     _control_range,
     _rotation,
     _to_body,
     _trig_shift,
     attitude_trig,
+    chunk_bounds,
     ssa_scalar,
 )
 from rov_gym.ocean import GRAVITY
@@ -1065,10 +1067,11 @@ def ocean_step_parallel(active, action, cfg, mats, u_lim, act, state, u, faults,
     if not _actions_finite(active, action):
         return False
     n = state.shape[0]
-    n_chunks = min(n, 64)
+    n_chunks = min(n, THREAD_CHUNKS)
     for c in nb.prange(n_chunks):
-        _ocean_range(c * n // n_chunks, (c + 1) * n // n_chunks, active, action, cfg, mats, u_lim, act, state, u,
-                     faults, params, fluid, step_count, ref_rows, noise_block, taus, flags, reward, obs, info, base,
-                     cur_cfg, cur_env, cur_x, wave_cfg, waves, wave_state, rng, icol, nav_on, nav_cfg, sens_cfg, truth,
-                     bias, held, valid, bad, est, est_P, hist, fix, fault_onset, fault_mask, fault_loss, stuck)
+        lo, hi = chunk_bounds(c, n, n_chunks)
+        _ocean_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, faults, params, fluid, step_count,
+                     ref_rows, noise_block, taus, flags, reward, obs, info, base, cur_cfg, cur_env, cur_x, wave_cfg,
+                     waves, wave_state, rng, icol, nav_on, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est,
+                     est_P, hist, fix, fault_onset, fault_mask, fault_loss, stuck)
     return True

@@ -198,6 +198,21 @@ def test_returned_arrays_are_never_written_again(mode, rng):
     assert len(seen) == 2
 
 
+def test_the_ocean_kernels_serial_and_threaded_give_the_same_bits():
+    """Everything on (``ocean-fault``: current, waves, navigation, a thruster fault) through the one compiled
+    call per step, split in chunks across threads or not."""
+    runs = {}
+    for force in ("serial", "threaded"):
+        venv = ROVTrackVectorEnv(70, scenario="ocean-fault", duration=0.6)
+        venv.sim.ocean._step_kernel.force = force
+        obs, _ = venv.reset(seed=3)
+        out = [obs]
+        for a in np.random.default_rng(0).uniform(-1, 1, (70, 70, 6)):
+            out.append(venv.step(a)[0])
+        runs[force] = np.array(out)
+    np.testing.assert_array_equal(runs["serial"], runs["threaded"])
+
+
 def test_serial_and_threaded_kernels_are_bit_identical_and_chosen_by_speed(rng):
     """The simulator picks its serial or threaded kernel by measured speed: both must give the same bits."""
     from rov_gym.kernel_dispatch import SerialOrThreaded
