@@ -229,8 +229,9 @@ class ZooRun:
     normalize: Any = None
     env_changing: dict[str, Any] = field(default_factory=dict)
     problems: list[str] = field(default_factory=list)
-    #: The run's observation-function wrappers (``rov_gym.wrappers.TrackingFeatures``), in order: ``(name, kwargs)``.
-    observation_wrappers: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
+    #: The run's observation-function wrappers (``rov_gym.wrappers.TrackingFeatures``), in order: ``(name, map)``
+    #: with the batched map an evaluation replays (``rov_gym.wrappers.replayed_observation``).
+    observation_wrappers: list[tuple[str, Any]] = field(default_factory=list)
 
     @classmethod
     def read(cls, params: Path) -> ZooRun:
@@ -250,17 +251,18 @@ class ZooRun:
         env_kwargs = dict(args.get("env_kwargs") or config.get("env_kwargs") or {})
         eval_kwargs = dict(args.get("eval_env_kwargs") or args.get("env_kwargs") or {})
         changing = {k: config[k] for k in ZOO_ENV_CHANGING_KEYS if config.get(k) is not None}
-        replayed: list[tuple[str, dict[str, Any]]] = []
+        replayed: list[tuple[str, Any]] = []
         if "env_wrapper" in changing:
             kept = []
             for w in _wrapper_entries(changing["env_wrapper"]):
                 name = _wrapper_name(w)
                 if is_reward_only(name):
                     continue
-                kwargs = dict(w[name] or {}) if isinstance(w, Mapping) else {}
                 # an observation function replays only while no wrapper the evaluation cannot apply precedes it
-                if not kept and replayed_observation(name, kwargs) is not None:
-                    replayed.append((name, kwargs))
+                mapping = None if kept else replayed_observation(
+                    name, dict(w[name] or {}) if isinstance(w, Mapping) else {})
+                if mapping is not None:
+                    replayed.append((name, mapping))
                 else:
                     kept.append(w)
             if kept:
@@ -441,7 +443,8 @@ class SB3Policy:
         files = find_sb3_files(path, which=which, stats=stats)
         model = load_sb3_model(files.model)
         env_obs, env_act = env_spaces(env)
-        observation_map = _observation_map(files)
+        zoo = ZooRun.read(files.zoo_params) if files.zoo_params is not None else None
+        observation_map = _observation_map(zoo, files.zoo_params)
         if observation_map is not None:
             env_obs = observation_map.observation_space
         check_spaces(model.observation_space, model.action_space, env_obs, env_act, f"model {str(files.model)!r}")
@@ -452,7 +455,7 @@ class SB3Policy:
                 raise ValueError(f"statistics {str(files.statistics)!r} are for observations of shape {shape}; "
                                  f"the environment's observation space is {env_obs}")
         return cls(model, normalizer, str(files.model), files=files,
-                   warnings=_warnings(files, getattr(env, "scenario", None)), observation_map=observation_map)
+                   warnings=_warnings(files, zoo, getattr(env, "scenario", None)), observation_map=observation_map)
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
@@ -492,22 +495,19 @@ class SB3Policy:
                 "warnings": list(self.warnings)}
 
 
-def _observation_map(files: SB3Files) -> Any:
-    """The composed batched map of an rl_zoo3 run's observation-function wrappers, else ``None``."""
-    zoo = ZooRun.read(files.zoo_params) if files.zoo_params is not None else None
+def _observation_map(zoo: ZooRun | None, params: Path | None) -> Any:
+    """The batched map of an rl_zoo3 run's observation-function wrapper, else ``None``."""
     if zoo is None or not zoo.observation_wrappers:
         return None
-    maps = [replayed_observation(name, kwargs) for name, kwargs in zoo.observation_wrappers]
-    if len(maps) > 1:
-        raise ValueError(f"rl_zoo3 run {str(files.zoo_params)!r} stacks {len(maps)} observation wrappers "
+    if len(zoo.observation_wrappers) > 1:
+        raise ValueError(f"rl_zoo3 run {str(params)!r} stacks {len(zoo.observation_wrappers)} observation wrappers "
                          f"{[n for n, _ in zoo.observation_wrappers]}; one is supported")
-    return maps[0]
+    return zoo.observation_wrappers[0][1]
 
 
-def _warnings(files: SB3Files, scenario: Any) -> list[str]:
+def _warnings(files: SB3Files, zoo: ZooRun | None, scenario: Any) -> list[str]:
     """Why results of this model may not mean what they seem (rl_zoo3 runs: what its config.yml/args.yml say)."""
     out: list[str] = []
-    zoo = ZooRun.read(files.zoo_params) if files.zoo_params is not None else None
     if zoo is not None:
         out += zoo.problems
         if files.statistics is None and zoo.normalize not in (None, False, "False", "false"):

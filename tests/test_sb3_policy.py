@@ -326,3 +326,7 @@ def test_a_zoo_run_trained_behind_tracking_features_is_evaluated_behind_them(tmp
         {"gymnasium.wrappers.TimeLimit": {"max_episode_steps": 9}}, {"rov_gym.wrappers.TrackingFeatures": {}}]})
     with pytest.raises(ValueError, match="observation space"):
         resolve_policy(str(other), env)
+    stacked = zoo_run(tmp_path / "c", a, config_extra={"env_wrapper": [
+        {"rov_gym.wrappers.TrackingFeatures": {}}, {"rov_gym.wrappers.TrackingFeatures": {}}]})
+    with pytest.raises(ValueError, match="stacks 2 observation wrappers"):
+        resolve_policy(str(stacked), env)
