@@ -252,7 +252,8 @@ def residual_features(observation: np.ndarray, base_action: np.ndarray, prev_res
     base = np.broadcast_to(np.asarray(base_action, dtype=float).reshape(-1, 6), (n, 6))
     prev = np.broadcast_to(np.asarray(prev_residual, dtype=float).reshape(-1, 6), (n, 6))
     out = np.empty((n, FEATURE_DIM))
-    out[:, :TRACKING_FEATURE_DIM] = tracking_features(obs, **{k: getattr(cfg, k) for k in TRACKING_SCALES})
+    scales = {k: getattr(cfg, k) for k in TRACKING_SCALES}  # ResidualConfig has checked them (finite, > 0)
+    out[:, :TRACKING_FEATURE_DIM] = tracking_features(obs, scales)
     out[:, 27:33] = base
     out[:, 33:39] = prev
     np.clip(out, -cfg.obs_clip, cfg.obs_clip, out=out)

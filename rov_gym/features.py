@@ -25,6 +25,8 @@ policy that sees them meets the same inputs on a 40 s episode as on a 4 s one.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 
 from rov_gym.kinematics import rotation_matrix, ssa
@@ -55,13 +57,11 @@ def euler_rate_to_body(phi: np.ndarray, theta: np.ndarray, x: np.ndarray) -> np.
                     axis=-1)
 
 
-def tracking_features(observation: np.ndarray, **scales: float) -> np.ndarray:
-    """The features of the module docstring from observations ``(n, 31)``: ``float64`` ``(n, 27)``.
-
-    ``scales``: any of :data:`TRACKING_SCALES` (each finite and > 0; the others keep their defaults).
+def tracking_scales(**scales: float) -> dict[str, float]:
+    """All of :data:`TRACKING_SCALES`, with the given ones changed (each finite and > 0).
 
     Raises:
-        ValueError: an observation whose last dimension is not 31, an unknown or non-positive scale.
+        ValueError: an unknown or non-positive scale.
     """
     unknown = sorted(set(scales) - set(TRACKING_SCALES))
     if unknown:
@@ -70,6 +70,19 @@ def tracking_features(observation: np.ndarray, **scales: float) -> np.ndarray:
     bad = {k: v for k, v in s.items() if not (np.isfinite(v) and v > 0)}
     if bad:
         raise ValueError(f"feature scales must be finite and > 0, got {bad}")
+    return s
+
+
+def tracking_features(observation: np.ndarray, scales: Mapping[str, float] = TRACKING_SCALES) -> np.ndarray:
+    """The features of the module docstring from observations ``(n, 31)``: ``float64`` ``(n, 27)``.
+
+    ``scales``: every one of :data:`TRACKING_SCALES`, checked (:func:`tracking_scales` builds them; this
+    function runs on every step and does not check them again).
+
+    Raises:
+        ValueError: an observation whose last dimension is not 31.
+    """
+    s = scales
     obs = np.asarray(observation, dtype=float)
     if obs.ndim != 2 or obs.shape[-1] != OBS_DIM:
         raise ValueError(f"observation must have shape (n, {OBS_DIM}), got {np.shape(observation)}")
@@ -95,4 +108,4 @@ def tracking_features(observation: np.ndarray, **scales: float) -> np.ndarray:
 
 
 __all__ = ["TRACKING_FEATURE_DIM", "TRACKING_SCALES", "euler_rate_to_body", "rotate_in", "symlog",
-           "tracking_features"]
+           "tracking_features", "tracking_scales"]

@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from rov_gym.features import TRACKING_FEATURE_DIM, TRACKING_SCALES, tracking_features
+from rov_gym.features import TRACKING_FEATURE_DIM, tracking_features, tracking_scales
 from rov_gym.spaces import OBS_DIM
 
 
@@ -92,16 +92,15 @@ class TrackingTransform:
         clip = float(clip)
         if not (math.isfinite(clip) and clip > 0):
             raise ValueError(f"clip must be a finite number > 0, got {clip}")
-        tracking_features(np.zeros((1, OBS_DIM)), **scales)  # unknown or bad scales: a named error now
-        self.clip, self.scales = clip, {k: float(v) for k, v in scales.items()}
+        self.clip, self.scales = clip, tracking_scales(**scales)
         self.observation_space = spaces.Box(-clip, clip, (TRACKING_FEATURE_DIM,), np.float32)
 
     def __call__(self, observations: np.ndarray) -> np.ndarray:
-        out = tracking_features(observations, **self.scales)
+        out = tracking_features(observations, self.scales)
         return np.clip(out, -self.clip, self.clip).astype(np.float32)
 
     def __repr__(self) -> str:
-        return f"TrackingFeatures(clip={self.clip:g}, {({**TRACKING_SCALES, **self.scales})})"
+        return f"TrackingFeatures(clip={self.clip:g}, {self.scales})"
 
 
 def replayed_observation(wrapper_name: str, kwargs: Mapping[str, Any] | None = None
