@@ -190,11 +190,8 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
     def _info(self, diverged: np.ndarray, pitch: np.ndarray) -> dict[str, Any]:
         sim = self.sim
         row = sim.hand_out_outputs()[1][0]  # fresh every step, never written again by the simulator
-        if self._has_flags:
-            flags = row > 0.5  # one comparison for every flag part
-            arrays = {key: (flags if flag else row)[part] for key, part, flag in self._info_parts}
-        else:
-            arrays = {key: row[part] for key, part in sim.info_slices.items()}
+        flags = row > 0.5 if self._has_flags else None  # one comparison for every flag part
+        arrays = {key: (flags if flag else row)[part] for key, part, flag in self._info_parts}
         return {
             "t": int(sim.step_count[0]) * sim.dt,
             **arrays,
