@@ -12,7 +12,7 @@ environments:
 
 Randomness: each environment has its own generator state (``rng``, splitmix64, seeded at reset from the
 environment's NumPy generator), so a run does not depend on how environments are batched. Normal draws use
-Marsaglia's polar method.
+Marsaglia and Tsang's ziggurat.
 """
 
 from __future__ import annotations
@@ -140,15 +140,53 @@ def uniform(rng, i):
     return float(_next_u64(rng, i) >> _S11) * _TWO_M53
 
 
+def _ziggurat_tables(n_layers: int = 256, r: float = 3.6541528853610088, v: float = 0.00492867323399,
+                     bits: int = 52) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Marsaglia and Tsang's (2000) ziggurat for ``exp(-x^2/2)``: ``n_layers`` strips of area ``v``, the base strip
+    ending at ``r`` with the tail; ``k`` the fast-acceptance bounds on a ``bits``-bit integer, ``w`` its scale per
+    strip, ``f`` the density at the strip edges (their ``zigset``, with NumPy's 256 strips and 52-bit mantissa)."""
+    m = 2.0**bits
+    k, w, f = np.zeros(n_layers, np.uint64), np.zeros(n_layers), np.zeros(n_layers)
+    dn = tn = r
+    q = v / np.exp(-0.5 * dn * dn)
+    k[0] = np.uint64((dn / q) * m)
+    w[0], w[-1] = q / m, dn / m
+    f[0], f[-1] = 1.0, np.exp(-0.5 * dn * dn)
+    for i in range(n_layers - 2, 0, -1):
+        dn = np.sqrt(-2.0 * np.log(v / dn + np.exp(-0.5 * dn * dn)))
+        k[i + 1] = np.uint64((dn / tn) * m)
+        tn = dn
+        f[i] = np.exp(-0.5 * dn * dn)
+        w[i] = dn / m
+    return k, w, f
+
+
+_ZIG_K, _ZIG_W, _ZIG_F = _ziggurat_tables()
+_ZIG_R = 3.6541528853610088
+_M8, _M52 = np.uint64(0xFF), np.uint64(0x000FFFFFFFFFFFFF)
+_S8, _S9, _ONE = np.uint64(8), np.uint64(9), np.uint64(1)
+
+
 @nb.njit(inline="always", **_JIT)
 def normal(rng, i):
-    """Standard normal by Marsaglia's polar method."""
+    """Standard normal by the ziggurat (:func:`_ziggurat_tables`): one 64-bit draw (strip, sign, 52-bit abscissa)
+    returns in 99 % of the calls; the wedges and the tail (Marsaglia's exponential method) take extra uniforms."""
     while True:
-        u = 2.0 * uniform(rng, i) - 1.0
-        v = 2.0 * uniform(rng, i) - 1.0
-        s = u * u + v * v
-        if 0.0 < s < 1.0:
-            return u * np.sqrt(-2.0 * np.log(s) / s)
+        bits = _next_u64(rng, i)
+        layer = int(bits & _M8)
+        negative = ((bits >> _S8) & _ONE) != 0
+        mag = (bits >> _S9) & _M52
+        x = float(mag) * _ZIG_W[layer]
+        if mag < _ZIG_K[layer]:
+            return -x if negative else x
+        if layer == 0:
+            while True:  # the tail beyond r
+                xx = -np.log1p(-uniform(rng, i)) / _ZIG_R
+                yy = -np.log1p(-uniform(rng, i))
+                if yy + yy > xx * xx:
+                    return -(_ZIG_R + xx) if negative else _ZIG_R + xx
+        if (_ZIG_F[layer - 1] - _ZIG_F[layer]) * uniform(rng, i) + _ZIG_F[layer] < np.exp(-0.5 * x * x):
+            return -x if negative else x
 
 
 @nb.njit(**_JIT)

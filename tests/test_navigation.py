@@ -159,13 +159,18 @@ def test_estimator_tracks_the_true_state_within_its_covariance():
 
 
 def test_the_heading_bias_estimate_is_what_keeps_the_filter_consistent():
-    """Without the heading-bias state the AHRS bias turns the DVL velocity by a constant angle the white-noise
-    model does not carry: more horizontal errors leave the filter's 3 sigma (measured 96.4 % against the shipped
-    filter's 99.5 % in this manoeuvre; 67 % against 99.8 % in closed loop, docs/ocean.md "Diagnosis")."""
-    r = _estimator_errors({"heading_bias": False})
-    inside = _inside_3_sigma(r)
-    assert inside[:2].min() < 0.975, inside
-    assert (r["err"][..., :2] ** 2 / r["var"][..., :2]).mean() > 1.6
+    """A constant 5 deg (std) AHRS heading bias turns the DVL velocity by an angle the white-noise model does not
+    carry. Without the heading-bias state more horizontal errors leave the filter's 3 sigma and the position error
+    grows (measured in this manoeuvre: 97.8 % inside against the shipped filter's 100 %, 0.053 m RMS against 0.035;
+    in closed loop 67 % against 99.8 %, docs/ocean.md "Diagnosis")."""
+    ahrs = {"bias": "gauss_markov", "bias_std": (0.0, 0.0, np.deg2rad(5.0)), "bias_tau": 1e9}
+    without, shipped = (_estimator_errors({"heading_bias": on}, ahrs=ahrs) for on in (False, True))
+    assert _inside_3_sigma(without)[:2].min() < 0.985 < 0.995 < _inside_3_sigma(shipped)[:2].min()
+
+    def rms(r: dict) -> float:
+        return float(np.sqrt(np.mean(r["err"][..., :2] ** 2)))
+
+    assert rms(without) > 1.3 * rms(shipped)
 
 
 def test_the_filter_estimates_a_constant_ahrs_heading_bias():

@@ -43,6 +43,26 @@ def _advance(rt: OceanRuntime, a: dict) -> None:
     a["step"] += 1
 
 
+# ------------------------------------------------------------------ random numbers
+def test_the_compiled_normal_generator_is_standard_normal():
+    """The ziggurat's draws: moments, Kolmogorov-Smirnov, 40 bins (chi-square) and the tail beyond the base strip
+    (its own code path) against the standard normal, on 10^6 draws of one stream."""
+    from scipy import stats
+
+    x = ok.draw_normals(np.array([2026], dtype=np.uint64), 0, 1_000_000)
+    n = x.size
+    assert abs(x.mean()) < 4 / np.sqrt(n)
+    assert x.var() == pytest.approx(1.0, abs=4 * np.sqrt(2 / n))
+    assert abs(stats.kurtosis(x)) < 4 * np.sqrt(24 / n)
+    assert stats.kstest(x, "norm").pvalue > 1e-3
+    edges = np.r_[-np.inf, np.linspace(-3, 3, 39), np.inf]
+    expected = n * np.diff(stats.norm.cdf(edges))
+    assert stats.chisquare(np.histogram(x, edges)[0], expected).pvalue > 1e-3
+    p_tail = 2 * stats.norm.sf(ok._ZIG_R)
+    assert abs(np.sum(np.abs(x) > ok._ZIG_R) - n * p_tail) < 5 * np.sqrt(n * p_tail)
+    assert np.sum(x > ok._ZIG_R) > 0 and np.sum(x < -ok._ZIG_R) > 0
+
+
 # ------------------------------------------------------------------ current
 def _speed_series(model: CurrentModel, dt: float, n_env: int, n_steps: int) -> np.ndarray:
     rt, a = _runtime(OceanConditions(current=model), n_env, dt)
