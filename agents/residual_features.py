@@ -110,6 +110,10 @@ class ResidualConfig:
         pos_scale, att_scale, lin_vel_scale, ang_vel_scale, surface_scale: Scales ``s`` of the symlog features;
             likewise ``ref_lin_vel_scale``, ``ref_ang_vel_scale``, ``ref_lin_acc_scale``, ``ref_ang_acc_scale``.
         obs_clip: Features are clipped to ``[-obs_clip, obs_clip]``.
+        residual_gate: Position error (m) above which the wrench residual fades out (0: never): its authority is
+            scaled by ``clip(2 - |e_p| / residual_gate, 0, 1)`` at every control step, full up to the gate and none
+            beyond twice it. The residual is a tracking correction: in the saturated approach M4 alone drives the
+            vehicle (an ungated residual slows the approach: docs/learned.md).
     """
 
     authority: float | tuple[float, ...] = 0.3
@@ -130,6 +134,7 @@ class ResidualConfig:
     gain_range: float = 4.0
     error_integral: bool = False
     integral_scale: float = 0.05
+    residual_gate: float = 0.0
 
     def __post_init__(self) -> None:
         mod = (self.modulation,) if isinstance(self.modulation, str) else tuple(self.modulation)
@@ -155,7 +160,10 @@ class ResidualConfig:
             if f.name in ("authority", "hold", "base_state", "modulation", "error_integral"):
                 continue
             v = float(getattr(self, f.name))
-            if not np.isfinite(v) or v <= 0:
+            if f.name == "residual_gate":
+                if not np.isfinite(v) or v < 0:
+                    raise ValueError(f"residual_gate must be finite and >= 0 (m; 0: no gate), got {v!r}")
+            elif not np.isfinite(v) or v <= 0:
                 raise ValueError(f"{f.name} must be finite and > 0, got {v!r}")
 
     @property
@@ -327,7 +335,8 @@ def error_integral_features(integral: np.ndarray, observation: np.ndarray, confi
 
 def combine_actions(base_action: np.ndarray, residual: np.ndarray, authority: np.ndarray) -> np.ndarray:
     """``clip(base + authority * clip(residual, -1, 1), -1, 1)``, computed in float64 and returned as ``float32``
-    (the dtype of the action space and of the agents' actions): exactly ``base`` for a zero residual."""
+    (the dtype of the action space and of the agents' actions): exactly ``base`` for a zero residual.
+    ``authority``: ``(6,)``, or ``(n, 6)`` per environment."""
     res = np.clip(np.asarray(residual, dtype=float), -1.0, 1.0)
     return np.clip(np.asarray(base_action, dtype=float) + authority * res, -1.0, 1.0).astype(np.float32)
 
@@ -455,9 +464,19 @@ class ResidualStepper:
             self.modulation[index] = modulation_multipliers(self.modulation_action[index], self.config)
 
     def act(self) -> np.ndarray:
-        """This control step's ``float32`` ``(n, 6)`` action :func:`combine_actions` (base, held residual)."""
+        """This control step's ``float32`` ``(n, 6)`` action :func:`combine_actions` (base, held residual, the
+        authority gated by the position error with ``residual_gate``)."""
         self.counter += 1
-        return combine_actions(self.base_action, self.residual, self.authority)
+        return combine_actions(self.base_action, self.residual, self.gated_authority())
+
+    def gated_authority(self) -> np.ndarray:
+        """The wrench residual's authority at this control step: ``(6,)``, or ``(n, 6)`` with ``residual_gate``
+        (``ResidualConfig``)."""
+        gate = self.config.residual_gate
+        if gate <= 0:
+            return self.authority
+        error = np.linalg.norm(self.observation[:, 0:3] - self.observation[:, 12:15], axis=1)
+        return self.authority * np.clip(2.0 - error / gate, 0.0, 1.0)[:, None]
 
 
 class ZeroPolicy:

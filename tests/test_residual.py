@@ -70,6 +70,30 @@ def test_config_validation_and_round_trip():
         ResidualConfig.from_dict({"nope": 1})
 
 
+def test_residual_gate_fades_the_wrench_residual_with_the_position_error():
+    """``residual_gate`` g: full authority for |e_p| <= g, linear to none at 2 g, none beyond; the zero residual and
+    the base command untouched; bad gates named."""
+    from agents.residual_features import ResidualStepper, ZeroPolicy
+
+    gate = 0.1
+    stepper = ResidualStepper(ZeroPolicy(), ResidualConfig(authority=0.5, residual_gate=gate))
+    errors = np.array([0.0, 0.05, 0.1, 0.15, 0.2, 3.0])
+    obs = np.zeros((errors.size, 31))
+    obs[:, 0] = errors * 0.6  # |e_p| = errors, split over x and z
+    obs[:, 2] = errors * 0.8
+    stepper.observe(obs, np.ones(errors.size, dtype=bool))
+    stepper.hold(np.ones((errors.size, 6)))
+    expected = 0.5 * np.array([1.0, 1.0, 1.0, 0.5, 0.0, 0.0])
+    assert np.allclose(stepper.act(), expected[:, None] * np.ones(6), atol=1e-7)
+    ungated = ResidualStepper(ZeroPolicy(), ResidualConfig(authority=0.5))
+    ungated.observe(obs, np.ones(errors.size, dtype=bool))
+    ungated.hold(np.ones((errors.size, 6)))
+    assert np.allclose(ungated.act(), 0.5)
+    for bad in (-0.1, np.inf, np.nan):
+        with pytest.raises(ValueError, match="residual_gate"):
+            ResidualConfig(residual_gate=bad)
+
+
 def test_sb3_and_gymnasium_check_env():
     from gymnasium.utils.env_checker import check_env as gym_check_env
     from stable_baselines3.common.env_checker import check_env

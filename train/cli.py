@@ -97,6 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
     for name in ("leakage_max", "gain_range"):
         p.add_argument("--" + name.replace("_", "-"), type=real_type(0.0, strict_minimum=True), default=None,
                        help=f"ResidualConfig.{name} (the modulation maps)")
+    p.add_argument("--residual-gate", type=real_type(0.0), default=None, metavar="METRES",
+                   help="ResidualConfig.residual_gate: the wrench residual fades out above this position error "
+                        "(none beyond twice it; default 0: never)")
     p.add_argument("--start-leakage", type=real_type(0.0), nargs="+", default=None, metavar="L",
                    help="with --modulation leakage: the new policy's deterministic action starts at this added "
                         "leakage (1 or 6 values, per DOF, at most leakage_max; the zero action stays M4): training "
@@ -179,7 +182,7 @@ def residual_config(args: argparse.Namespace) -> tuple[ResidualConfig, RewardSha
         res_kwargs["modulation"] = tuple(args.modulation)
     if getattr(args, "error_integral", None) is not None:
         res_kwargs["error_integral"] = bool(args.error_integral)
-    for key in ("leakage_max", "gain_range"):
+    for key in ("leakage_max", "gain_range", "residual_gate"):
         if getattr(args, key, None) is not None:
             res_kwargs[key] = getattr(args, key)
     rew_kwargs = dict(defaults["reward"])
