@@ -95,6 +95,31 @@ def test_resume_continues_step_count(tmp_path):
     assert steps == sorted(steps) and steps[0] == 0 and steps[-1] > first["num_timesteps"]
 
 
+def test_init_from_starts_a_new_run_at_a_saved_policy(tmp_path, cli_error):
+    """``--init-from``: a new run (step 0, its own objective) whose policy is the saved model's, recorded in its
+    config; another network shape is refused, naming the parameter."""
+    first = tmp_path / "first"
+    main(cli("ppo", first, 200, "--eval-freq", "0", "--checkpoint-freq", "0"))
+    source = ALGORITHMS["ppo"].load(first / "model.zip", device="cpu")
+    second = tmp_path / "second"
+    args = build_parser().parse_args(cli("ppo", second, 1, "--init-from", str(first / "model.zip"), "--eval-freq",
+                                         "0", "--checkpoint-freq", "0", "--log-weight", "1"))
+    from train.cli import _environments, _model, _new_config
+
+    config = _new_config(args, None)
+    model = _model(config, _environments(config)[0], None)
+    assert config["init_from"] == str((first / "model.zip").resolve())
+    obs = features(dim=model.observation_space.shape[0])
+    assert np.array_equal(model.predict(obs, deterministic=True)[0], source.predict(obs, deterministic=True)[0])
+    assert model.num_timesteps == 0
+    wide = cli("ppo", tmp_path / "wide", 100, "--init-from", str(first / "model.zip"), "--eval-freq", "0")
+    wide[wide.index('net_arch={"pi": [16], "vf": [16]}')] = 'net_arch={"pi": [32], "vf": [16]}'
+    status, line = cli_error(main, wide)
+    assert status == 2 and "its net_arch is {'pi': [16], 'vf': [16]}, this run's is {'pi': [32], 'vf': [16]}" in line
+    status, line = cli_error(main, cli("ppo", tmp_path / "none", 100, "--init-from", str(tmp_path / "no.zip")))
+    assert status == 2 and "--init-from must name a saved SB3 model" in line
+
+
 def test_output_dir_not_overwritten(tmp_path, cli_error):
     out = tmp_path / "run"
     out.mkdir()

@@ -72,6 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its newest complete checkpoint (also after a kill)")
+    p.add_argument("--init-from", default=None, metavar="MODEL_ZIP",
+                   help="a new run whose policy starts from this saved SB3 model's weights (same algorithm and "
+                        "shapes; e.g. a run's model.zip or best/best_model.zip): train on with another objective")
     p.add_argument("--overwrite", action="store_true",
                    help="replace an existing run directory --out (once the new run is complete)")
     p.add_argument("--seed", type=integer_type(0), default=0)
@@ -231,6 +234,8 @@ def check_arguments(args: argparse.Namespace) -> None:
     residual_config(args)
     hyperparameters(args.algo, _parse_hp(args.hp), n_envs=args.n_envs)
     start_action(args)
+    if args.init_from is not None:
+        _check_init_from(args)
     n_seeds = len(get_scenario(args.scenario).validation_seeds)
     if args.eval_freq > 0 and args.n_eval > n_seeds:
         raise ValueError(f"--n-eval must be at most {n_seeds} (the validation_seeds of scenario "
@@ -338,9 +343,47 @@ def _new_config(args: argparse.Namespace, replaces: Path | None) -> dict[str, An
                  "eval_freq": args.eval_freq, "deterministic": True},
         "checkpoint_freq": args.checkpoint_freq, "threads": args.threads, "vecnormalize": False,
         "feature_dim": residual.feature_dim, "start_action": start_action(args),
+        **({"init_from": str(Path(args.init_from).resolve())} if args.init_from is not None else {}),
         "num_timesteps": 0, "segments": [], "wall_time_s": 0.0,
         **({"replaces": str(replaces)} if replaces is not None else {}),
     }
+
+
+def _check_init_from(args: argparse.Namespace) -> None:
+    """``--init-from`` names a saved model of this run's algorithm with its observation, action and network."""
+    from train.algos import ALGORITHMS, hyperparameters
+
+    path = args.init_from
+    if not Path(path).is_file():
+        raise ValueError(f"--init-from must name a saved SB3 model (.zip), got {path!r}: no such file")
+    try:
+        source = ALGORITHMS[args.algo].load(path, device="cpu")
+    except Exception as exc:  # SB3 raises whatever the zip's contents give (KeyError, ValueError, ...)
+        raise ValueError(f"--init-from {path}: not a saved {args.algo} model ({exc})") from exc
+    residual, _ = residual_config(args)
+    net_arch = hyperparameters(args.algo, _parse_hp(args.hp), n_envs=args.n_envs).get("net_arch")
+    theirs = {"observation": source.observation_space.shape, "action": source.action_space.shape,
+              "net_arch": source.policy_kwargs.get("net_arch")}
+    mine = {"observation": (residual.feature_dim,), "action": (residual.action_dim,), "net_arch": net_arch}
+    for key, value in mine.items():
+        if theirs[key] != value:
+            raise ValueError(f"--init-from {path}: its {key} is {theirs[key]}, this run's is {value}")
+
+
+def init_policy_from(model: Any, path: str) -> None:
+    """Set ``model``'s policy weights to those of the saved model at ``path`` (same algorithm, same shapes)."""
+    try:
+        source = type(model).load(path, device="cpu")
+    except Exception as exc:  # SB3 raises whatever the zip's contents give (KeyError, ValueError, ...)
+        raise ValueError(f"--init-from {path}: not a saved {type(model).__name__} model ({exc})") from exc
+    mine, theirs = model.policy.state_dict(), source.policy.state_dict()
+    for key in mine:
+        if key not in theirs or theirs[key].shape != mine[key].shape:
+            got = tuple(theirs[key].shape) if key in theirs else "missing"
+            raise ValueError(f"--init-from {path}: policy parameter {key} has shape {got}, this run's is "
+                             f"{tuple(mine[key].shape)} (features, action or network differ)")
+    model.policy.load_state_dict(theirs)
+    print(f"policy initialised from {path} ({source.num_timesteps} steps)", flush=True)
 
 
 def _resumed_config(args: argparse.Namespace, argv: list[str], out: Path) -> dict[str, Any]:
@@ -406,8 +449,11 @@ def _model(config: dict[str, Any], train_env: Any, checkpoint: Any) -> Any:
     from train.algos import ALGORITHMS, build_model
 
     if checkpoint is None:
-        return build_model(config["algo"], train_env, config["hyperparameters"], seed=int(config["seed"]),
-                           start_action=config.get("start_action"))
+        model = build_model(config["algo"], train_env, config["hyperparameters"], seed=int(config["seed"]),
+                            start_action=config.get("start_action"))
+        if config.get("init_from"):
+            init_policy_from(model, config["init_from"])
+        return model
     model = ALGORITHMS[config["algo"]].load(checkpoint.model, env=train_env, device="cpu")
     if checkpoint.replay_buffer is not None:
         model.load_replay_buffer(checkpoint.replay_buffer)
