@@ -97,21 +97,29 @@ def test_resume_continues_step_count(tmp_path):
 
 def test_init_from_starts_a_new_run_at_a_saved_policy(tmp_path, cli_error):
     """``--init-from``: a new run (step 0, its own objective) whose policy is the saved model's, recorded in its
-    config; another network shape is refused, naming the parameter."""
+    config; its shipped validation curve continues the first run's; another network shape is refused, naming it."""
+    from train.cli import _environments, _model, _new_config
+    from train.ship import validation_curve
+
     first = tmp_path / "first"
-    main(cli("ppo", first, 200, "--eval-freq", "0", "--checkpoint-freq", "0"))
+    main(cli("ppo", first, 400, "--checkpoint-freq", "0"))
     source = ALGORITHMS["ppo"].load(first / "model.zip", device="cpu")
     second = tmp_path / "second"
-    args = build_parser().parse_args(cli("ppo", second, 1, "--init-from", str(first / "model.zip"), "--eval-freq",
-                                         "0", "--checkpoint-freq", "0", "--log-weight", "1"))
-    from train.cli import _environments, _model, _new_config
-
-    config = _new_config(args, None)
+    argv = cli("ppo", second, 400, "--init-from", str(first / "model.zip"), "--checkpoint-freq", "0",
+               "--log-weight", "1")
+    config = _new_config(build_parser().parse_args(argv), None)
+    assert config["init_from"] == {"model": str((first / "model.zip").resolve()),
+                                   "num_timesteps": source.num_timesteps, "run": str(first.resolve())}
     model = _model(config, _environments(config)[0], None)
-    assert config["init_from"] == str((first / "model.zip").resolve())
     obs = features(dim=model.observation_space.shape[0])
     assert np.array_equal(model.predict(obs, deterministic=True)[0], source.predict(obs, deterministic=True)[0])
     assert model.num_timesteps == 0
+    main(argv)
+    before, after = validation_curve(first), validation_curve(second)
+    n = len(before["timesteps"])
+    own_steps = json.loads((second / "config.json").read_text())["num_timesteps"]
+    assert after["timesteps"][:n] == before["timesteps"] and after["timesteps"][-1] == source.num_timesteps + own_steps
+    assert np.all(np.diff(after["timesteps"]) > 0)
     wide = cli("ppo", tmp_path / "wide", 100, "--init-from", str(first / "model.zip"), "--eval-freq", "0")
     wide[wide.index('net_arch={"pi": [16], "vf": [16]}')] = 'net_arch={"pi": [32], "vf": [16]}'
     status, line = cli_error(main, wide)

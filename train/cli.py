@@ -43,6 +43,7 @@ import shlex
 import signal
 import sys
 import time
+import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -343,7 +344,7 @@ def _new_config(args: argparse.Namespace, replaces: Path | None) -> dict[str, An
                  "eval_freq": args.eval_freq, "deterministic": True},
         "checkpoint_freq": args.checkpoint_freq, "threads": args.threads, "vecnormalize": False,
         "feature_dim": residual.feature_dim, "start_action": start_action(args),
-        **({"init_from": str(Path(args.init_from).resolve())} if args.init_from is not None else {}),
+        **({"init_from": init_from_record(args.init_from)} if args.init_from is not None else {}),
         "num_timesteps": 0, "segments": [], "wall_time_s": 0.0,
         **({"replaces": str(replaces)} if replaces is not None else {}),
     }
@@ -368,6 +369,16 @@ def _check_init_from(args: argparse.Namespace) -> None:
     for key, value in mine.items():
         if theirs[key] != value:
             raise ValueError(f"--init-from {path}: its {key} is {theirs[key]}, this run's is {value}")
+
+
+def init_from_record(path: str) -> dict[str, Any]:
+    """What a run started with ``--init-from`` records of its start: the model, its RL steps and the training run
+    that saved it (the directory above it holding a ``config.json``; ``None`` if there is none)."""
+    model = Path(path).resolve()
+    with zipfile.ZipFile(model) as saved:  # SB3's zip: its "data" entry (JSON) holds the step count
+        steps = int(json.loads(saved.read("data")).get("num_timesteps", 0))
+    run = next((str(d) for d in (model.parent, model.parent.parent) if (d / "config.json").is_file()), None)
+    return {"model": str(model), "num_timesteps": steps, "run": run}
 
 
 def init_policy_from(model: Any, path: str) -> None:
@@ -452,7 +463,7 @@ def _model(config: dict[str, Any], train_env: Any, checkpoint: Any) -> Any:
         model = build_model(config["algo"], train_env, config["hyperparameters"], seed=int(config["seed"]),
                             start_action=config.get("start_action"))
         if config.get("init_from"):
-            init_policy_from(model, config["init_from"])
+            init_policy_from(model, config["init_from"]["model"])
         return model
     model = ALGORITHMS[config["algo"]].load(checkpoint.model, env=train_env, device="cpu")
     if checkpoint.replay_buffer is not None:

@@ -41,6 +41,7 @@ def ship(run_dir: str | Path, which: str = "best", name: str = "m4_residual", co
     run_cfg = json.loads((run / "config.json").read_text())
     meta["run"] = {"out": str(run), "num_timesteps": run_cfg["num_timesteps"], "wall_time_s": run_cfg["wall_time_s"],
                    "segments": run_cfg["segments"], "eval": run_cfg["eval"], "residual": run_cfg["residual"],
+                   **({"init_from": run_cfg["init_from"]} if run_cfg.get("init_from") else {}),
                    "validation_curve": validation_curve(run)}
     if compare:
         rep = json.loads(Path(compare).read_text())
@@ -53,13 +54,27 @@ def ship(run_dir: str | Path, which: str = "best", name: str = "m4_residual", co
 
 def validation_curve(run: str | Path) -> dict[str, list[float]]:
     """The run's validation record (``eval_metrics.csv``) as columns of floats, sorted by RL steps: what the
-    learning-curve figure of ``python -m evaluate learned`` draws from the shipped ``.json``."""
+    learning-curve figure of ``python -m evaluate learned`` draws from the shipped ``.json``.
+
+    A run started ``--init-from`` another run's model continues that run's curve: the earlier run's rows up to the
+    model's steps, then this run's from the model's steps on (its step-0 row is that model again). Its
+    ``mean_reward`` column is each run's own objective.
+    """
     from train.callbacks import read_eval_csv
 
     rows = sorted(read_eval_csv(Path(run) / "eval_metrics.csv"), key=lambda r: float(r["timesteps"]))
     if not rows:
         return {}
-    return {key: [float(r[key]) if r.get(key) not in (None, "") else float("nan") for r in rows] for key in rows[0]}
+    curve = {key: [float(r[key]) if r.get(key) not in (None, "") else float("nan") for r in rows] for key in rows[0]}
+    start = json.loads((Path(run) / "config.json").read_text()).get("init_from")
+    if not start or not start.get("run") or not (Path(start["run"]) / "eval_metrics.csv").is_file():
+        return curve
+    before, offset = validation_curve(start["run"]), float(start["num_timesteps"])
+    keep = [i for i, t in enumerate(before.get("timesteps", [])) if t <= offset]
+    later = [i for i, t in enumerate(curve["timesteps"]) if t > 0]
+    shift = {"timesteps": offset, "wall_time_s": before["wall_time_s"][keep[-1]] if keep else 0.0}
+    return {key: [before[key][i] if key in before else float("nan") for i in keep]
+            + [curve[key][i] + shift.get(key, 0.0) for i in later] for key in curve}
 
 
 def ship_family(runs: list[str | Path], name: str, label: str, dest: str | Path | None = None) -> Path:
