@@ -117,12 +117,12 @@ def main(argv: list[str] | None = None) -> int:
     import numba
     import torch
 
-    torch.set_num_threads(1)
     if args.sim_threads:
         numba.set_num_threads(args.sim_threads)
+    torch.set_num_threads(numba.get_num_threads())  # python -m train's default: torch takes the simulator's cores
     n = args.n_envs
     print(f"# bench_train: {platform.node()} {os.cpu_count()} CPUs, numba threads {numba.get_num_threads()}, "
-          f"torch threads 1, {n} envs, field + M4, hold 5 (one RL step = 50 ms)", flush=True)
+          f"torch threads {torch.get_num_threads()}, {n} envs, field + M4, hold 5 (one RL step = 50 ms)", flush=True)
     rows: list[tuple[str, float]] = []
 
     def add(label: str, rate: float) -> None:

@@ -120,7 +120,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="validation episodes per evaluation (the scenario's first validation seeds, one batch)")
     p.add_argument("--checkpoint-freq", type=integer_type(0), default=500_000,
                    help="RL steps between checkpoints (0: none)")
-    p.add_argument("--threads", type=integer_type(1), default=1, help="torch threads (default 1)")
+    p.add_argument("--threads", type=integer_type(1), default=None,
+                   help="torch threads (default: the simulator's, numba's or --sim-threads: the rollout and the "
+                        "update take turns on the same cores)")
     p.add_argument("--sim-threads", type=integer_type(1), default=None,
                    help="numba threads of the simulator (default numba's: all cores; 1 is faster on a busy machine)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -316,13 +318,15 @@ def _train(args: argparse.Namespace, argv: list[str] | None, out: Path, resume: 
 
 
 def _set_threads(args: argparse.Namespace) -> None:
+    """numba's threads (``--sim-threads``), then torch's (``--threads``, default as many as numba's)."""
+    import numba
     import torch
 
-    torch.set_num_threads(max(1, args.threads))
     if args.sim_threads:
-        import numba
-
         numba.set_num_threads(args.sim_threads)
+    if args.threads is None:
+        args.threads = numba.get_num_threads()
+    torch.set_num_threads(max(1, args.threads))
 
 
 def _new_config(args: argparse.Namespace, replaces: Path | None) -> dict[str, Any]:
