@@ -154,6 +154,7 @@ def plot_learning_curves(names: Sequence[str], out_png: Path, workers: int = 1) 
         if metric in m4_value:
             ax.axhline(m4_value[metric], color="k", ls="--", lw=1, label="M4")
         ax.set_xscale("symlog", linthresh=1e5)
+        ax.set_xlim(left=0.0)
         if metric in drawn:
             ax.set_yscale("log")
         ax.set_xlabel("RL steps")
