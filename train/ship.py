@@ -66,7 +66,8 @@ def validation_curve(run: str | Path) -> dict[str, list[float]]:
     if not rows:
         return {}
     curve = {key: [float(r[key]) if r.get(key) not in (None, "") else float("nan") for r in rows] for key in rows[0]}
-    start = json.loads((Path(run) / "config.json").read_text()).get("init_from")
+    config = Path(run) / "config.json"
+    start = json.loads(config.read_text()).get("init_from") if config.is_file() else None
     if not start or not start.get("run") or not (Path(start["run"]) / "eval_metrics.csv").is_file():
         return curve
     before, offset = validation_curve(start["run"]), float(start["num_timesteps"])
