@@ -140,9 +140,9 @@ def _inside_3_sigma(r: dict) -> np.ndarray:
 
 def test_estimator_tracks_the_true_state_within_its_covariance():
     """Over 20 s of the ocean-nav sensors, the position and attitude errors stay within 3 sigma of the filter's own
-    variance (measured, 16 envs: 99.4-100 % horizontally, 99.8 % in depth, 98.9 % in roll, 99.8 % in pitch, 99.7 % in
-    heading; mean e^2/sigma^2 1.13 and 1.32 horizontally, 1.22 and 0.96 in roll and pitch), and the position beats
-    the raw USBL fix by far (0.04 against 0.6 m RMS).
+    variance (measured, 16 envs: 100 % horizontally, 99.7 % in depth, 99.6 % in roll, 99.2 % in pitch, 100 % in
+    heading; mean e^2/sigma^2 0.71 and 1.07 horizontally, 1.13 and 1.12 in roll and pitch), and the position beats
+    the raw USBL fix by far (0.03 against 0.6 m RMS).
 
     The manoeuvre spins at ~2 rad/s with ~0.3 rad of pitch: ``r tan(theta)`` couples the yaw rate into the roll
     rate, so the attitude prediction must take ``T(Theta)`` half a step ahead and the mean of two gyro samples;
