@@ -140,7 +140,10 @@ def uniform(rng, i):
     return float(_next_u64(rng, i) >> _S11) * _TWO_M53
 
 
-def _ziggurat_tables(n_layers: int = 256, r: float = 3.6541528853610088, v: float = 0.00492867323399,
+_ZIG_R = 3.6541528853610088  # where the base strip's tail starts (NumPy's 256-strip ziggurat)
+
+
+def _ziggurat_tables(n_layers: int = 256, r: float = _ZIG_R, v: float = 0.00492867323399,
                      bits: int = 52) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Marsaglia and Tsang's (2000) ziggurat for ``exp(-x^2/2)``: ``n_layers`` strips of area ``v``, the base strip
     ending at ``r`` with the tail; ``k`` the fast-acceptance bounds on a ``bits``-bit integer, ``w`` its scale per
@@ -162,7 +165,6 @@ def _ziggurat_tables(n_layers: int = 256, r: float = 3.6541528853610088, v: floa
 
 
 _ZIG_K, _ZIG_W, _ZIG_F = _ziggurat_tables()
-_ZIG_R = 3.6541528853610088
 _M8, _M52 = np.uint64(0xFF), np.uint64(0x000FFFFFFFFFFFFF)
 _S8, _S9, _ONE = np.uint64(8), np.uint64(9), np.uint64(1)
 

@@ -198,18 +198,26 @@ def test_returned_arrays_are_never_written_again(mode, rng):
     assert len(seen) == 2
 
 
+def _observations_with_kernel(make_venv, kernel, force, steps: int) -> np.ndarray:
+    """The observations of ``steps`` seeded random-action steps (from reset, seed 3) of ``make_venv()`` with its
+    compiled step ``kernel(venv)`` forced to ``force`` ("serial", "threaded" or ``None``: chosen by speed)."""
+    venv = make_venv()
+    kernel(venv).force = force
+    obs, _ = venv.reset(seed=3)
+    out = [obs]
+    for a in np.random.default_rng(0).uniform(-1, 1, (steps, venv.num_envs, 6)):
+        out.append(venv.step(a)[0])
+    return np.array(out)
+
+
 def test_the_ocean_kernels_serial_and_threaded_give_the_same_bits():
     """Everything on (``ocean-fault``: current, waves, navigation, a thruster fault) through the one compiled
     call per step, split in chunks across threads or not."""
-    runs = {}
-    for force in ("serial", "threaded"):
-        venv = ROVTrackVectorEnv(70, scenario="ocean-fault", duration=0.6)
-        venv.sim.ocean._step_kernel.force = force
-        obs, _ = venv.reset(seed=3)
-        out = [obs]
-        for a in np.random.default_rng(0).uniform(-1, 1, (70, 70, 6)):
-            out.append(venv.step(a)[0])
-        runs[force] = np.array(out)
+    def kernel(venv):
+        return venv.sim.ocean._step_kernel
+
+    runs = {force: _observations_with_kernel(lambda: ROVTrackVectorEnv(70, scenario="ocean-fault", duration=0.6),
+                                             kernel, force, 70) for force in ("serial", "threaded")}
     np.testing.assert_array_equal(runs["serial"], runs["threaded"])
 
 
@@ -217,15 +225,9 @@ def test_serial_and_threaded_kernels_are_bit_identical_and_chosen_by_speed(rng):
     """The simulator picks its serial or threaded kernel by measured speed: both must give the same bits."""
     from rov_gym.kernel_dispatch import SerialOrThreaded
 
-    runs = {}
-    for force in ("serial", "threaded", None):
-        venv = ROVTrackVectorEnv(70, **FIELD_SHORT)
-        venv.sim._step_kernel.force = force
-        obs, _ = venv.reset(seed=3)
-        out = [obs]
-        for a in np.random.default_rng(0).uniform(-1, 1, (130, 70, 6)):
-            out.append(venv.step(a)[0])
-        runs[force] = np.array(out)
+    runs = {force: _observations_with_kernel(lambda: ROVTrackVectorEnv(70, **FIELD_SHORT),
+                                             lambda venv: venv.sim._step_kernel, force, 130)
+            for force in ("serial", "threaded", None)}
     np.testing.assert_array_equal(runs["serial"], runs["threaded"])
     np.testing.assert_array_equal(runs[None], runs["serial"])
     # the chooser: a version that is slower loses its turn, and is probed again later

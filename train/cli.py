@@ -391,13 +391,10 @@ def init_policy_from(model: Any, path: str) -> None:
         source = type(model).load(path, device="cpu")
     except Exception as exc:  # SB3 raises whatever the zip's contents give (KeyError, ValueError, ...)
         raise ValueError(f"--init-from {path}: not a saved {type(model).__name__} model ({exc})") from exc
-    mine, theirs = model.policy.state_dict(), source.policy.state_dict()
-    for key in mine:
-        if key not in theirs or theirs[key].shape != mine[key].shape:
-            got = tuple(theirs[key].shape) if key in theirs else "missing"
-            raise ValueError(f"--init-from {path}: policy parameter {key} has shape {got}, this run's is "
-                             f"{tuple(mine[key].shape)} (features, action or network differ)")
-    model.policy.load_state_dict(theirs)
+    try:  # strict: torch names every missing, unexpected or differently shaped parameter
+        model.policy.load_state_dict(source.policy.state_dict())
+    except RuntimeError as exc:
+        raise ValueError(f"--init-from {path}: its policy does not fit this run's ({exc})") from exc
     print(f"policy initialised from {path} ({source.num_timesteps} steps)", flush=True)
 
 
