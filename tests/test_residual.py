@@ -170,6 +170,37 @@ def test_zero_residual_env_runs_m4():
     assert info["episode_metrics"]["steps"] == ref.n_steps
 
 
+def test_excess_weight_prices_the_undelivered_request_and_the_metrics_carry_both_efforts():
+    """``RewardShaping.excess_weight`` charges ``||tau_request - tau_applied||^2`` per control step, and the episode
+    metrics hold both ``∫||tau_applied||^2`` (``effort``) and ``∫||tau_request||^2`` (``effort_request``), as the
+    native env records them over M4's saturated approach."""
+    n = len(SEEDS)
+    ref = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
+    base = m4(ref)
+    obs, _ = ref.reset(seed=SEEDS)
+    start = np.ones(n, dtype=bool)
+    excess, request, applied = np.zeros(n), np.zeros(n), np.zeros(n)
+    for _ in range(ref.n_steps):
+        a, _ = base.predict(obs, episode_start=start)
+        start[:] = False
+        obs, _, _, _, info = ref.step(a)
+        excess += np.sum((info["tau_request"] - info["tau_applied"]) ** 2, axis=1)
+        request += np.sum(info["tau_request"] ** 2, axis=1) * ref.dt
+        applied += np.sum(info["tau_applied"] ** 2, axis=1) * ref.dt
+    assert np.all(excess > 1e5) and np.all(request > 1.3 * applied)  # M4 saturates in the approach
+    venv = ResidualVecEnv(n, base=m4, seeds=SEEDS, scenario="field",
+                          reward={"env_weight": 0.0, "excess_weight": 1e-3}, **SHORT)
+    venv.reset()
+    total = np.zeros(n)
+    for _ in range(ref.n_steps // venv.config.hold):
+        _, r, done, infos = venv.step(np.zeros((n, 6), dtype=np.float32))
+        total += r
+    assert done.all()
+    np.testing.assert_allclose(total, -1e-3 * excess, rtol=1e-5)  # float32 rewards
+    np.testing.assert_allclose([i["episode_metrics"]["effort_request"] for i in infos], request, rtol=1e-9)
+    np.testing.assert_allclose([i["episode_metrics"]["effort"] for i in infos], applied, rtol=1e-9)
+
+
 def test_vector_env_seed_list_restarts_and_autoresets():
     venv = ResidualVecEnv(2, base=m4, seeds=[5, 6, 7, 8], scenario="field", duration=0.1)  # 10 steps = 2 RL steps
     o1 = venv.reset()

@@ -16,16 +16,17 @@ from train.faults import pause_point
 from train.rundir import EVAL_CSV, read_eval_csv, save_best, write_csv_rows  # noqa: F401 - read_eval_csv re-exported
 
 EVAL_CSV_FIELDS = ("timesteps", "wall_time_s", "mean_reward", "std_reward", "pos_rmse", "pos_rmse_std", "att_rmse",
-                   "pos_rmse_tc", "pos_rmse_ss", "att_rmse_tc", "att_rmse_ss", "effort", "saturated_fraction",
-                   "n_episodes")
+                   "pos_rmse_tc", "pos_rmse_ss", "att_rmse_tc", "att_rmse_ss", "effort", "effort_request",
+                   "saturated_fraction", "n_episodes")
 
 
 class ResidualEvalCallback(EvalCallback):
     """Validation during training: every ``eval_every`` steps (counted in ``num_timesteps``, so a resumed run
     evaluates at the same steps as an unbroken one) and at step 0 of a fresh run (the zero residual, i.e. the
-    base controller). Logs the true position/attitude RMSE and effort (``eval/pos_rmse``...), writes a row per
-    evaluation to ``eval_metrics.csv`` (the whole file atomically) and saves a new best model atomically
-    (:func:`train.rundir.save_best`). The best return so far is read back from the rows on resume.
+    base controller). Logs the true position/attitude RMSE and the applied and requested efforts
+    (``eval/pos_rmse``...), writes a row per evaluation to ``eval_metrics.csv`` (the whole file atomically) and
+    saves a new best model atomically (:func:`train.rundir.save_best`). The best return so far is read back from
+    the rows on resume.
     """
 
     def __init__(self, eval_env: Any, *, n_eval_episodes: int, eval_every: int, run_dir: str | os.PathLike,
@@ -72,14 +73,15 @@ class ResidualEvalCallback(EvalCallback):
         if row["mean_reward"] > self.best_mean_reward:
             self.best_mean_reward = row["mean_reward"]
             save_best(self.model, self.run_dir)
-        for key in ("mean_reward", "pos_rmse", "att_rmse", "effort"):
+        for key in ("mean_reward", "pos_rmse", "att_rmse", "effort", "effort_request"):
             self.logger.record(f"eval/{key}", row[key])
         self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
         self.logger.dump(self.num_timesteps)
         if self.verbose:
             print(f"[eval] t={row['timesteps']} pos_rmse={row['pos_rmse']:.4f} m, t>=Tc {row['pos_rmse_tc']:.4f}, "
                   f"t>=t_ss {row['pos_rmse_ss']:.4f}; att t>=Tc {row['att_rmse_tc']:.4f} rad; "
-                  f"effort={row['effort']:.0f} reward={row['mean_reward']:.2f}", flush=True)
+                  f"effort applied {row['effort']:.0f}, requested {row['effort_request']:.0f}; "
+                  f"reward={row['mean_reward']:.2f}", flush=True)
         return row
 
     def _row(self, rewards: np.ndarray, ms: list[dict[str, float]]) -> dict[str, Any]:
@@ -94,7 +96,8 @@ class ResidualEvalCallback(EvalCallback):
                 "att_rmse": mean("att_rmse"),
                 **{k: _mean_or_nan([m.get(k, np.nan) for m in ms])
                    for k in ("pos_rmse_tc", "pos_rmse_ss", "att_rmse_tc", "att_rmse_ss")},
-                "effort": mean("effort"), "saturated_fraction": mean("saturated_fraction"),
+                "effort": mean("effort"), "effort_request": mean("effort_request"),
+                "saturated_fraction": mean("saturated_fraction"),
                 "n_episodes": len(rewards)}
 
 

@@ -15,8 +15,10 @@ Per control step ``k`` of the hold, on the true state after the step, summed ove
 
 * ``env_weight * r_k``, ``r_k`` being ``ROVTrack-v0``'s reward ``-(|e_p|^2 + |e_att|^2 + w_effort |a_k|^2)``
   (``a_k`` the *total* normalised action) and its divergence penalty;
-* ``- effort_weight * ||tau_applied,k||^2`` (N^2 and N^2 m^2, the applied wrench whose integral is the
-  control-effort metric);
+* ``- effort_weight * ||tau_applied,k||^2`` (N^2 and N^2 m^2, the applied wrench);
+* ``- excess_weight * ||tau_request,k - tau_applied,k||^2``: the requested wrench the thrusters did not deliver
+  (saturation and lag). It prices the part of the effort metric ``∫ ||tau_request||^2 dt`` that does no work, and
+  nothing when the request is met;
 * ``- l1_weight * (|p_k - p_d,k| + |ssa(Theta_k - Theta_d,k)|)``;
 * ``- log_weight * (log(1 + |e_p|^2 / log_pos_scale^2) + log_att_weight * log(1 + |e_att|^2 / log_att_scale^2))``:
   a robust (Cauchy) tracking loss, quadratic below the scale and logarithmic above it. On ``field`` 99 % of the
@@ -36,7 +38,8 @@ Both environments take an optional list of episode ``seeds`` (e.g. ``scenario.tr
 episodes use successive seeds (a permutation of the list, drawn from ``seed()``, when ``shuffle=True``);
 :meth:`ResidualVecEnv.reset` restarts the list, so evaluations see the same episodes every time.
 At the end of each episode ``info["episode_metrics"]`` holds the true position RMSE (m), attitude
-RMSE (rad), control effort ``sum ||tau_applied||^2 dt``, saturated fraction and step count.
+RMSE (rad), the applied and requested efforts ``sum ||tau||^2 dt`` (``effort``, ``effort_request``), saturated
+fraction and step count.
 The base command in a terminal observation is the last command applied (the base controller is not
 asked about a terminal state).
 """
@@ -95,6 +98,7 @@ class RewardShaping:
     reward_scale: float = 1.0
     env_weight: float = 1.0
     effort_weight: float = 0.0
+    excess_weight: float = 0.0
     l1_weight: float = 0.0
     log_weight: float = 0.0
     log_pos_scale: float = 0.01
@@ -119,10 +123,12 @@ class RewardShaping:
 
     def step_reward(self, env_reward: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         """The shaped reward of one control step ``(n,)`` (before ``reward_scale``) from the native env's reward
-        and info (true ``eta``, ``eta_d``, ``tau_applied``, ``diverged``, ``t``)."""
+        and info (true ``eta``, ``eta_d``, ``tau_request``, ``tau_applied``, ``diverged``, ``t``)."""
         r = self.env_weight * np.asarray(env_reward, dtype=float)
         if self.effort_weight > 0:
             r = r - self.effort_weight * np.sum(info["tau_applied"] ** 2, axis=1)
+        if self.excess_weight > 0:
+            r = r - self.excess_weight * np.sum((info["tau_request"] - info["tau_applied"]) ** 2, axis=1)
         if self.l1_weight > 0:
             r = r - self.l1_weight * _l1_error(info["eta"], info["eta_d"])
         if self.log_weight > 0:
@@ -238,7 +244,8 @@ class ResidualBatch:
             raw, r, term, trunc, info = self.venv.step(stepper.act())
             self.raw = np.asarray(raw, dtype=float)
             total += np.where(alive, self.reward.step_reward(r, info), 0.0)
-            self.stats.add(alive, info["eta"], info["eta_d"], info["tau_applied"], info["saturated"], info["t"])
+            self.stats.add(alive, info["eta"], info["eta_d"], info["tau_request"], info["tau_applied"],
+                           info["saturated"], info["t"])
             ended = alive & (term | trunc)
             if ended.any():
                 terminated |= ended & term

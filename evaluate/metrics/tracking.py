@@ -427,21 +427,24 @@ class RunningTrackingMetrics:
     keeps no records): per environment, position / attitude RMSE (:func:`tracking_error`, the root of the summed
     per-DOF mean squares as :func:`episode_metrics`' ``rmse_position`` / ``rmse_attitude``) over the whole
     episode and over the windows ``t >= start`` (:func:`in_window`) of ``windows`` (keys ``pos_rmse_<name>``...),
-    the effort ``∫ ||tau||² dt``, the saturated fraction and the step count. :meth:`pop` returns one
-    environment's figures and starts it afresh."""
+    the applied effort ``∫ ||tau_applied||² dt`` (``effort``: :func:`episode_metrics`' ``effort_applied``) and the
+    requested one ``∫ ||tau_request||² dt`` (``effort_request``: :func:`episode_metrics`' ``effort``), the
+    saturated fraction and the step count. :meth:`pop` returns one environment's figures
+    and starts it afresh."""
 
     def __init__(self, n: int, dt: float, windows: Mapping[str, float] | None = None) -> None:
         self.dt = float(dt)
         self.windows = {"": 0.0, **{"_" + k: float(v) for k, v in (windows or {}).items()}}
         self.sums = {w: np.zeros((3, n)) for w in self.windows}  # sum e_p^2, sum e_att^2, samples
         self.effort = np.zeros(n)
+        self.effort_request = np.zeros(n)
         self.sat = np.zeros(n)
         self.steps = np.zeros(n, dtype=np.int64)
 
-    def add(self, alive: np.ndarray, eta: np.ndarray, eta_d: np.ndarray, tau: np.ndarray, saturated: np.ndarray,
-            t: np.ndarray | float) -> None:
-        """One control step of every environment (``alive`` masks those still running); ``t`` is the time of
-        ``eta`` (scalar or per environment)."""
+    def add(self, alive: np.ndarray, eta: np.ndarray, eta_d: np.ndarray, tau_request: np.ndarray,
+            tau_applied: np.ndarray, saturated: np.ndarray, t: np.ndarray | float) -> None:
+        """One control step of every environment (``alive`` masks those still running): the state ``eta`` after
+        the step at time ``t`` (scalar or per environment), the wrench requested and applied over the step."""
         e = tracking_error(eta, eta_d)
         ep2 = np.sum(e[:, :3] ** 2, axis=1)
         ea2 = np.sum(e[:, 3:] ** 2, axis=1)
@@ -451,7 +454,8 @@ class RunningTrackingMetrics:
             acc[0] += np.where(mask, ep2, 0.0)
             acc[1] += np.where(mask, ea2, 0.0)
             acc[2] += mask
-        self.effort += np.where(alive, np.sum(np.asarray(tau) ** 2, axis=1) * self.dt, 0.0)
+        self.effort += np.where(alive, np.sum(np.asarray(tau_applied) ** 2, axis=1) * self.dt, 0.0)
+        self.effort_request += np.where(alive, np.sum(np.asarray(tau_request) ** 2, axis=1) * self.dt, 0.0)
         self.sat += np.where(alive, saturated, 0.0)
         self.steps += alive
 
@@ -464,9 +468,9 @@ class RunningTrackingMetrics:
             out["pos_rmse" + w] = float(np.sqrt(acc[0, i] / kw)) if kw > 0 else math.nan
             out["att_rmse" + w] = float(np.sqrt(acc[1, i] / kw)) if kw > 0 else math.nan
             acc[:, i] = 0.0
-        out.update({"effort": float(self.effort[i]), "saturated_fraction": float(self.sat[i] / k),
-                    "steps": int(self.steps[i])})
-        self.effort[i] = self.sat[i] = 0.0
+        out.update({"effort": float(self.effort[i]), "effort_request": float(self.effort_request[i]),
+                    "saturated_fraction": float(self.sat[i] / k), "steps": int(self.steps[i])})
+        self.effort[i] = self.effort_request[i] = self.sat[i] = 0.0
         self.steps[i] = 0
         return out
 

@@ -57,7 +57,8 @@ def rollout(make: Callable[[Any], Any], seeds: list[int]) -> dict[str, np.ndarra
         action, _ = policy.predict(obs, episode_start=start)
         start[:] = False
         obs, _, _, _, info = env.step(action)
-        stats.add(alive, info["eta"], info["eta_d"], info["tau_applied"], info["saturated"], info["t"])
+        stats.add(alive, info["eta"], info["eta_d"], info["tau_request"], info["tau_applied"],
+                  info["saturated"], info["t"])
     per = [stats.pop(i) for i in range(n)]
     out = {"effort": np.array([p["effort"] for p in per])}
     for name, suffix in (("whole", ""), ("tc", "_tc"), ("ss", "_ss")):
