@@ -97,7 +97,8 @@ def test_resume_continues_step_count(tmp_path):
 
 def test_init_from_starts_a_new_run_at_a_saved_policy(tmp_path, cli_error):
     """``--init-from``: a new run (step 0, its own objective) whose policy is the saved model's, recorded in its
-    config; its shipped validation curve continues the first run's; another network shape is refused, naming it."""
+    config; its shipped validation curve continues the first run's, through a chain of such runs; another network
+    shape is refused, naming it."""
     from train.cli import _environments, _model, _new_config
     from train.ship import validation_curve
 
@@ -120,6 +121,12 @@ def test_init_from_starts_a_new_run_at_a_saved_policy(tmp_path, cli_error):
     own_steps = json.loads((second / "config.json").read_text())["num_timesteps"]
     assert after["timesteps"][:n] == before["timesteps"] and after["timesteps"][-1] == source.num_timesteps + own_steps
     assert np.all(np.diff(after["timesteps"]) > 0)
+    third = tmp_path / "third"  # a chain: the third run starts at the second's final model
+    main(cli("ppo", third, 400, "--init-from", str(second / "model.zip"), "--checkpoint-freq", "0"))
+    chained = validation_curve(third)
+    own_third = json.loads((third / "config.json").read_text())["num_timesteps"]
+    assert chained["timesteps"][:len(after["timesteps"])] == after["timesteps"]
+    assert chained["timesteps"][-1] == source.num_timesteps + own_steps + own_third
     wide = cli("ppo", tmp_path / "wide", 100, "--init-from", str(first / "model.zip"), "--eval-freq", "0")
     wide[wide.index('net_arch={"pi": [16], "vf": [16]}')] = 'net_arch={"pi": [32], "vf": [16]}'
     status, line = cli_error(main, wide)

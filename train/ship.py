@@ -57,25 +57,32 @@ def validation_curve(run: str | Path) -> dict[str, list[float]]:
     learning-curve figure of ``python -m evaluate learned`` draws from the shipped ``.json``.
 
     A run started ``--init-from`` another run's model continues that run's curve: the earlier run's rows up to the
-    model's steps, then this run's from the model's steps on (its step-0 row is that model again). Its
-    ``mean_reward`` column is each run's own objective.
+    model's steps, then this run's from the model's steps on (its step-0 row is that model again), through any
+    chain of such runs. Its ``mean_reward`` column is each run's own objective.
     """
+    return _curve_and_offset(Path(run))[0]
+
+
+def _curve_and_offset(run: Path) -> tuple[dict[str, list[float]], float]:
+    """:func:`validation_curve` and the RL steps it adds to this run's own step counter (the steps of the chain of
+    ``--init-from`` runs before it)."""
     from train.callbacks import read_eval_csv
 
-    rows = sorted(read_eval_csv(Path(run) / "eval_metrics.csv"), key=lambda r: float(r["timesteps"]))
+    rows = sorted(read_eval_csv(run / "eval_metrics.csv"), key=lambda r: float(r["timesteps"]))
     if not rows:
-        return {}
+        return {}, 0.0
     curve = {key: [float(r[key]) if r.get(key) not in (None, "") else float("nan") for r in rows] for key in rows[0]}
-    config = Path(run) / "config.json"
+    config = run / "config.json"
     start = json.loads(config.read_text()).get("init_from") if config.is_file() else None
     if not start or not start.get("run") or not (Path(start["run"]) / "eval_metrics.csv").is_file():
-        return curve
-    before, offset = validation_curve(start["run"]), float(start["num_timesteps"])
+        return curve, 0.0
+    before, before_offset = _curve_and_offset(Path(start["run"]))
+    offset = before_offset + float(start["num_timesteps"])
     keep = [i for i, t in enumerate(before.get("timesteps", [])) if t <= offset]
     later = [i for i, t in enumerate(curve["timesteps"]) if t > 0]
     shift = {"timesteps": offset, "wall_time_s": before["wall_time_s"][keep[-1]] if keep else 0.0}
     return {key: [before[key][i] if key in before else float("nan") for i in keep]
-            + [curve[key][i] + shift.get(key, 0.0) for i in later] for key in curve}
+            + [curve[key][i] + shift.get(key, 0.0) for i in later] for key in curve}, offset
 
 
 def ship_family(runs: list[str | Path], name: str, label: str, dest: str | Path | None = None) -> Path:
