@@ -131,20 +131,27 @@ def test_zero_residual_policy_reproduces_m4_exactly():
         obs, *_ = env_a.step(np.tile(a, (n, 1)))
 
 
-def test_zero_residual_env_runs_m4():
-    """The residual env with r = 0 runs exactly M4's episode (single and vector)."""
-    n = len(SEEDS)
-    ref = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
+def _m4_reference_episode() -> tuple[ROVTrackVectorEnv, np.ndarray, list[tuple[np.ndarray, dict]]]:
+    """M4 alone on the native env, ``SEEDS``, one ``SHORT`` episode: the env, the final observation and every
+    step's ``(reward, info)``."""
+    ref = ROVTrackVectorEnv(len(SEEDS), scenario="field", autoreset_mode="disabled", **SHORT)
     base = m4(ref)
     obs, _ = ref.reset(seed=SEEDS)
-    start = np.ones(n, dtype=bool)
-    rewards, final = np.zeros(n), None
+    start = np.ones(len(SEEDS), dtype=bool)
+    steps = []
     for _ in range(ref.n_steps):
         a, _ = base.predict(obs, episode_start=start)
         start[:] = False
-        obs, r, *_ = ref.step(a)
-        rewards += r
-    final = obs
+        obs, r, _, _, info = ref.step(a)
+        steps.append((r, info))
+    return ref, obs, steps
+
+
+def test_zero_residual_env_runs_m4():
+    """The residual env with r = 0 runs exactly M4's episode (single and vector)."""
+    n = len(SEEDS)
+    ref, final, steps = _m4_reference_episode()
+    rewards = np.sum([r for r, _ in steps], axis=0)
     venv = ResidualVecEnv(n, base=m4, seeds=SEEDS, scenario="field", **SHORT)
     venv.reset()
     total = np.zeros(n)
@@ -175,18 +182,10 @@ def test_excess_weight_prices_the_undelivered_request_and_the_metrics_carry_both
     metrics hold both ``∫||tau_applied||^2`` (``effort``) and ``∫||tau_request||^2`` (``effort_request``), as the
     native env records them over M4's saturated approach."""
     n = len(SEEDS)
-    ref = ROVTrackVectorEnv(n, scenario="field", autoreset_mode="disabled", **SHORT)
-    base = m4(ref)
-    obs, _ = ref.reset(seed=SEEDS)
-    start = np.ones(n, dtype=bool)
-    excess, request, applied = np.zeros(n), np.zeros(n), np.zeros(n)
-    for _ in range(ref.n_steps):
-        a, _ = base.predict(obs, episode_start=start)
-        start[:] = False
-        obs, _, _, _, info = ref.step(a)
-        excess += np.sum((info["tau_request"] - info["tau_applied"]) ** 2, axis=1)
-        request += np.sum(info["tau_request"] ** 2, axis=1) * ref.dt
-        applied += np.sum(info["tau_applied"] ** 2, axis=1) * ref.dt
+    ref, _, steps = _m4_reference_episode()
+    excess = sum(np.sum((info["tau_request"] - info["tau_applied"]) ** 2, axis=1) for _, info in steps)
+    request = sum(np.sum(info["tau_request"] ** 2, axis=1) * ref.dt for _, info in steps)
+    applied = sum(np.sum(info["tau_applied"] ** 2, axis=1) * ref.dt for _, info in steps)
     assert np.all(excess > 1e5) and np.all(request > 1.3 * applied)  # M4 saturates in the approach
     venv = ResidualVecEnv(n, base=m4, seeds=SEEDS, scenario="field",
                           reward={"env_weight": 0.0, "excess_weight": 1e-3}, **SHORT)
