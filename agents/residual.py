@@ -99,14 +99,18 @@ _ACTIVATIONS = {
 
 
 class NumpyActor:
-    """A deterministic MLP actor in NumPy: hidden layers with ``activation``, then ``tanh`` or ``clip``."""
+    """A deterministic MLP actor in NumPy: hidden layers with ``activation``, then ``tanh`` or ``clip``.
+
+    It computes in float32, the precision SB3 trains the actor in (its torch forward pass casts the features to
+    float32 too); float32 ``tanh`` costs about a quarter of float64's. The action is returned as float64.
+    """
 
     def __init__(self, layers: list[tuple[np.ndarray, np.ndarray]], activation: str = "relu", output: str = "tanh"):
         if activation not in _ACTIVATIONS:
             raise ValueError(f"activation must be one of {sorted(_ACTIVATIONS)}, got {activation!r}")
         if output not in ("tanh", "clip"):
             raise ValueError(f"output must be 'tanh' or 'clip', got {output!r}")
-        self.layers = [(np.asarray(w, dtype=np.float64), np.asarray(b, dtype=np.float64)) for w, b in layers]
+        self.layers = [(np.asarray(w, dtype=np.float32), np.asarray(b, dtype=np.float32)) for w, b in layers]
         self.activation = activation
         self.output = output
 
@@ -116,13 +120,14 @@ class NumpyActor:
         return cls([(np.zeros((o, i)), np.zeros(o)) for i, o in zip(sizes[:-1], sizes[1:], strict=True)])
 
     def __call__(self, features: np.ndarray) -> np.ndarray:
-        x = np.asarray(features, dtype=np.float64)
+        x = np.asarray(features, dtype=np.float32)
         act = _ACTIVATIONS[self.activation]
         for k, (w, b) in enumerate(self.layers):
             x = x @ w.T + b
             if k < len(self.layers) - 1:
                 x = act(x)
-        return np.tanh(x) if self.output == "tanh" else np.clip(x, -1.0, 1.0)
+        out = np.tanh(x) if self.output == "tanh" else np.clip(x, -1.0, 1.0)
+        return out.astype(np.float64)
 
 
 class SB3Actor:

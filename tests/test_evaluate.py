@@ -346,3 +346,27 @@ def test_tc_window_follows_the_controllers_own_tc() -> None:
     before = own.metrics["saturated_fraction_before_tc"][0]
     assert 0.0 < before < 1.0 and before == scen.metrics["saturated_fraction_before_tc"][0]
     np.testing.assert_array_equal(own.metrics["rmse[t>=7.0s]"], scen.metrics["rmse[t>=7.0s]"])
+
+
+def _blas_variable_in_child(name: str) -> str | None:
+    import os
+
+    return os.environ.get(name)
+
+
+def test_evaluation_workers_load_numpy_with_one_blas_thread(monkeypatch):
+    """The spawned workers of ``run_many`` see one BLAS thread each; the parent's environment is restored."""
+    import multiprocessing as mp
+
+    from evaluate.engine.tasks import BLAS_THREAD_VARIABLES, single_threaded_blas_children
+
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "7")
+    monkeypatch.delenv("MKL_NUM_THREADS", raising=False)
+    with single_threaded_blas_children():
+        pool = mp.get_context("spawn").Pool(1)
+    with pool:
+        seen = pool.map(_blas_variable_in_child, BLAS_THREAD_VARIABLES)
+    assert seen == ["1"] * len(BLAS_THREAD_VARIABLES)
+    import os
+
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "7" and "MKL_NUM_THREADS" not in os.environ

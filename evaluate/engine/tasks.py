@@ -14,12 +14,14 @@ bar over control steps; :mod:`evaluate.engine.ray_backend` executes the same pla
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import os
 import time
 import traceback
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -251,6 +253,30 @@ def describe_task(task: Task, specs: Sequence[RunSpec]) -> str:
 _COUNTER: Any = None
 
 
+#: Environment variables that fix the BLAS thread count of a process when it loads NumPy.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def single_threaded_blas_children() -> Iterator[None]:
+    """Processes spawned inside this block load NumPy with one BLAS thread each (their parent is unchanged).
+
+    Each worker already owns a core; a second BLAS thread per worker only oversubscribes them. Measured on 2
+    cores with two processes busy: a 50-env float32 actor took 0.5 ms per call with one BLAS thread, 1.8-16 ms
+    with OpenBLAS's default of one per core.
+    """
+    saved = {k: os.environ.get(k) for k in BLAS_THREAD_VARIABLES}
+    os.environ.update({k: "1" for k in BLAS_THREAD_VARIABLES})
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def _init_worker(counter: Any) -> None:
     global _COUNTER
     _COUNTER = counter
@@ -311,7 +337,9 @@ def run_many(specs: Sequence[RunSpec], workers: int = 1, progress: bool = True, 
             by_index = {t.index: t for t in tasks}
             # longest tasks first (steps x episodes), so that the pool ends together
             order = sorted(tasks, key=lambda t: -t.n_episodes * episode_bytes(specs[t.parts[0][0]]))
-            with ctx.Pool(min(workers, len(tasks)), initializer=_init_worker, initargs=(counter,)) as pool:
+            with single_threaded_blas_children():
+                pool = ctx.Pool(min(workers, len(tasks)), initializer=_init_worker, initargs=(counter,))
+            with pool:
                 pending = [pool.apply_async(_pool_task, ([(specs[i], s) for i, s in t.parts], share, t.index, 1))
                            for t in order]
                 shown = 0
