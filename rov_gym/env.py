@@ -190,15 +190,14 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
     def _info(self, diverged: np.ndarray, pitch: np.ndarray) -> dict[str, Any]:
         sim = self.sim
         row = sim.hand_out_outputs()[1][0]  # fresh every step, never written again by the simulator
-        flags = row > 0.5 if self._has_flags else None  # one comparison for every flag part
-        arrays = {key: (flags if flag else row)[part] for key, part, flag in self._info_parts}
-        return {
-            "t": int(sim.step_count[0]) * sim.dt,
-            **arrays,
-            "saturated": bool(sim.saturated[0]),
-            "diverged": bool(diverged[0]),
-            "pitch_singular": bool(pitch[0]),
-        }
+        info: dict[str, Any] = {"t": int(sim.step_count[0]) * sim.dt}
+        flags = row > 0.5 if self._has_flags else row  # one comparison for every flag part
+        for key, part, flag in self._info_parts:
+            info[key] = (flags if flag else row)[part]
+        info["saturated"] = bool(sim.saturated[0])
+        info["diverged"] = bool(diverged[0])
+        info["pitch_singular"] = bool(pitch[0])
+        return info
 
     # ------------------------------------------------------------------ rendering
     def _record(self) -> None:

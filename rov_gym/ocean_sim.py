@@ -177,6 +177,12 @@ class OceanRuntime:
         self.info_end = col
         self.has_navigation_call = nav is not None or c.fault is not None
         self._step_kernel = SerialOrThreaded(ok.ocean_step_serial, ok.ocean_step_parallel)
+        # the kernel's arguments after the scenario's current, in its order: built once (the arrays are never
+        # rebound, only written), since at one environment the step's Python costs as much as its physics
+        self._step_args = (self.cur_cfg, self.cur_env, self.cur_x, self.wave_cfg, self.waves, self.wave_state,
+                           self.rng, self.icol, self.has_navigation_call, self.nav_cfg, self.sens_cfg, self.truth,
+                           self.bias, self.held, self.valid, self.bad, self.est, self.est_P, self.hist, self.fix,
+                           self.fault_onset, self.fault_mask, self.fault_loss, self._stuck)
 
     @property
     def replaces_observation(self) -> bool:
@@ -257,11 +263,7 @@ class OceanRuntime:
         due, fluid rows, the vehicle's step with ``vehicle_args`` (the arguments of
         :func:`rov_gym._kernels.control_step_serial` after ``active, action``), sensors, filter, observation and
         ``info``. ``base``: the scenario's own current (NED). False if an action is not finite (nothing changed)."""
-        return self._step_kernel(
-            self.n, active, action, *vehicle_args, base, self.cur_cfg, self.cur_env, self.cur_x, self.wave_cfg,
-            self.waves, self.wave_state, self.rng, self.icol, self.has_navigation_call, self.nav_cfg, self.sens_cfg,
-            self.truth, self.bias, self.held, self.valid, self.bad, self.est, self.est_P, self.hist, self.fix,
-            self.fault_onset, self.fault_mask, self.fault_loss, self._stuck)
+        return self._step_kernel(self.n, active, action, *vehicle_args, base, *self._step_args)
 
     def fluid_stage(self, active: np.ndarray, step_count: np.ndarray, state: np.ndarray, base: np.ndarray,
                     fluid: np.ndarray, faults: np.ndarray, u: np.ndarray, info: np.ndarray) -> None:
