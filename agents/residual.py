@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from agents._actor_kernel import affine_rows
 from agents.base import Controller, episode_start_mask, observation_batch
 from agents.classical import make_controller
 from agents.residual_features import ResidualConfig, ResidualStepper, ZeroPolicy
@@ -92,17 +93,19 @@ def shipped_path(name: str, seed: int | None = None) -> Path:
 
 
 _ACTIVATIONS = {
-    "relu": lambda x: np.maximum(x, 0.0),
+    "relu": lambda x: np.maximum(x, np.float32(0.0)),
     "tanh": np.tanh,
-    "elu": lambda x: np.where(x > 0, x, np.expm1(np.minimum(x, 0.0))),
+    "elu": lambda x: np.where(x > 0, x, np.expm1(np.minimum(x, np.float32(0.0)))),
 }
 
 
 class NumpyActor:
-    """A deterministic MLP actor in NumPy: hidden layers with ``activation``, then ``tanh`` or ``clip``.
+    """A deterministic MLP actor: hidden layers with ``activation`` (``relu``, ``tanh``, ``elu``), then ``tanh`` or
+    ``clip``; ``layers``: ``[(W, b), ...]`` with ``y = x W^T + b``.
 
     It computes in float32, the precision SB3 trains the actor in (its torch forward pass casts the features to
-    float32 too); float32 ``tanh`` costs about a quarter of float64's. The action is returned as float64.
+    float32 too). The matrix products are a compiled loop (:mod:`agents._actor_kernel`) that gives each row the
+    same bits whatever the batch it is in, which a BLAS product does not. The action is returned as float64.
     """
 
     def __init__(self, layers: list[tuple[np.ndarray, np.ndarray]], activation: str = "relu", output: str = "tanh"):
@@ -111,6 +114,10 @@ class NumpyActor:
         if output not in ("tanh", "clip"):
             raise ValueError(f"output must be 'tanh' or 'clip', got {output!r}")
         self.layers = [(np.asarray(w, dtype=np.float32), np.asarray(b, dtype=np.float32)) for w, b in layers]
+        for k, (w, b) in enumerate(self.layers):
+            if w.ndim != 2 or b.shape != (w.shape[0],):
+                raise ValueError(f"layer {k}: W must be (out, in) and b (out,), got {w.shape} and {b.shape}")
+        self._transposed = [np.ascontiguousarray(w.T) for w, _ in self.layers]
         self.activation = activation
         self.output = output
 
@@ -120,13 +127,16 @@ class NumpyActor:
         return cls([(np.zeros((o, i)), np.zeros(o)) for i, o in zip(sizes[:-1], sizes[1:], strict=True)])
 
     def __call__(self, features: np.ndarray) -> np.ndarray:
-        x = np.asarray(features, dtype=np.float32)
+        x = np.ascontiguousarray(features, dtype=np.float32)
+        if x.ndim != 2 or x.shape[1] != self.layers[0][0].shape[1]:
+            raise ValueError(f"features must have shape (n, {self.layers[0][0].shape[1]}), got {x.shape}")
         act = _ACTIVATIONS[self.activation]
-        for k, (w, b) in enumerate(self.layers):
-            x = x @ w.T + b
-            if k < len(self.layers) - 1:
+        last = len(self.layers) - 1
+        for k, ((_, b), w_t) in enumerate(zip(self.layers, self._transposed, strict=True)):
+            x = affine_rows(x, w_t, b)
+            if k < last:
                 x = act(x)
-        out = np.tanh(x) if self.output == "tanh" else np.clip(x, -1.0, 1.0)
+        out = np.tanh(x) if self.output == "tanh" else np.clip(x, np.float32(-1.0), np.float32(1.0))
         return out.astype(np.float64)
 
 

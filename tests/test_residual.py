@@ -400,3 +400,26 @@ def test_modulation_config_validation():
     with pytest.raises(TypeError, match="set_modulation"):
         from agents.residual_features import ResidualStepper, ZeroPolicy
         ResidualStepper(ZeroPolicy(), cfg)
+
+
+@pytest.mark.parametrize("activation", ["relu", "tanh", "elu"])
+def test_numpy_actor_gives_a_row_the_same_bits_in_any_batch(activation):
+    """An episode's actions must not depend on how the evaluation batches its seeds: a row's action is the same
+    alone, in a slice and in the whole batch (a float32 BLAS product breaks this), and within float32 rounding of
+    the float64 forward pass."""
+    rng = np.random.default_rng(3)
+    sizes = [39, 128, 128, 6]
+    layers = [(rng.normal(0, 1 / np.sqrt(i), (o, i)), rng.normal(0, 0.1, o))
+              for i, o in zip(sizes[:-1], sizes[1:], strict=True)]
+    actor = NumpyActor(layers, activation, "clip")
+    x = rng.normal(0, 1, (200, 39))
+    whole = actor(x)
+    for lo, hi in ((0, 1), (5, 8), (17, 81), (100, 164), (199, 200)):
+        np.testing.assert_array_equal(actor(x[lo:hi]), whole[lo:hi])
+    ref = x
+    act = {"relu": lambda v: np.maximum(v, 0), "tanh": np.tanh, "elu": lambda v: np.where(v > 0, v, np.expm1(v))}
+    for k, (w, b) in enumerate(layers):
+        ref = ref @ w.T + b
+        ref = act[activation](ref) if k < len(layers) - 1 else np.clip(ref, -1, 1)
+    np.testing.assert_allclose(whole, ref, atol=2e-5)
+    assert whole.dtype == np.float64 and np.abs(whole).max() > 0.1
