@@ -51,7 +51,7 @@ REFERENCES = ("M4:leakage=1", GAMMA_FIX, LEAKAGE_XYZ)
 POOLED = "training families, pooled"
 LEARNED = ("M4+RL", "M4+residual", "PPO", "SAC")
 #: The learning-curve figure's default policies: the learner on M4 and the one from scratch (sample efficiency).
-CURVES = ("M4+RL", "PPO")
+CURVES = ("M4+RL", "PPO", "SAC")
 #: The learning-curve figure: validation metrics of every shipped training seed against RL steps, one panel each.
 CURVE_METRICS = (("pos_rmse_tc", "position RMSE, t ≥ Tc (m)"), ("pos_rmse_ss", "position RMSE, t ≥ t_ss (m)"),
                  ("att_rmse_tc", "attitude RMSE, t ≥ Tc (rad)"), ("effort", "effort, applied (N² s)"))
