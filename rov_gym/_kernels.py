@@ -387,8 +387,13 @@ def sinusoidal_current(step_count, dt, params, base, omega, variation, turn, out
 
 
 @nb.njit(**_JIT)
-def noise_blocks_due(step_count, active, block):
-    """The active environments whose observation after this step starts a new noise block of ``block`` steps."""
+def noise_blocks_due(step_count, active, block, action):
+    """The active environments whose observation after this step starts a new noise block of ``block`` steps.
+
+    Raises ``ValueError`` first if an active environment's ``action`` is not finite (before any draw: a refused
+    step consumes no randomness)."""
+    if not _actions_finite(active, action):
+        raise ValueError("action must be finite (got NaN or inf)")
     n = 0
     for i in range(step_count.shape[0]):
         if active[i] and (step_count[i] + 1) % block == 0:

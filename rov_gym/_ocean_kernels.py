@@ -116,6 +116,15 @@ F_C = 0
 IC_CURRENT, IC_WAVE, IC_RAW_ETA, IC_RAW_NU, IC_VALID, IC_VARIANCE, IC_FAULT = 0, 1, 2, 3, 4, 5, 6
 IC_SIZE = 7
 
+# ------------------------------------------------------------------ packed arrays
+#: The float64 arrays of :class:`rov_gym.ocean_sim.OceanRuntime`, in this order in one buffer ``store``, with their
+#: number of dimensions: a compiled call unboxes each argument (about 0.1 us each, a tenth of a single environment's
+#: step), so the step takes ``store`` and its ``layout`` (rows ``[offset, d0, d1, d2]``) instead of 18 arrays.
+PACKED_ARRAYS = (("cur_cfg", 1), ("cur_env", 2), ("cur_x", 2), ("wave_cfg", 1), ("waves", 3), ("wave_state", 2),
+                 ("nav_cfg", 1), ("sens_cfg", 2), ("truth", 3), ("bias", 3), ("held", 3), ("valid", 2), ("bad", 2),
+                 ("est", 2), ("est_P", 3), ("hist", 3), ("fix", 3), ("fault_loss", 2))
+
+
 # ------------------------------------------------------------------ random numbers
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -1075,22 +1084,52 @@ def _ocean_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, faults
                               est, est_P, hist, fix, rng, faults, icol, obs, info)
 
 
+@nb.njit(inline="always", **_JIT)
+def _part1(store, layout, k):
+    o = layout[k, 0]
+    return store[o:o + layout[k, 1]]
+
+
+@nb.njit(inline="always", **_JIT)
+def _part2(store, layout, k):
+    o, d0, d1 = layout[k, 0], layout[k, 1], layout[k, 2]
+    return store[o:o + d0 * d1].reshape((d0, d1))
+
+
+@nb.njit(inline="always", **_JIT)
+def _part3(store, layout, k):
+    o, d0, d1, d2 = layout[k, 0], layout[k, 1], layout[k, 2], layout[k, 3]
+    return store[o:o + d0 * d1 * d2].reshape((d0, d1, d2))
+
+
+@nb.njit(inline="always", **_JIT)
+def _unpack(store, layout):
+    """The arrays of :data:`PACKED_ARRAYS`, views of ``store``."""
+    return (_part1(store, layout, 0), _part2(store, layout, 1), _part2(store, layout, 2), _part1(store, layout, 3),
+            _part3(store, layout, 4), _part2(store, layout, 5), _part1(store, layout, 6), _part2(store, layout, 7),
+            _part3(store, layout, 8), _part3(store, layout, 9), _part3(store, layout, 10), _part2(store, layout, 11),
+            _part2(store, layout, 12), _part2(store, layout, 13), _part3(store, layout, 14),
+            _part3(store, layout, 15), _part3(store, layout, 16), _part2(store, layout, 17))
+
+
 @nb.njit(**_JIT)
 def ocean_step_serial(active, action, cfg, mats, u_lim, act, state, u, faults, params, fluid, step_count, ref_rows,
-                      noise_block, taus, flags, reward, obs, info, base, cur_cfg, cur_env, cur_x, wave_cfg, waves,
-                      wave_state, rng, icol, nav_on, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P, hist,
-                      fix, fault_onset, fault_mask, fault_loss, stuck):
+                      noise_block, taus, flags, reward, obs, info, base, store, layout, rng, icol, nav_on, fault_onset,
+                      fault_mask, stuck):
     """One control period of a scenario with ocean conditions, in one call.
 
     Per environment: the faults due, the fluid rows of the period (:func:`fluid_step_serial`), the vehicle's step
     (:func:`rov_gym._kernels.control_step_serial`, its arguments first) and, with ``nav_on``, the sensors, filter,
     observation and ``info`` columns (the true state of step ``k`` enters the ring ``truth``; sensor ``s``
     delivers at step ``k`` the sample measured at ``k - latency`` if that is one of its sampling steps; a USBL fix
-    updates the filter through the clone of the position its measurement step opened in ``fix``). Returns
-    ``False``, changing nothing, if an active environment's action is not finite.
+    updates the filter through the clone of the position its measurement step opened in ``fix``). ``store``,
+    ``layout``: the models' arrays (:data:`PACKED_ARRAYS`). Returns ``False``, changing nothing, if an active
+    environment's action is not finite.
     """
     if not _actions_finite(active, action):
         return False
+    (cur_cfg, cur_env, cur_x, wave_cfg, waves, wave_state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est,
+     est_P, hist, fix, fault_loss) = _unpack(store, layout)
     _ocean_range(0, state.shape[0], active, action, cfg, mats, u_lim, act, state, u, faults, params, fluid, step_count,
                  ref_rows, noise_block, taus, flags, reward, obs, info, base, cur_cfg, cur_env, cur_x, wave_cfg, waves,
                  wave_state, rng, icol, nav_on, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P, hist, fix,
@@ -1100,12 +1139,13 @@ def ocean_step_serial(active, action, cfg, mats, u_lim, act, state, u, faults, p
 
 @nb.njit(parallel=True, **_JIT)
 def ocean_step_parallel(active, action, cfg, mats, u_lim, act, state, u, faults, params, fluid, step_count, ref_rows,
-                        noise_block, taus, flags, reward, obs, info, base, cur_cfg, cur_env, cur_x, wave_cfg, waves,
-                        wave_state, rng, icol, nav_on, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est, est_P,
-                        hist, fix, fault_onset, fault_mask, fault_loss, stuck):
+                        noise_block, taus, flags, reward, obs, info, base, store, layout, rng, icol, nav_on,
+                        fault_onset, fault_mask, stuck):
     """As :func:`ocean_step_serial`, environments split in chunks across threads."""
     if not _actions_finite(active, action):
         return False
+    (cur_cfg, cur_env, cur_x, wave_cfg, waves, wave_state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est,
+     est_P, hist, fix, fault_loss) = _unpack(store, layout)
     n = state.shape[0]
     n_chunks = min(n, THREAD_CHUNKS)
     for c in nb.prange(n_chunks):

@@ -25,6 +25,7 @@ is the last finite one. ``truncated`` at the scenario's duration.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from typing import Any
 
@@ -124,6 +125,34 @@ def action_space() -> spaces.Box:
     return spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
 
 
+class _InfoSlot:
+    """One step's ``info`` dict and the two buffers its arrays view (a copy of the simulator's info row, and that
+    row's 0/1 flags as booleans)."""
+
+    __slots__ = ("row", "flags", "info", "views", "free_counts", "n_keys")
+
+    def __init__(self, parts: list[tuple[str, slice | int, bool]], row_size: int, n_scalar_keys: int) -> None:
+        self.row = np.empty(row_size)
+        self.flags = np.empty(row_size, dtype=bool)
+        self.info: dict[str, Any] = {}
+        for key, part, flag in parts:
+            if isinstance(part, slice):
+                self.info[key] = (self.flags if flag else self.row)[part]
+        self.views = tuple(self.info.values())
+        self.n_keys = len(self.info) + n_scalar_keys
+        # the reference counts while only this slot holds the arrays (its dict, and for the buffers the views)
+        self.free_counts = self._counts()
+
+    def _counts(self) -> tuple[int, ...]:
+        return (sys.getrefcount(self.info), sys.getrefcount(self.row), sys.getrefcount(self.flags),
+                *map(sys.getrefcount, self.views))
+
+    def is_free(self) -> bool:
+        """Whether the caller has dropped the dict, every array in it and every view of them (so that writing the
+        buffers changes nothing anyone holds), and left the dict's keys as they were."""
+        return len(self.info) == self.n_keys and self._counts() == self.free_counts
+
+
 class ROVTrackEnv(ScenarioAttributes, gym.Env):
     """One BlueROV2 tracking a reference trajectory.
 
@@ -158,6 +187,14 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
         # (key, part of the info row, whether the part holds 0/1 flags handed out as booleans)
         self._info_parts = [(key, part, key in BOOL_INFO_KEYS) for key, part in self.sim.info_slices.items()]
         self._has_flags = any(flag for _, _, flag in self._info_parts)
+        # the scalar parts of the info row: (key, column, whether a flag)
+        self._info_scalars = [(key, part, flag) for key, part, flag in self._info_parts if not isinstance(part, slice)]
+        # info dicts of the last two steps: the one before last is reused when its caller has let it go (a loop
+        # that rebinds `info = env.step(a)[4]` does), since building a dict of views costs as much as the physics
+        self._info_slot: _InfoSlot | None = None
+        self._spare_info_slot: _InfoSlot | None = None
+        self._action = np.zeros((1, 6))  # the action row handed to the simulator, rewritten every step
+        self._action_flat = self._action.reshape(6)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -174,10 +211,14 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         # The per-step path is kept thin: one compiled call (which also checks that the action is finite),
-        # no copies (the outputs are fresh arrays every step).
-        a = validation.real_array(action, "action", (6,))
+        # no copies (the outputs are fresh arrays every step). A float array of shape (6,) goes straight into
+        # the simulator's action row (which nothing holds between steps); anything else is validated first.
+        if type(action) is np.ndarray and action.shape == (6,) and action.dtype.kind == "f":
+            self._action_flat[:] = action
+        else:
+            self._action_flat[:] = validation.real_array(action, "action", (6,))
         sim = self.sim
-        diverged, pitch = sim.advance(a.reshape(1, 6), self._rngs)
+        diverged, pitch = sim.advance(self._action, self._rngs)
         terminated = bool(diverged[0])
         truncated = int(sim.step_count[0]) >= sim.n_steps and not terminated
         if self.render_mode is not None:
@@ -185,18 +226,25 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
             if self.render_mode == "human" and (sim.step_count[0] % self._render_every == 0
                                                 or terminated or truncated):
                 self.render()
-        return sim.last_obs[0], float(sim.last_reward[0]), terminated, truncated, self._info(diverged, pitch)
+        obs = sim.hand_out_outputs()[0][0]  # a view of the step's fresh array, never written again
+        return obs, float(sim.last_reward[0]), terminated, truncated, self._info(diverged, pitch)
 
     def _info(self, diverged: np.ndarray, pitch: np.ndarray) -> dict[str, Any]:
         sim = self.sim
-        row = sim.hand_out_outputs()[1][0]  # fresh every step, never written again by the simulator
-        info: dict[str, Any] = {"t": int(sim.step_count[0]) * sim.dt}
-        flags = row > 0.5 if self._has_flags else row  # one comparison for every flag part
-        for key, part, flag in self._info_parts:
-            info[key] = (flags if flag else row)[part]
-        info["saturated"] = bool(sim.saturated[0])
-        info["diverged"] = bool(diverged[0])
-        info["pitch_singular"] = bool(pitch[0])
+        slot, self._spare_info_slot = self._spare_info_slot, self._info_slot
+        if slot is None or not slot.is_free():
+            slot = _InfoSlot(self._info_parts, sim.last_info.shape[1], 4 + len(self._info_scalars))
+        self._info_slot = slot
+        row = slot.row
+        row[:] = sim.last_info[0]
+        if self._has_flags:
+            np.greater(row, 0.5, out=slot.flags)  # one comparison for every flag part
+        info = slot.info
+        info["t"] = int(sim.step_count[0]) * sim.dt
+        for key, col, flag in self._info_scalars:
+            info[key] = bool(slot.flags[col]) if flag else float(row[col])
+        info["saturated"], info["diverged"], info["pitch_singular"] = (
+            bool(sim.saturated[0]), bool(diverged[0]), bool(pitch[0]))
         return info
 
     # ------------------------------------------------------------------ rendering

@@ -45,6 +45,16 @@ class SerialOrThreaded:
         self._interval = probe_every
         self._countdown = 0
 
+    def direct(self, n_rows: int) -> Callable[..., Any] | None:
+        """The kernel every call with ``n_rows`` rows uses now (the serial one below the threshold, or the forced
+        one), for a caller to call itself (one Python call less per step, which a single environment feels);
+        ``None`` while the choice is made by speed."""
+        if self.force is not None:
+            return self.threaded if self.force == "threaded" else self.serial
+        if n_rows < PARALLEL_THRESHOLD or numba.get_num_threads() == 1:
+            return self.serial
+        return None
+
     def __call__(self, n_rows: int, *args: Any) -> Any:
         if self.force is not None:
             return (self.threaded if self.force == "threaded" else self.serial)(*args)

@@ -177,12 +177,27 @@ class OceanRuntime:
         self.info_end = col
         self.has_navigation_call = nav is not None or c.fault is not None
         self._step_kernel = SerialOrThreaded(ok.ocean_step_serial, ok.ocean_step_parallel)
+        self._store, self._layout = self._pack()
         # the kernel's arguments after the scenario's current, in its order: built once (the arrays are never
         # rebound, only written), since at one environment the step's Python costs as much as its physics
-        self._step_args = (self.cur_cfg, self.cur_env, self.cur_x, self.wave_cfg, self.waves, self.wave_state,
-                           self.rng, self.icol, self.has_navigation_call, self.nav_cfg, self.sens_cfg, self.truth,
-                           self.bias, self.held, self.valid, self.bad, self.est, self.est_P, self.hist, self.fix,
-                           self.fault_onset, self.fault_mask, self.fault_loss, self._stuck)
+        self._step_args = (self._store, self._layout, self.rng, self.icol, self.has_navigation_call, self.fault_onset,
+                           self.fault_mask, self._stuck)
+
+    def _pack(self) -> tuple[np.ndarray, np.ndarray]:
+        """Move the float arrays of :data:`rov_gym._ocean_kernels.PACKED_ARRAYS` into one buffer; the attributes
+        become views of it. Returns the buffer and its layout (rows ``[offset, d0, d1, d2]``)."""
+        arrays = [getattr(self, name) for name, _ in ok.PACKED_ARRAYS]
+        store = np.empty(sum(a.size for a in arrays))
+        layout = np.zeros((len(arrays), 4), dtype=np.int64)
+        offset = 0
+        for row, ((name, ndim), a) in enumerate(zip(ok.PACKED_ARRAYS, arrays, strict=True)):
+            assert a.ndim == ndim and a.dtype == np.float64, name
+            view = store[offset:offset + a.size].reshape(a.shape)
+            view[...] = a
+            layout[row, 0], layout[row, 1:1 + ndim] = offset, a.shape
+            setattr(self, name, view)
+            offset += a.size
+        return store, layout
 
     @property
     def replaces_observation(self) -> bool:
@@ -263,6 +278,9 @@ class OceanRuntime:
         due, fluid rows, the vehicle's step with ``vehicle_args`` (the arguments of
         :func:`rov_gym._kernels.control_step_serial` after ``active, action``), sensors, filter, observation and
         ``info``. ``base``: the scenario's own current (NED). False if an action is not finite (nothing changed)."""
+        kernel = self._step_kernel.direct(self.n)
+        if kernel is not None:
+            return kernel(active, action, *vehicle_args, base, *self._step_args)
         return self._step_kernel(self.n, active, action, *vehicle_args, base, *self._step_args)
 
     def fluid_stage(self, active: np.ndarray, step_count: np.ndarray, state: np.ndarray, base: np.ndarray,

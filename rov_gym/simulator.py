@@ -312,11 +312,13 @@ class BatchSimulator:
         ``t = (k + 1/2) dt``: the current held over the coming control period."""
         if not self._varying_current:
             return self.current_base
+        return self._sinusoidal_current(np.empty((self.n, 3)))
+
+    def _sinusoidal_current(self, out: np.ndarray) -> np.ndarray:
+        """``out[:, :3]`` = :meth:`current` of a varying current (``out`` ``(N, >= 3)``, the other columns kept)."""
         rnd = self.scenario.randomization
-        out = np.empty((self.n, 3))
-        _kernels.sinusoidal_current(self.step_count, self.dt,
-                                    self.current_params, self.current_base, 2 * np.pi / rnd.current_period,
-                                    rnd.current_variation, rnd.current_turn, out)
+        _kernels.sinusoidal_current(self.step_count, self.dt, self.current_params, self.current_base,
+                                    2 * np.pi / rnd.current_period, rnd.current_variation, rnd.current_turn, out)
         return out
 
     def step(self, action: np.ndarray, rngs: Sequence[np.random.Generator] | None = None,
@@ -347,15 +349,14 @@ class BatchSimulator:
         if active is None:
             active = self._all_active
         if self._noise:
-            if not np.isfinite(action).all():  # before any draw (the kernel checks too, for the other scenarios)
-                _non_finite_action()
-            # The observation after this step starts a new noise block: draw it now.
-            for i in _kernels.noise_blocks_due(self.step_count, active, NOISE_BLOCK):
+            # The observation after this step starts a new noise block: draw it now (the call refuses a
+            # non-finite action first, before any draw; the step kernels check it too, for the other scenarios).
+            for i in _kernels.noise_blocks_due(self.step_count, active, NOISE_BLOCK, action):
                 if rngs is None:
                     raise ValueError("rngs are required to draw sensor noise in this scenario")
                 self.noise_block[i] = rngs[i].standard_normal((NOISE_BLOCK, 12))
         if self._varying_current and self.ocean is None:
-            self.fluid[:, _kernels.CUR_VELOCITY:_kernels.CUR_VELOCITY + 3] = self.current()
+            self._sinusoidal_current(self.fluid)  # velocity columns (CUR_VELOCITY = 0), in place
         obs, info = self._fresh_outputs()
         if active is not self._all_active:  # the environments not stepped keep their outputs
             idle = ~active
@@ -367,7 +368,9 @@ class BatchSimulator:
         if self.ocean is not None:
             stepped = self.ocean.step(active, action, vehicle_args, self.current())
         else:
-            stepped = self._step_kernel(self.n, active, action, *vehicle_args)
+            kernel = self._step_kernel.direct(self.n)
+            stepped = (kernel(active, action, *vehicle_args) if kernel is not None
+                       else self._step_kernel(self.n, active, action, *vehicle_args))
         if not stepped:
             _non_finite_action()
         self.reference_rows.commit(active)

@@ -213,3 +213,66 @@ def test_step_is_rk4_of_the_textbook_model(rate):
         k4 = f(x + h * k3)
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     np.testing.assert_allclose(np.concatenate([info["eta"], info["nu"]]), x, rtol=1e-12, atol=1e-12)
+
+
+def _info_copy(info):
+    return {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in info.items()}
+
+
+def _assert_info_equal(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+@pytest.mark.parametrize("scenario", ["field", "ocean-fault"])
+def test_single_env_reuses_its_info_dicts_only_when_nobody_holds_them(scenario):
+    """The env reuses the info dict of the step before last (and the buffers its arrays view) when the caller has
+    dropped it; whatever the caller kept (the dict, an array in it, a view of one, a flag array) never changes."""
+    env = ROVTrackEnv(scenario)
+    env.reset(seed=3)
+    a = np.full(6, 0.05, dtype=np.float32)
+    ids = []
+    for _ in range(6):  # a loop that rebinds info: two dicts, alternating
+        info = env.step(a)[4]
+        ids.append(id(info))
+    assert len(set(ids[2:])) == 2 and ids[2] == ids[4] and ids[3] == ids[5]
+    kept_dict = env.step(a)[4]
+    expect_dict = _info_copy(kept_dict)
+    kept_array = env.step(a)[4]["eta"]
+    expect_array = kept_array.copy()
+    kept_view = env.step(a)[4]["nu"][2:5]
+    expect_view = kept_view.copy()
+    flag_key = "sensor_valid" if "sensor_valid" in expect_dict else None
+    if flag_key:
+        kept_flags = env.step(a)[4][flag_key]
+        expect_flags = kept_flags.copy()
+        assert kept_flags.dtype == bool
+    mutated = env.step(a)[4]
+    mutated["extra"] = 1  # a wrapper's key: the dict is the caller's from now on
+    for _ in range(8):
+        info = env.step(a)[4]
+        assert "extra" not in info
+    _assert_info_equal(kept_dict, expect_dict)
+    np.testing.assert_array_equal(kept_array, expect_array)
+    np.testing.assert_array_equal(kept_view, expect_view)
+    if flag_key:
+        np.testing.assert_array_equal(kept_flags, expect_flags)
+    assert mutated["extra"] == 1
+
+
+def test_reused_info_dicts_hold_the_same_values_as_fresh_ones():
+    """Two envs on the same seed, one caller keeping every info (fresh dicts each step), one rebinding (reused
+    dicts): the same values and types at every step, the true state included."""
+    envs = [ROVTrackEnv("ocean-fault"), ROVTrackEnv("ocean-fault")]
+    for env in envs:
+        env.reset(seed=11)
+    kept = []
+    a = np.full(6, -0.1, dtype=np.float32)
+    for _ in range(50):
+        kept.append(envs[0].step(a)[4])
+        info = envs[1].step(a)[4]
+        _assert_info_equal(kept[-1], info)
+        assert {k: type(v) for k, v in kept[-1].items()} == {k: type(v) for k, v in info.items()}
+        np.testing.assert_array_equal(info["eta"], envs[1].sim.state[0, :6])
+    assert len({id(i) for i in kept}) == 50
