@@ -73,6 +73,9 @@ class TableRows(ReferenceRows):
 
     def next_rows(self, steps: np.ndarray, idx: Index | None = None) -> np.ndarray:
         if idx is None:  # the simulator's call, every step: into one buffer (valid until the next call)
+            if self.n == 1:  # the table's own row, a (1, 18) view: no gather
+                k = min(int(steps[0]) + 1, self.n_steps)
+                return self.table[k:k + 1]
             return _gather_next(self.table, steps, self.n_steps, self._buffer)
         return _gather_next(self.table, steps[idx], self.n_steps, np.empty((len(idx), self.table.shape[1])))
 
