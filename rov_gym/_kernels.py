@@ -369,6 +369,17 @@ def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_
 
 
 @nb.njit(**_JIT)
+def fill_info_row(info, row, flags, saturated, diverged, pitch, step_count, dt):
+    """A single environment's ``info`` in one call (at one environment each NumPy call costs about a microsecond):
+    ``row[:] = info[0]``, ``flags[:] = row > 0.5``; returns ``(t, saturated, diverged, pitch_singular)``."""
+    for j in range(row.shape[0]):
+        v = info[0, j]
+        row[j] = v
+        flags[j] = v > 0.5
+    return step_count[0] * dt, saturated[0], diverged[0], pitch[0]
+
+
+@nb.njit(**_JIT)
 def sinusoidal_current(step_count, dt, params, base, omega, variation, turn, out):
     """``out[i, :3]``: the randomisation's slowly varying current in NED at mid-period ``(k + 1/2) dt``.
 

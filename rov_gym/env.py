@@ -34,6 +34,7 @@ import numpy as np
 from gymnasium import spaces
 
 from rov_gym import validation
+from rov_gym._kernels import fill_info_row
 from rov_gym.kinematics import ssa
 from rov_gym.ocean_sim import BOOL_INFO_KEYS
 from rov_gym.params import VehicleParams
@@ -186,7 +187,6 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
         self._render_every = max(1, int(round(1.0 / (self.metadata["render_fps"] * self.dt))))
         # (key, part of the info row, whether the part holds 0/1 flags handed out as booleans)
         self._info_parts = [(key, part, key in BOOL_INFO_KEYS) for key, part in self.sim.info_slices.items()]
-        self._has_flags = any(flag for _, _, flag in self._info_parts)
         # the scalar parts of the info row: (key, column, whether a flag)
         self._info_scalars = [(key, part, flag) for key, part, flag in self._info_parts if not isinstance(part, slice)]
         # info dicts of the last two steps: the one before last is reused when its caller has let it go (a loop
@@ -235,16 +235,11 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
         if slot is None or not slot.is_free():
             slot = _InfoSlot(self._info_parts, sim.last_info.shape[1], 4 + len(self._info_scalars))
         self._info_slot = slot
-        row = slot.row
-        row[:] = sim.last_info[0]
-        if self._has_flags:
-            np.greater(row, 0.5, out=slot.flags)  # one comparison for every flag part
         info = slot.info
-        info["t"] = int(sim.step_count[0]) * sim.dt
+        info["t"], info["saturated"], info["diverged"], info["pitch_singular"] = fill_info_row(
+            sim.last_info, slot.row, slot.flags, sim.saturated, diverged, pitch, sim.step_count, sim.dt)
         for key, col, flag in self._info_scalars:
-            info[key] = bool(slot.flags[col]) if flag else float(row[col])
-        info["saturated"], info["diverged"], info["pitch_singular"] = (
-            bool(sim.saturated[0]), bool(diverged[0]), bool(pitch[0]))
+            info[key] = bool(slot.flags[col]) if flag else float(slot.row[col])
         return info
 
     # ------------------------------------------------------------------ rendering
