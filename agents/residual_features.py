@@ -114,6 +114,8 @@ class ResidualConfig:
             scaled by ``clip(2 - |e_p| / residual_gate, 0, 1)`` at every control step, full up to the gate and none
             beyond twice it. The residual is a tracking correction: in the saturated approach M4 alone drives the
             vehicle (an ungated residual slows the approach: docs/learned.md).
+        gate_attitude: With ``residual_gate``, whether the gate fades the attitude residual (K, M, N) too;
+            ``False``: X, Y, Z only, so that the residual holds the attitude during the approach as well.
     """
 
     authority: float | tuple[float, ...] = 0.3
@@ -135,6 +137,7 @@ class ResidualConfig:
     error_integral: bool = False
     integral_scale: float = 0.05
     residual_gate: float = 0.0
+    gate_attitude: bool = True
 
     def __post_init__(self) -> None:
         mod = (self.modulation,) if isinstance(self.modulation, str) else tuple(self.modulation)
@@ -156,8 +159,9 @@ class ResidualConfig:
             raise ValueError(f"hold must be an integer >= 1, got {self.hold!r}")
         object.__setattr__(self, "hold", int(self.hold))
         object.__setattr__(self, "base_state", bool(self.base_state))
+        object.__setattr__(self, "gate_attitude", bool(self.gate_attitude))
         for f in dataclasses.fields(self):
-            if f.name in ("authority", "hold", "base_state", "modulation", "error_integral"):
+            if f.name in ("authority", "hold", "base_state", "modulation", "error_integral", "gate_attitude"):
                 continue
             v = float(getattr(self, f.name))
             if f.name == "residual_gate":
@@ -476,7 +480,10 @@ class ResidualStepper:
         if gate <= 0:
             return self.authority
         error = np.linalg.norm(self.observation[:, 0:3] - self.observation[:, 12:15], axis=1)
-        return self.authority * np.clip(2.0 - error / gate, 0.0, 1.0)[:, None]
+        gated = self.authority * np.clip(2.0 - error / gate, 0.0, 1.0)[:, None]
+        if not self.config.gate_attitude:
+            gated[:, 3:] = self.authority[3:]
+        return gated
 
 
 class ZeroPolicy:

@@ -92,6 +92,15 @@ def test_residual_gate_fades_the_wrench_residual_with_the_position_error():
     for bad in (-0.1, np.inf, np.nan):
         with pytest.raises(ValueError, match="residual_gate"):
             ResidualConfig(residual_gate=bad)
+    # gate_attitude=False: X, Y, Z fade as above, K, M, N keep their full authority at every error
+    translation_only = ResidualStepper(ZeroPolicy(), ResidualConfig(authority=0.5, residual_gate=gate,
+                                                                    gate_attitude=False))
+    translation_only.observe(obs, np.ones(errors.size, dtype=bool))
+    translation_only.hold(np.ones((errors.size, 6)))
+    act = translation_only.act()
+    assert np.allclose(act[:, :3], expected[:, None], atol=1e-7)
+    assert np.allclose(act[:, 3:], 0.5, atol=1e-7)
+    assert ResidualConfig.from_dict({"residual_gate": gate}).gate_attitude  # saved configs without the key
 
 
 def test_sb3_and_gymnasium_check_env():

@@ -104,6 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--residual-gate", type=real_type(0.0), default=None, metavar="METRES",
                    help="ResidualConfig.residual_gate: the wrench residual fades out above this position error "
                         "(none beyond twice it; default 0: never)")
+    p.add_argument("--gate-attitude", type=integer_type(0), choices=(0, 1), default=None,
+                   help="ResidualConfig.gate_attitude: 0 lets --residual-gate fade X, Y, Z only (default 1: all six)")
     p.add_argument("--start-leakage", type=real_type(0.0), nargs="+", default=None, metavar="L",
                    help="with --modulation leakage: the new policy's deterministic action starts at this added "
                         "leakage (1 or 6 values, per DOF, at most leakage_max; the zero action stays M4): training "
@@ -191,6 +193,8 @@ def residual_config(args: argparse.Namespace) -> tuple[ResidualConfig, RewardSha
     for key in ("leakage_max", "gain_range", "residual_gate"):
         if getattr(args, key, None) is not None:
             res_kwargs[key] = getattr(args, key)
+    if getattr(args, "gate_attitude", None) is not None:
+        res_kwargs["gate_attitude"] = bool(args.gate_attitude)
     rew_kwargs = dict(defaults["reward"])
     for key in RewardShaping.__dataclass_fields__:
         if getattr(args, key, None) is not None:
