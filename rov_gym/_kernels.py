@@ -369,14 +369,22 @@ def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_
 
 
 @nb.njit(**_JIT)
-def fill_info_row(info, row, flags, saturated, diverged, pitch, step_count, dt):
-    """A single environment's ``info`` in one call (at one environment each NumPy call costs about a microsecond):
-    ``row[:] = info[0]``, ``flags[:] = row > 0.5``; returns ``(t, saturated, diverged, pitch_singular)``."""
+def fill_info_row(info, row, flags, saturated, diverged, pitch, truncated, reward, step_count, dt):
+    """A single environment's step outcome in one call (at one environment each NumPy call costs about a
+    microsecond inside the stepping loop): ``row[:] = info[0]``, ``flags[:] = row > 0.5``; returns
+    ``(t, saturated, diverged, pitch_singular, truncated, reward)`` of environment 0."""
     for j in range(row.shape[0]):
         v = info[0, j]
         row[j] = v
         flags[j] = v > 0.5
-    return step_count[0] * dt, saturated[0], diverged[0], pitch[0]
+    return step_count[0] * dt, saturated[0], diverged[0], pitch[0], truncated[0], reward[0]
+
+
+@nb.njit(**_JIT)
+def copy_action(action, out):
+    """``out[0, :] = action`` (float32 or float64 ``(6,)``, into the float64 action row)."""
+    for j in range(6):
+        out[0, j] = action[j]
 
 
 @nb.njit(**_JIT)

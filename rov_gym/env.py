@@ -34,7 +34,7 @@ import numpy as np
 from gymnasium import spaces
 
 from rov_gym import validation
-from rov_gym._kernels import fill_info_row
+from rov_gym._kernels import copy_action, fill_info_row
 from rov_gym.kinematics import ssa
 from rov_gym.ocean_sim import BOOL_INFO_KEYS
 from rov_gym.params import VehicleParams
@@ -204,7 +204,7 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
         self.sim.reset_envs(np.array([0]), self._rngs, eta0=options.get("eta0"), nu0=options.get("nu0"))
         self._history = []
         self._record()
-        info = self._info(np.zeros(1, dtype=bool), np.zeros(1, dtype=bool))
+        info = self._outcome(np.zeros(1, dtype=bool), np.zeros(1, dtype=bool))[0]
         if self.render_mode == "human":
             self.render()
         return self.sim.observe()[0], info
@@ -213,34 +213,36 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
         # The per-step path is kept thin: one compiled call (which also checks that the action is finite),
         # no copies (the outputs are fresh arrays every step). A float array of shape (6,) goes straight into
         # the simulator's action row (which nothing holds between steps); anything else is validated first.
-        if type(action) is np.ndarray and action.shape == (6,) and action.dtype.kind == "f":
-            self._action_flat[:] = action
+        if type(action) is np.ndarray and action.shape == (6,) and action.dtype.char in "fd":
+            copy_action(action, self._action)
         else:
             self._action_flat[:] = validation.real_array(action, "action", (6,))
         sim = self.sim
         diverged, pitch = sim.advance(self._action, self._rngs)
-        terminated = bool(diverged[0])
-        truncated = int(sim.step_count[0]) >= sim.n_steps and not terminated
+        info, reward, truncated = self._outcome(diverged, pitch)
+        terminated = info["diverged"]
         if self.render_mode is not None:
             self._record()
             if self.render_mode == "human" and (sim.step_count[0] % self._render_every == 0
                                                 or terminated or truncated):
                 self.render()
         obs = sim.hand_out_outputs()[0][0]  # a view of the step's fresh array, never written again
-        return obs, float(sim.last_reward[0]), terminated, truncated, self._info(diverged, pitch)
+        return obs, reward, terminated, truncated, info
 
-    def _info(self, diverged: np.ndarray, pitch: np.ndarray) -> dict[str, Any]:
+    def _outcome(self, diverged: np.ndarray, pitch: np.ndarray) -> tuple[dict[str, Any], float, bool]:
+        """The info dict, the reward and ``truncated`` of the last step (``diverged``, ``pitch``: its flags)."""
         sim = self.sim
         slot, self._spare_info_slot = self._spare_info_slot, self._info_slot
         if slot is None or not slot.is_free():
             slot = _InfoSlot(self._info_parts, sim.last_info.shape[1], 4 + len(self._info_scalars))
         self._info_slot = slot
         info = slot.info
-        info["t"], info["saturated"], info["diverged"], info["pitch_singular"] = fill_info_row(
-            sim.last_info, slot.row, slot.flags, sim.saturated, diverged, pitch, sim.step_count, sim.dt)
+        info["t"], info["saturated"], info["diverged"], info["pitch_singular"], truncated, reward = fill_info_row(
+            sim.last_info, slot.row, slot.flags, sim.saturated, diverged, pitch, sim.truncated_flags, sim.last_reward,
+            sim.step_count, sim.dt)
         for key, col, flag in self._info_scalars:
             info[key] = bool(slot.flags[col]) if flag else float(slot.row[col])
-        return info
+        return info, reward, truncated
 
     # ------------------------------------------------------------------ rendering
     def _record(self) -> None:

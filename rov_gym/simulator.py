@@ -176,6 +176,8 @@ class BatchSimulator:
         self.tau_request, self.tau_applied = self._taus[0], self._taus[1]
         self._flags = np.zeros((4, n), dtype=bool)  # saturated, diverged, pitch_singular, truncated
         self.saturated, self.diverged, self.pitch_singular = self._flags[0], self._flags[1], self._flags[2]
+        #: ``step_count >= n_steps`` and not diverged, after each environment's last step (the kernel's flag).
+        self.truncated_flags = self._flags[3]
         self.current_base = np.broadcast_to(np.asarray(scenario.current_ned, dtype=float), (n, 3)).copy()
         # The fluid at each vehicle, held over a control period: velocity and acceleration in NED (_kernels.CUR_*).
         self.fluid = np.zeros((n, _kernels.CURRENT_SIZE))
