@@ -368,6 +368,10 @@ def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_
                     out[i], tau)
 
 
+#: The error of a step refused for a non-finite action (raised by the simulator and by :func:`noise_blocks_due`).
+NON_FINITE_ACTION = "action must be finite (got NaN or inf)"
+
+
 @nb.njit(**_JIT)
 def fill_info_row(info, row, flags, saturated, diverged, pitch, truncated, reward, step_count, dt):
     """A single environment's step outcome in one call (at one environment each NumPy call costs about a
@@ -412,7 +416,7 @@ def noise_blocks_due(step_count, active, block, action):
     Raises ``ValueError`` first if an active environment's ``action`` is not finite (before any draw: a refused
     step consumes no randomness)."""
     if not _actions_finite(active, action):
-        raise ValueError("action must be finite (got NaN or inf)")
+        raise ValueError(NON_FINITE_ACTION)
     n = 0
     for i in range(step_count.shape[0]):
         if active[i] and (step_count[i] + 1) % block == 0:

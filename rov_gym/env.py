@@ -194,7 +194,6 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
         self._info_slot: _InfoSlot | None = None
         self._spare_info_slot: _InfoSlot | None = None
         self._action = np.zeros((1, 6))  # the action row handed to the simulator, rewritten every step
-        self._action_flat = self._action.reshape(6)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -213,10 +212,8 @@ class ROVTrackEnv(ScenarioAttributes, gym.Env):
         # The per-step path is kept thin: one compiled call (which also checks that the action is finite),
         # no copies (the outputs are fresh arrays every step). A float array of shape (6,) goes straight into
         # the simulator's action row (which nothing holds between steps); anything else is validated first.
-        if type(action) is np.ndarray and action.shape == (6,) and action.dtype.char in "fd":
-            copy_action(action, self._action)
-        else:
-            self._action_flat[:] = validation.real_array(action, "action", (6,))
+        fast = type(action) is np.ndarray and action.shape == (6,) and action.dtype.char in "fd"
+        copy_action(action if fast else validation.real_array(action, "action", (6,)), self._action)
         sim = self.sim
         diverged, pitch = sim.advance(self._action, self._rngs)
         info, reward, truncated = self._outcome(diverged, pitch)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numba
@@ -45,21 +46,25 @@ class SerialOrThreaded:
         self._interval = probe_every
         self._countdown = 0
 
-    def direct(self, n_rows: int) -> Callable[..., Any] | None:
-        """The kernel every call with ``n_rows`` rows uses now (the serial one below the threshold, or the forced
-        one), for a caller to call itself (one Python call less per step, which a single environment feels);
-        ``None`` while the choice is made by speed."""
+    def _fixed(self, n_rows: int) -> Callable[..., Any] | None:
+        """The version every call with ``n_rows`` rows uses now (forced, or serial below the threshold); ``None``
+        while the choice is made by speed."""
         if self.force is not None:
             return self.threaded if self.force == "threaded" else self.serial
         if n_rows < PARALLEL_THRESHOLD or numba.get_num_threads() == 1:
             return self.serial
         return None
 
+    def kernel_for(self, n_rows: int) -> Callable[..., Any]:
+        """A callable of the kernel's arguments for a call with ``n_rows`` rows: the fixed version itself where
+        there is one (one Python call less per step, which a single environment feels), else this dispatcher."""
+        fixed = self._fixed(n_rows)
+        return fixed if fixed is not None else partial(self, n_rows)
+
     def __call__(self, n_rows: int, *args: Any) -> Any:
-        if self.force is not None:
-            return (self.threaded if self.force == "threaded" else self.serial)(*args)
-        if n_rows < PARALLEL_THRESHOLD or numba.get_num_threads() == 1:
-            return self.serial(*args)
+        fixed = self._fixed(n_rows)
+        if fixed is not None:
+            return fixed(*args)
         mode = self._use
         probing = self._cost[1 - mode] is None or self._countdown <= 0
         if probing:

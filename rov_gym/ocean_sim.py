@@ -278,10 +278,7 @@ class OceanRuntime:
         due, fluid rows, the vehicle's step with ``vehicle_args`` (the arguments of
         :func:`rov_gym._kernels.control_step_serial` after ``active, action``), sensors, filter, observation and
         ``info``. ``base``: the scenario's own current (NED). False if an action is not finite (nothing changed)."""
-        kernel = self._step_kernel.direct(self.n)
-        if kernel is not None:
-            return kernel(active, action, *vehicle_args, base, *self._step_args)
-        return self._step_kernel(self.n, active, action, *vehicle_args, base, *self._step_args)
+        return self._step_kernel.kernel_for(self.n)(active, action, *vehicle_args, base, *self._step_args)
 
     def fluid_stage(self, active: np.ndarray, step_count: np.ndarray, state: np.ndarray, base: np.ndarray,
                     fluid: np.ndarray, faults: np.ndarray, u: np.ndarray, info: np.ndarray) -> None:

@@ -66,7 +66,7 @@ def _as_batch(value: np.ndarray | Sequence[float] | None, n: int, name: str) -> 
 
 
 def _non_finite_action() -> None:
-    raise ValueError("action must be finite (got NaN or inf)")
+    raise ValueError(_kernels.NON_FINITE_ACTION)
 
 
 def _check_randomization(rnd: Randomization, vehicle: VehicleParams) -> None:
@@ -370,9 +370,7 @@ class BatchSimulator:
         if self.ocean is not None:
             stepped = self.ocean.step(active, action, vehicle_args, self.current())
         else:
-            kernel = self._step_kernel.direct(self.n)
-            stepped = (kernel(active, action, *vehicle_args) if kernel is not None
-                       else self._step_kernel(self.n, active, action, *vehicle_args))
+            stepped = self._step_kernel.kernel_for(self.n)(active, action, *vehicle_args)
         if not stepped:
             _non_finite_action()
         self.reference_rows.commit(active)
