@@ -345,28 +345,29 @@ def _truth_index(s):
 
 
 @nb.njit(inline="always", **_JIT)
-def _sample(i, s, truth, sens_cfg, water_depth, bias, held, valid, bad, rng, initial):
-    """Measure ``truth`` (``TRUTH_ROW``) with sensor ``s``: bias step, noise, outliers, dropouts; update held/valid.
+def _sample(i, s, truth, r, sens_cfg, water_depth, bias, held, valid, bad, rng, initial):
+    """Measure row ``r`` of environment ``i``'s truth ring with sensor ``s``: bias step, noise, outliers,
+    dropouts; update held/valid.
 
-    ``initial``: the fix at reset (always valid, no outlier, the bias drawn from its initial distribution).
+    ``initial``: the fix at reset (always valid, no outlier, the bias drawn from its initial distribution). Arrays
+    are indexed, never sliced: a view costs two atomic reference-count updates per environment and step.
     """
-    cfg = sens_cfg[s]
     n_ax = _axes(s)
     for j in range(n_ax):
         if initial:
-            bias[i, s, j] = cfg[SC_BIAS0 + j] * normal(rng, i)
-        elif cfg[SC_BIAS_INNOV + j] > 0.0:
-            bias[i, s, j] = cfg[SC_BIAS_DECAY] * bias[i, s, j] + cfg[SC_BIAS_INNOV + j] * normal(rng, i)
+            bias[i, s, j] = sens_cfg[s, SC_BIAS0 + j] * normal(rng, i)
+        elif sens_cfg[s, SC_BIAS_INNOV + j] > 0.0:
+            bias[i, s, j] = sens_cfg[s, SC_BIAS_DECAY] * bias[i, s, j] + sens_cfg[s, SC_BIAS_INNOV + j] * normal(rng, i)
     lost = False
     if not initial:
-        kind = int(cfg[SC_DROPOUT])
+        kind = int(sens_cfg[s, SC_DROPOUT])
         if kind == DROP_IID:
-            lost = uniform(rng, i) < cfg[SC_P_ENTER]
+            lost = uniform(rng, i) < sens_cfg[s, SC_P_ENTER]
         elif kind == DROP_BURST:
             u = uniform(rng, i)
-            bad[i, s] = (u >= cfg[SC_P_LEAVE]) if bad[i, s] > 0.0 else (u < cfg[SC_P_ENTER])
+            bad[i, s] = (u >= sens_cfg[s, SC_P_LEAVE]) if bad[i, s] > 0.0 else (u < sens_cfg[s, SC_P_ENTER])
             lost = bad[i, s] > 0.0
-    if s == S_DVL and water_depth - truth[2] > cfg[SC_MAX_ALT]:
+    if s == S_DVL and water_depth - truth[i, r, 2] > sens_cfg[s, SC_MAX_ALT]:
         lost = True  # no bottom lock
     if lost:
         valid[i, s] = 0.0
@@ -374,42 +375,48 @@ def _sample(i, s, truth, sens_cfg, water_depth, bias, held, valid, bad, rng, ini
     valid[i, s] = 1.0
     extra = 0.0
     if s == S_USBL:
-        rng_m = np.sqrt(truth[0] * truth[0] + truth[1] * truth[1] + truth[2] * truth[2])
-        extra = cfg[SC_RANGE_NOISE] * rng_m
-    outlier = s == S_USBL and not initial and cfg[SC_OUTLIER_P] > 0.0 and uniform(rng, i) < cfg[SC_OUTLIER_P]
+        t0, t1, t2 = truth[i, r, 0], truth[i, r, 1], truth[i, r, 2]
+        extra = sens_cfg[s, SC_RANGE_NOISE] * np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    outlier = (s == S_USBL and not initial and sens_cfg[s, SC_OUTLIER_P] > 0.0
+               and uniform(rng, i) < sens_cfg[s, SC_OUTLIER_P])
     base = _truth_index(s)
     for j in range(n_ax):
-        sd = np.sqrt(cfg[SC_NOISE + j] * cfg[SC_NOISE + j] + extra * extra)
-        v = truth[base + j] + bias[i, s, j] + sd * normal(rng, i)
+        noise = sens_cfg[s, SC_NOISE + j]
+        # sqrt(fl(n^2)) is |n| exactly in binary floating point: the common case skips the root
+        sd = abs(noise) if extra == 0.0 else np.sqrt(noise * noise + extra * extra)
+        v = truth[i, r, base + j] + bias[i, s, j] + sd * normal(rng, i)
         if outlier:
-            v += cfg[SC_OUTLIER_STD] * normal(rng, i)
+            v += sens_cfg[s, SC_OUTLIER_STD] * normal(rng, i)
         held[i, s, j] = v
 
 
 @nb.njit(inline="always", **_JIT)
-def _write_truth(row, before, state_i, h, start):
-    """Truth ring row of a step: ``[eta, nu]`` of ``state_i``, its NED velocity, and the specific force in the body
-    frame ``f = R(Theta)^T (a - g e_z)``, ``a`` the mean NED acceleration since the row ``before`` (what an IMU's
-    integrated delta-velocity gives); ``start``: the first row of an episode (``a = 0``)."""
-    trig = np.empty(6)
+def _write_truth(truth, i, r, r_before, state, h, start, trig):
+    """Row ``r`` of environment ``i``'s truth ring: ``[eta, nu]`` of ``state[i]``, its NED velocity, and the
+    specific force in the body frame ``f = R(Theta)^T (a - g e_z)``, ``a`` the mean NED acceleration since row
+    ``r_before`` (what an IMU's integrated delta-velocity gives); ``start``: the first row of an episode
+    (``a = 0``); ``trig``: scratch (6)."""
     for j in range(NAV_STATES):
-        row[j] = state_i[j]
-    attitude_trig(row, trig)
-    v = _rotate(trig, row[NU0], row[NU0 + 1], row[NU0 + 2], False)
-    a = np.empty(3)
+        truth[i, r, j] = state[i, j]
     for j in range(3):
-        a[j] = 0.0 if start else (v[j] - before[T_VNED + j]) / h
-        row[T_VNED + j] = v[j]
-    f = _rotate(trig, a[0], a[1], a[2] - GRAVITY, True)
+        trig[2 * j] = np.cos(state[i, 3 + j])
+        trig[2 * j + 1] = np.sin(state[i, 3 + j])
+    v = _rotate(trig, state[i, NU0], state[i, NU0 + 1], state[i, NU0 + 2], False)
+    a0 = 0.0 if start else (v[0] - truth[i, r_before, T_VNED]) / h
+    a1 = 0.0 if start else (v[1] - truth[i, r_before, T_VNED + 1]) / h
+    a2 = 0.0 if start else (v[2] - truth[i, r_before, T_VNED + 2]) / h
     for j in range(3):
-        row[T_FORCE + j] = f[j]
+        truth[i, r, T_VNED + j] = v[j]
+    f = _rotate(trig, a0, a1, a2 - GRAVITY, True)
+    for j in range(3):
+        truth[i, r, T_FORCE + j] = f[j]
 
 
 # ------------------------------------------------------------------ estimator
 @nb.njit(inline="always", **_JIT)
-def _ned_acceleration(trig, f, out):
+def _ned_acceleration(trig, f0, f1, f2, out):
     """``a = R(Theta_hat) f + g e_z``: the NED acceleration from the accelerometer's specific force ``f``."""
-    a = _rotate(trig, f[0], f[1], f[2], False)
+    a = _rotate(trig, f0, f1, f2, False)
     out[0], out[1], out[2] = a[0], a[1], a[2] + GRAVITY
 
 
@@ -473,7 +480,7 @@ def _fix_rows(fix_i):
     return n3, F_C + N_X, F_C + N_X + n3, F_C + N_X + n3 + 1
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _fixes_in_flight(fix_i):
     f_meta = _fix_rows(fix_i)[3]
     for j in range(fix_i.shape[1] // 3):
@@ -487,12 +494,12 @@ def _clone_predict(fix_i, h, f0, f1, f2, f3):
     """``Cov(x_k, clone) <- F Cov(x_k, clone)`` (the prediction's ``F``; the new process noise is not correlated
     with the clone)."""
     for c in range(fix_i.shape[1]):
-        C = fix_i[F_C:F_C + N_X, c]
-        C[X_PX] += h * C[X_VX] + f0 * C[X_HEADING]
-        C[X_PY] += h * C[X_VY] + f1 * C[X_HEADING]
-        C[X_VX] += f2 * C[X_HEADING]
-        C[X_VY] += f3 * C[X_HEADING]
-        C[X_PZ] += h * C[X_VZ]
+        d = fix_i[F_C + X_HEADING, c]
+        fix_i[F_C + X_PX, c] += h * fix_i[F_C + X_VX, c] + f0 * d
+        fix_i[F_C + X_PY, c] += h * fix_i[F_C + X_VY, c] + f1 * d
+        fix_i[F_C + X_VX, c] += f2 * d
+        fix_i[F_C + X_VY, c] += f3 * d
+        fix_i[F_C + X_PZ, c] += h * fix_i[F_C + X_VZ, c]
 
 
 @nb.njit(**_JIT)
@@ -658,24 +665,24 @@ def _clone_close(fix_i, slot):
 
 
 @nb.njit(inline="always", **_JIT)
-def _load_estimate(est_i, x, P):
-    """The working state ``x`` and horizontal covariance ``P`` from the estimate row ``est_i``."""
-    x[X_PX], x[X_PY], x[X_PZ] = est_i[E_POS], est_i[E_POS + 1], est_i[E_POS + 2]
-    x[X_VX], x[X_VY], x[X_VZ] = est_i[E_VEL], est_i[E_VEL + 1], est_i[E_VEL + 2]
-    x[X_HEADING] = est_i[E_HEADING]
+def _load_estimate(est, i, x, P):
+    """The working state ``x`` and horizontal covariance ``P`` from environment ``i``'s estimate row."""
+    x[X_PX], x[X_PY], x[X_PZ] = est[i, E_POS], est[i, E_POS + 1], est[i, E_POS + 2]
+    x[X_VX], x[X_VY], x[X_VZ] = est[i, E_VEL], est[i, E_VEL + 1], est[i, E_VEL + 2]
+    x[X_HEADING] = est[i, E_HEADING]
     for a in range(N_H):
         for b in range(N_H):
-            P[a, b] = est_i[E_PH + N_H * a + b]
+            P[a, b] = est[i, E_PH + N_H * a + b]
 
 
 @nb.njit(inline="always", **_JIT)
-def _save_estimate(est_i, x, P):
-    est_i[E_POS], est_i[E_POS + 1], est_i[E_POS + 2] = x[X_PX], x[X_PY], x[X_PZ]
-    est_i[E_VEL], est_i[E_VEL + 1], est_i[E_VEL + 2] = x[X_VX], x[X_VY], x[X_VZ]
-    est_i[E_HEADING] = x[X_HEADING]
+def _save_estimate(est, i, x, P):
+    est[i, E_POS], est[i, E_POS + 1], est[i, E_POS + 2] = x[X_PX], x[X_PY], x[X_PZ]
+    est[i, E_VEL], est[i, E_VEL + 1], est[i, E_VEL + 2] = x[X_VX], x[X_VY], x[X_VZ]
+    est[i, E_HEADING] = x[X_HEADING]
     for a in range(N_H):
         for b in range(N_H):
-            est_i[E_PH + N_H * a + b] = P[a, b]
+            est[i, E_PH + N_H * a + b] = P[a, b]
 
 
 @nb.njit(inline="always", **_JIT)
@@ -702,7 +709,6 @@ def _attitude_filter(i, est, est_P, held, new_ahrs, sens_cfg, h, trig, heading_b
     attitude half a step ahead (``T`` changes fast in a turn: ``r tan(theta)`` couples the yaw rate into the roll
     rate). ``beta_j``: the bias of the rate of angle ``j`` (``T(Theta) b``, ``b`` the gyro's body-axis bias).
     """
-    g = sens_cfg[S_GYRO]
     wx = 0.5 * (held[i, S_GYRO, 0] + est[i, E_GYRO])
     wy = 0.5 * (held[i, S_GYRO, 1] + est[i, E_GYRO + 1])
     wz = 0.5 * (held[i, S_GYRO, 2] + est[i, E_GYRO + 2])
@@ -715,28 +721,28 @@ def _attitude_filter(i, est, est_P, held, new_ahrs, sens_cfg, h, trig, heading_b
     rates = _euler_rates(cf, sf, ct, st, wx, wy, wz)
     for a in range(3):
         est[i, E_ATT + a] += h * (rates[a] - est[i, E_BIAS + a])
-        P = est_P[i, P_ATT + a]
-        q_angle = (g[SC_NOISE + a] * h) ** 2
-        q_bias = g[SC_BIAS_INNOV + a] * g[SC_BIAS_INNOV + a] / g[SC_PERIOD]  # per control step
-        p00, p01, p11 = P[0], P[1], P[2]
-        P[0] = p00 - 2.0 * h * p01 + h * h * p11 + q_angle
-        P[1] = p01 - h * p11
-        P[2] = p11 + q_bias
+        q_angle = (sens_cfg[S_GYRO, SC_NOISE + a] * h) ** 2
+        q_bias = (sens_cfg[S_GYRO, SC_BIAS_INNOV + a] * sens_cfg[S_GYRO, SC_BIAS_INNOV + a]
+                  / sens_cfg[S_GYRO, SC_PERIOD])  # per control step
+        p00, p01, p11 = est_P[i, P_ATT + a, 0], est_P[i, P_ATT + a, 1], est_P[i, P_ATT + a, 2]
+        est_P[i, P_ATT + a, 0] = p00 - 2.0 * h * p01 + h * h * p11 + q_angle
+        est_P[i, P_ATT + a, 1] = p01 - h * p11
+        est_P[i, P_ATT + a, 2] = p11 + q_bias
     if new_ahrs:
-        ah = sens_cfg[S_AHRS]
         for a in range(3):
-            P = est_P[i, P_ATT + a]
             # roll and pitch: the AHRS's own bias is unobservable here (no second attitude reference), its variance
             # is added to the noise's and kept under the angle's; the heading bias is the horizontal filter's d
-            b2 = ah[SC_BIAS0 + a] ** 2 if a < 2 or not heading_bias else 0.0
-            r = ah[SC_NOISE + a] ** 2 + b2
-            p00, p01, p11 = P[0], P[1], P[2]
+            b2 = sens_cfg[S_AHRS, SC_BIAS0 + a] ** 2 if a < 2 or not heading_bias else 0.0
+            r = sens_cfg[S_AHRS, SC_NOISE + a] ** 2 + b2
+            p00, p01, p11 = est_P[i, P_ATT + a, 0], est_P[i, P_ATT + a, 1], est_P[i, P_ATT + a, 2]
             s = p00 + r
             k0, k1 = p00 / s, p01 / s
             innov = ssa_scalar(held[i, S_AHRS, a] - est[i, E_ATT + a])
             est[i, E_ATT + a] += k0 * innov
             est[i, E_BIAS + a] += k1 * innov
-            P[0], P[1], P[2] = max(p00 - k0 * p00, b2), p01 - k0 * p01, p11 - k1 * p01
+            est_P[i, P_ATT + a, 0] = max(p00 - k0 * p00, b2)
+            est_P[i, P_ATT + a, 1] = p01 - k0 * p01
+            est_P[i, P_ATT + a, 2] = p11 - k1 * p01
 
 
 @nb.njit(inline="always", **_JIT)
@@ -783,26 +789,27 @@ def _observe_row(i, r, mode, held, est, trig, obs):
 
 
 @nb.njit(inline="always", **_JIT)
-def _write_variance(est_i, est_P_i, out):
-    """The covariance diagonal ``out`` (12): position, NED velocity, attitude (heading: plus ``var d``), gyro bias."""
+def _write_variance(est, est_P, i, out, r, c):
+    """Environment ``i``'s covariance diagonal into ``out[r, c:c + 12]``: position, NED velocity, attitude
+    (heading: plus ``var d``), gyro bias."""
     for a in range(2):
-        out[a] = est_i[E_PH + (N_H + 1) * a]
-        out[3 + a] = est_i[E_PH + (N_H + 1) * (2 + a)]
-    out[2], out[5] = est_P_i[P_VERTICAL, 0], est_P_i[P_VERTICAL, 2]
+        out[r, c + a] = est[i, E_PH + (N_H + 1) * a]
+        out[r, c + 3 + a] = est[i, E_PH + (N_H + 1) * (2 + a)]
+    out[r, c + 2], out[r, c + 5] = est_P[i, P_VERTICAL, 0], est_P[i, P_VERTICAL, 2]
     for a in range(3):
-        out[6 + a] = est_P_i[P_ATT + a, 0]
-        out[9 + a] = est_P_i[P_ATT + a, 2]
-    out[8] += est_i[E_PH + (N_H + 1) * 4]
+        out[r, c + 6 + a] = est_P[i, P_ATT + a, 0]
+        out[r, c + 9 + a] = est_P[i, P_ATT + a, 2]
+    out[r, c + 8] += est[i, E_PH + (N_H + 1) * 4]
 
 
 @nb.njit(**_JIT)
 def navigation_variance(idx, est, est_P, out):
     """:func:`_write_variance` of environments ``idx`` into ``out[r]`` (the ``info`` at reset)."""
     for r in range(idx.shape[0]):
-        _write_variance(est[idx[r]], est_P[idx[r]], out[r])
+        _write_variance(est, est_P, idx[r], out, r, 0)
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _write_nav_info(i, mode, held, valid, est, est_P, faults, icol, info):
     if icol[IC_RAW_ETA] >= 0:
         c = icol[IC_RAW_ETA]
@@ -814,7 +821,7 @@ def _write_nav_info(i, mode, held, valid, est, est_P, faults, icol, info):
         for s in range(N_SENSORS):
             info[i, icol[IC_VALID] + s] = valid[i, s]
         c = icol[IC_VARIANCE]
-        _write_variance(est[i], est_P[i], info[i, c:c + 12])
+        _write_variance(est, est_P, i, info, i, c)
     if icol[IC_FAULT] >= 0:
         c = icol[IC_FAULT]
         n_act = faults.shape[2]
@@ -829,43 +836,50 @@ def _write_nav_info(i, mode, held, valid, est, est_P, faults, icol, info):
 
 
 @nb.njit(**_JIT)
-def _sample_sensors(i, k, truth, sens_cfg, water_depth, bias, held, valid, bad, rng, new):
-    """Every sensor due at step ``k`` samples the true state of its measurement time ``k - latency``;
-    ``new[s]``: a valid sample of sensor ``s`` arrived."""
+def _sample_range(lo, hi, active, step_count, truth, sens_cfg, water_depth, bias, held, valid, bad, rng, new):
+    """Every sensor due at step ``k`` samples the true state of its measurement time ``k - latency``, for
+    environments ``lo .. hi - 1``; ``new[i - lo, s]``: a valid sample of sensor ``s`` arrived."""
     n_ring = truth.shape[1]
-    for s in range(N_SENSORS):
-        new[s] = False
-        cfg = sens_cfg[s]
-        if cfg[SC_ON] <= 0.0:
+    for i in range(lo, hi):
+        if not active[i]:
             continue
-        m = k - int(cfg[SC_LATENCY])
-        if m >= 0 and m % int(cfg[SC_PERIOD]) == 0:
-            _sample(i, s, truth[i, m % n_ring], sens_cfg, water_depth, bias, held, valid, bad, rng, False)
-            new[s] = valid[i, s] > 0.0
+        k = step_count[i]
+        for s in range(N_SENSORS):
+            new[i - lo, s] = False
+            if sens_cfg[s, SC_ON] <= 0.0:
+                continue
+            m = k - int(sens_cfg[s, SC_LATENCY])
+            if m >= 0 and m % int(sens_cfg[s, SC_PERIOD]) == 0:
+                _sample(i, s, truth, m % n_ring, sens_cfg, water_depth, bias, held, valid, bad, rng, False)
+                new[i - lo, s] = valid[i, s] > 0.0
 
 
-@nb.njit(**_JIT)
-def _delayed_measurements(i, k, new, held, sens_cfg, hist_i, x, trig, m_row):
+@nb.njit(inline="always", **_JIT)
+def _delayed_measurements(i, k, new_r, held, sens_cfg, hist_i, x, trig, trig_past, m_row):
     """The step's DVL (rotated to NED) and depth measurements into ``m_row`` (layout ``M_*``), each shifted to
-    step ``k``.
+    step ``k``; ``new_r``: the sensors' row of ``new``; ``trig_past``: scratch (6).
 
     A sample measured ``L`` steps ago is compared with the estimate of its own time: ``z + (x_k - x_{k-L})``, the
     change of the estimate since (accelerometer-driven) added; the DVL sample is rotated with the attitude
     estimate of its measurement time."""
     n_hist = hist_i.shape[0]
     lat = int(sens_cfg[S_DVL, SC_LATENCY])
-    m_row[M_DVL_OK] = 1.0 if new[S_DVL] else 0.0
-    if new[S_DVL]:
-        past = hist_i[(k - lat) % n_hist]
-        tr = trig if lat == 0 else past[H_TRIG:H_TRIG + 6]
-        vn = _rotate(tr, held[i, S_DVL, 0], held[i, S_DVL, 1], held[i, S_DVL, 2], False)
+    m_row[M_DVL_OK] = 1.0 if new_r[S_DVL] else 0.0
+    if new_r[S_DVL]:
+        past = (k - lat) % n_hist
+        if lat == 0:
+            vn = _rotate(trig, held[i, S_DVL, 0], held[i, S_DVL, 1], held[i, S_DVL, 2], False)
+        else:
+            for j in range(6):
+                trig_past[j] = hist_i[past, H_TRIG + j]
+            vn = _rotate(trig_past, held[i, S_DVL, 0], held[i, S_DVL, 1], held[i, S_DVL, 2], False)
         for j, xj in enumerate((X_VX, X_VY, X_VZ)):
-            m_row[M_DVL + j] = vn[j] + (0.0 if lat == 0 else x[xj] - past[H_X + xj])
+            m_row[M_DVL + j] = vn[j] + (0.0 if lat == 0 else x[xj] - hist_i[past, H_X + xj])
     lat = int(sens_cfg[S_DEPTH, SC_LATENCY])
-    m_row[M_DEPTH_OK] = 1.0 if new[S_DEPTH] else 0.0
-    if new[S_DEPTH]:
-        past = hist_i[(k - lat) % n_hist]
-        m_row[M_DEPTH] = held[i, S_DEPTH, 0] + (0.0 if lat == 0 else x[X_PZ] - past[H_X + X_PZ])
+    m_row[M_DEPTH_OK] = 1.0 if new_r[S_DEPTH] else 0.0
+    if new_r[S_DEPTH]:
+        past = (k - lat) % n_hist
+        m_row[M_DEPTH] = held[i, S_DEPTH, 0] + (0.0 if lat == 0 else x[X_PZ] - hist_i[past, H_X + X_PZ])
 
 
 @nb.njit(**_JIT)
@@ -897,74 +911,86 @@ def _usbl_fix(i, k, held, sens_cfg, nav_cfg, est, fix_i, x, P, Pv, z, r_usbl, v,
 
 
 @nb.njit(**_JIT)
-def _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist_i, fix_i, h, r_dvl, r_depth, work, P, w):
-    """One control step of the filter (docs/ocean.md, "The estimator"); ``work`` (9 x 8), ``P`` (5 x 5), ``w``
-    (3 n): scratch."""
-    trig0, trig, prev, x, acc, z, r_usbl, ph, m_row, x_before, v = (
-        work[0, :6], work[1, :6], work[2, :6], work[3, :N_X], work[4, :3], work[4, 3:6], work[5, :3], work[5, 3:8],
-        work[6, :M_SIZE], work[7, :N_X], work[8, :N_X])
-    Pv = est_P[i, P_VERTICAL]  # updated in place
-    for j in range(6):
-        trig0[j] = est[i, E_TRIG + j]
-    for j in range(3):
-        prev[3 + j] = est[i, E_ATT + j]
-    _attitude_filter(i, est, est_P, held, new[S_AHRS], sens_cfg, h, trig0, nav_cfg[NC_HEADING_BIAS] > 0.0)
-    # est[E_ATT - 3:] holds the new attitude at [3:6], as _trig_shift reads it (angle addition: no sin/cos)
-    _trig_shift(prev, trig0, est[i, E_ATT - 3:E_ATT + 3], trig)
-    for j in range(6):
-        est[i, E_TRIG + j] = trig[j]
-    _load_estimate(est[i], x, P)
-    if nav_cfg[NC_ACCELEROMETER] > 0.0:
-        _ned_acceleration(trig, held[i, S_ACCEL], acc)
-    else:
-        acc[0], acc[1], acc[2] = 0.0, 0.0, 0.0
-    f0, f1, f2, f3 = _predict(x, P, Pv, h, nav_cfg[NC_ACCEL_PSD], nav_cfg[NC_HEADING_PSD], acc)
-    if _fixes_in_flight(fix_i):
-        _clone_predict(fix_i, h, f0, f1, f2, f3)
-    _delayed_measurements(i, k, new, held, sens_cfg, hist_i, x, trig, m_row)
-    _position_measurements(x, P, Pv, m_row, r_dvl, r_depth, est_P[i, P_ATT + 2, 0], ph, fix_i, w)
-    u = sens_cfg[S_USBL]
-    n_hist = hist_i.shape[0]
-    if new[S_USBL] and k - int(u[SC_LATENCY]) >= 0:
+def _estimator_range(lo, hi, active, step_count, new, held, sens_cfg, nav_cfg, est, est_P, hist, fix, h, r_dvl,
+                     r_depth):
+    """One control step of the filter (docs/ocean.md, "The estimator") for environments ``lo .. hi - 1``;
+    ``new[i - lo]``: the sensors with a new sample."""
+    trig0, trig, prev, cur, trig_past = np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6)
+    x, x_before, v = np.empty(N_X), np.empty(N_X), np.empty(N_X)
+    acc, z, r_usbl, ph, m_row = np.empty(3), np.empty(3), np.empty(3), np.empty(N_H), np.empty(M_SIZE)
+    P, w = np.empty((N_H, N_H)), np.empty(fix.shape[2])
+    u_lat, u_period = int(sens_cfg[S_USBL, SC_LATENCY]), int(sens_cfg[S_USBL, SC_PERIOD])
+    n_hist = hist.shape[1]
+    for i in range(lo, hi):
+        if not active[i]:
+            continue
+        k = step_count[i]
+        hist_i, fix_i, new_r, Pv = hist[i], fix[i], new[i - lo], est_P[i, P_VERTICAL]  # Pv: updated in place
+        for j in range(6):
+            trig0[j] = est[i, E_TRIG + j]
+        for j in range(3):
+            prev[3 + j] = est[i, E_ATT + j]
+        _attitude_filter(i, est, est_P, held, new_r[S_AHRS], sens_cfg, h, trig0, nav_cfg[NC_HEADING_BIAS] > 0.0)
+        for j in range(3):
+            cur[3 + j] = est[i, E_ATT + j]
+        _trig_shift(prev, trig0, cur, trig)  # angle addition: no sin/cos
+        for j in range(6):
+            est[i, E_TRIG + j] = trig[j]
+        _load_estimate(est, i, x, P)
+        if nav_cfg[NC_ACCELEROMETER] > 0.0:
+            _ned_acceleration(trig, held[i, S_ACCEL, 0], held[i, S_ACCEL, 1], held[i, S_ACCEL, 2], acc)
+        else:
+            acc[0], acc[1], acc[2] = 0.0, 0.0, 0.0
+        f0, f1, f2, f3 = _predict(x, P, Pv, h, nav_cfg[NC_ACCEL_PSD], nav_cfg[NC_HEADING_PSD], acc)
+        if _fixes_in_flight(fix_i):
+            _clone_predict(fix_i, h, f0, f1, f2, f3)
+        _delayed_measurements(i, k, new_r, held, sens_cfg, hist_i, x, trig, trig_past, m_row)
+        _position_measurements(x, P, Pv, m_row, r_dvl, r_depth, est_P[i, P_ATT + 2, 0], ph, fix_i, w)
+        if new_r[S_USBL] and k - u_lat >= 0:
+            for j in range(N_X):
+                x_before[j] = x[j]
+            if _usbl_fix(i, k, held, sens_cfg, nav_cfg, est, fix_i, x, P, Pv, z, r_usbl, v, w):
+                # the rows of the DVL's and depth's latency window take the fix's correction too
+                for slot in range(n_hist):
+                    if slot != k % n_hist:
+                        for j in range(N_X):
+                            hist_i[slot, H_X + j] += x[j] - x_before[j]
+        if sens_cfg[S_USBL, SC_ON] > 0.0 and k % u_period == 0:
+            _clone_open(fix_i, (k // u_period) % (fix_i.shape[1] // 3), k, x, P, Pv)
         for j in range(N_X):
-            x_before[j] = x[j]
-        if _usbl_fix(i, k, held, sens_cfg, nav_cfg, est, fix_i, x, P, Pv, z, r_usbl, v, w):
-            # the rows of the DVL's and depth's latency window take the fix's correction too
-            for slot in range(n_hist):
-                if slot != k % n_hist:
-                    for j in range(N_X):
-                        hist_i[slot, H_X + j] += x[j] - x_before[j]
-    if u[SC_ON] > 0.0 and k % int(u[SC_PERIOD]) == 0:
-        _clone_open(fix_i, (k // int(u[SC_PERIOD])) % (fix_i.shape[1] // 3), k, x, P, Pv)
-    row = hist_i[k % n_hist]
-    for j in range(N_X):
-        row[H_X + j] = x[j]
-    for j in range(6):
-        row[H_TRIG + j] = trig[j]
-    _save_estimate(est[i], x, P)
+            hist_i[k % n_hist, H_X + j] = x[j]
+        for j in range(6):
+            hist_i[k % n_hist, H_TRIG + j] = trig[j]
+        _save_estimate(est, i, x, P)
 
 
 @nb.njit(**_JIT)
 def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est,
                       est_P, hist, fix, rng, faults, icol, obs, info):
+    """The navigation stage of environments ``lo .. hi - 1``, stage by stage: the truth ring, the sensors, the
+    filter, the observation and ``info`` (per-row work indexes the arrays: a view in the loop costs two atomic
+    reference-count updates per environment)."""
     mode = int(nav_cfg[NC_MODE])
     h = nav_cfg[NC_DT]
     n_ring = truth.shape[1]
-    work, P, w = np.empty((9, 8)), np.empty((N_H, N_H)), np.empty(fix.shape[2])
-    new = np.zeros(N_SENSORS, dtype=np.bool_)
+    trig = np.empty(6)
+    new = np.zeros((hi - lo, N_SENSORS), dtype=np.bool_)
     r_dvl = sens_cfg[S_DVL, SC_NOISE] ** 2
     r_depth = sens_cfg[S_DEPTH, SC_NOISE] ** 2 + sens_cfg[S_DEPTH, SC_BIAS0] ** 2
     for i in range(lo, hi):
-        if not active[i]:
-            continue
-        k = step_count[i]
-        _write_truth(truth[i, k % n_ring], truth[i, (k - 1) % n_ring], state[i], h, False)
-        _sample_sensors(i, k, truth, sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, new)
-        if mode == MODE_ESTIMATOR:
-            _estimator_step(i, k, new, held, sens_cfg, nav_cfg, est, est_P, hist[i], fix[i], h, r_dvl, r_depth, work,
-                            P, w)
-        _observe_row(i, i, mode, held, est, est[i, E_TRIG:E_TRIG + 6], obs)
-        _write_nav_info(i, mode, held, valid, est, est_P, faults, icol, info)
+        if active[i]:
+            k = step_count[i]
+            _write_truth(truth, i, k % n_ring, (k - 1) % n_ring, state, h, False, trig)
+    _sample_range(lo, hi, active, step_count, truth, sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, new)
+    if mode == MODE_ESTIMATOR:
+        _estimator_range(lo, hi, active, step_count, new, held, sens_cfg, nav_cfg, est, est_P, hist, fix, h, r_dvl,
+                         r_depth)
+    for i in range(lo, hi):
+        if active[i]:
+            for j in range(6):
+                trig[j] = est[i, E_TRIG + j]
+            _observe_row(i, i, mode, held, est, trig, obs)
+            _write_nav_info(i, mode, held, valid, est, est_P, faults, icol, info)
 
 
 @nb.njit(**_JIT)
@@ -975,7 +1001,8 @@ def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, ba
     x, P = np.empty(N_X), np.empty((N_H, N_H))
     for i in idx:
         row = truth[i, 0]
-        _write_truth(row, row, state[i], nav_cfg[NC_DT], True)  # no acceleration before the start: f = -g e_z in NED
+        # no acceleration before the start: f = -g e_z in NED
+        _write_truth(truth, i, 0, 0, state, nav_cfg[NC_DT], True, trig)
         for slot in range(1, truth.shape[1]):
             for j in range(TRUTH_ROW):
                 truth[i, slot, j] = row[j]
@@ -985,7 +1012,7 @@ def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, ba
                 held[i, s, j] = 0.0
                 bias[i, s, j] = 0.0
             if sens_cfg[s, SC_ON] > 0.0:
-                _sample(i, s, row, sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, True)
+                _sample(i, s, truth, 0, sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, True)
             else:
                 valid[i, s] = 0.0
         _reset_estimate(i, state, nav_cfg, sens_cfg, held, valid, est, est_P, hist, fix, trig, x, P)
@@ -1025,7 +1052,7 @@ def _reset_estimate(i, state, nav_cfg, sens_cfg, held, valid, est, est_P, hist, 
     P[4, 4] = sens_cfg[S_AHRS, SC_BIAS0 + 2] ** 2 if nav_cfg[NC_HEADING_BIAS] > 0.0 else 0.0
     Pv = est_P[i, P_VERTICAL]
     Pv[0], Pv[1], Pv[2] = sens_cfg[S_DEPTH, SC_NOISE] ** 2 + 1e-6, 0.0, var_v
-    _save_estimate(est[i], x, P)
+    _save_estimate(est, i, x, P)
     for slot in range(hist.shape[1]):
         for j in range(N_X):
             hist[i, slot, H_X + j] = x[j]
