@@ -945,7 +945,8 @@ def _estimator_range(lo, hi, active, step_count, new, held, sens_cfg, nav_cfg, e
         if _fixes_in_flight(fix_i):
             _clone_predict(fix_i, h, f0, f1, f2, f3)
         _delayed_measurements(i, k, new_r, held, sens_cfg, hist_i, x, trig, trig_past, m_row)
-        _position_measurements(x, P, Pv, m_row, r_dvl, r_depth, est_P[i, P_ATT + 2, 0], ph, fix_i, w)
+        if m_row[M_DVL_OK] > 0.0 or m_row[M_DEPTH_OK] > 0.0:  # a call costs its array arguments' reference counts
+            _position_measurements(x, P, Pv, m_row, r_dvl, r_depth, est_P[i, P_ATT + 2, 0], ph, fix_i, w)
         if new_r[S_USBL] and k - u_lat >= 0:
             for j in range(N_X):
                 x_before[j] = x[j]
