@@ -915,10 +915,13 @@ def _estimator_range(lo, hi, active, step_count, new, held, sens_cfg, nav_cfg, e
                      r_depth):
     """One control step of the filter (docs/ocean.md, "The estimator") for environments ``lo .. hi - 1``;
     ``new[i - lo]``: the sensors with a new sample."""
-    trig0, trig, prev, cur, trig_past = np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6)
-    x, x_before, v = np.empty(N_X), np.empty(N_X), np.empty(N_X)
-    acc, z, r_usbl, ph, m_row = np.empty(3), np.empty(3), np.empty(3), np.empty(N_H), np.empty(M_SIZE)
-    P, w = np.empty((N_H, N_H)), np.empty(fix.shape[2])
+    work, P, w = np.empty(5 * 6 + 3 * N_X + 3 * 3 + N_H + M_SIZE), np.empty((N_H, N_H)), np.empty(fix.shape[2])
+    trig0, trig, prev, cur, trig_past = work[0:6], work[6:12], work[12:18], work[18:24], work[24:30]
+    o = 30
+    x, x_before, v = work[o:o + N_X], work[o + N_X:o + 2 * N_X], work[o + 2 * N_X:o + 3 * N_X]
+    o += 3 * N_X
+    acc, z, r_usbl, ph, m_row = (work[o:o + 3], work[o + 3:o + 6], work[o + 6:o + 9], work[o + 9:o + 9 + N_H],
+                                 work[o + 9 + N_H:o + 9 + N_H + M_SIZE])
     u_lat, u_period = int(sens_cfg[S_USBL, SC_LATENCY]), int(sens_cfg[S_USBL, SC_PERIOD])
     n_hist = hist.shape[1]
     for i in range(lo, hi):
