@@ -44,9 +44,12 @@ GAMMA_FIX = "M4:gamma=(0,0,0,1.6,1.6,1.6)"
 #: Sigma-modification on x, y, z only: where ``M4+RL``'s training starts (``--start-leakage 1 1 1 0 0 0``).
 LEAKAGE_XYZ = "M4:leakage=(1,1,1,0,0,0)"
 CLASSICAL = ("M1", "M2", "M3", "M4", "M4:leakage=1", GAMMA_FIX, LEAKAGE_XYZ)
-#: The classical fixes every learned row is also compared with, paired per episode (the shipped residual's base
-#: controller is the second, M4+RL's starting point the third: what a policy adds is its difference to them).
-REFERENCES = ("M4:leakage=1", GAMMA_FIX, LEAKAGE_XYZ)
+#: The from-scratch baseline the learners on M4 are measured against (at or below it with a fifth of its steps).
+FROM_SCRATCH = "PPO"
+#: What every learned row is also compared with, paired per episode: the classical fixes (the shipped residual's
+#: base controller is the second, M4+RL's starting point the third: what a policy adds is its difference to them)
+#: and the from-scratch baseline (its own row excepted).
+REFERENCES = ("M4:leakage=1", GAMMA_FIX, LEAKAGE_XYZ, FROM_SCRATCH)
 #: The pooled section's name (every training-family task's episodes together).
 POOLED = "training families, pooled"
 LEARNED = ("M4+RL", "M4+residual", "PPO", "SAC")
@@ -294,7 +297,8 @@ def summarize(eps: dict[str, dict[str, np.ndarray]], policies: Sequence[str], se
     rows = {lab: {"n": len(eps[lab]["diverged"]), "diverged": int(eps[lab]["diverged"].sum()),
                   "mean": {c[0]: float(np.nanmean(eps[lab][c[0]])) for c in COLUMNS},
                   "vs_m4": compare(base, eps[lab]),
-                  "vs": {ref: compare(eps[ref], eps[lab]) for ref in REFERENCES if ref in eps and lab in LEARNED}}
+                  "vs": {ref: compare(eps[ref], eps[lab]) for ref in REFERENCES
+                         if ref in eps and lab in LEARNED and lab != ref}}
             for lab in policies}
     seeds_stats = {n: across_seeds(base, [eps[f"{n}:seed={k}"] for k in ks]) for n, ks in seed_runs.items() if ks}
     return rows, seeds_stats
