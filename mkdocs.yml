@@ -72,6 +72,7 @@ nav:
       - results/index.md
       - Paper reproduction: results/paper.md
       - Learned policies: results/learned.md
+      - Learned policies, realistic navigation: results/learned-ocean-nav.md
       - Robustness study: results/robustness.md
       - Benchmark: results/benchmark.md
   - Design:
