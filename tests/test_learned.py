@@ -98,3 +98,22 @@ def test_no_seed_of_one_scenario_is_in_another_scenarios_sets():
         for seed in {*sc.train_seeds, *sc.validation_seeds, *sc.test_seeds}:
             assert owner.setdefault(seed, name) == name, (seed, owner[seed], name)
     assert len({o for o in owner.values()}) >= 12  # field, the suite's tasks and the ocean tiers
+
+
+def test_learned_rows_are_paired_against_the_fixes_and_ppo_but_not_against_themselves():
+    from evaluate.studies.learned import COLUMNS, FROM_SCRATCH, section_lines, summarize
+
+    rng = np.random.default_rng(0)
+    base = {key: rng.uniform(1.0, 2.0, 20) for key, *_ in COLUMNS}
+    eps = {}
+    for label, scale in (("M4", 1.0), ("M4:leakage=1", 0.8), (FROM_SCRATCH, 0.5), ("M4+RL", 0.4)):
+        eps[label] = {key: scale * v for key, v in base.items()}
+        eps[label]["diverged"] = np.zeros(20, dtype=bool)
+    rows, _ = summarize(eps, list(eps), {})
+    assert set(rows["M4+RL"]["vs"]) == {"M4:leakage=1", FROM_SCRATCH}
+    assert set(rows[FROM_SCRATCH]["vs"]) == {"M4:leakage=1"}
+    # every episode's M4+RL error is 0.8 x PPO's: -20 %, inside its interval
+    rel = rows["M4+RL"]["vs"][FROM_SCRATCH]["pos_tc"]
+    assert rel["relative"] == pytest.approx(-0.2) and rel["low"] < -0.2 < rel["high"] < 0.0
+    lines, _ = section_lines("`t`", rows, {})
+    assert any(f"against `{FROM_SCRATCH}`" in line for line in lines)
