@@ -398,9 +398,7 @@ def _write_truth(truth, i, r, r_before, state, h, start, trig):
     (``a = 0``); ``trig``: scratch (6)."""
     for j in range(NAV_STATES):
         truth[i, r, j] = state[i, j]
-    for j in range(3):
-        trig[2 * j] = np.cos(state[i, 3 + j])
-        trig[2 * j + 1] = np.sin(state[i, 3 + j])
+    attitude_trig(state[i], trig)
     v = _rotate(trig, state[i, NU0], state[i, NU0 + 1], state[i, NU0 + 2], False)
     a0 = 0.0 if start else (v[0] - truth[i, r_before, T_VNED]) / h
     a1 = 0.0 if start else (v[1] - truth[i, r_before, T_VNED + 1]) / h
@@ -571,13 +569,12 @@ def _update_vertical(x, Pv, which, z, r, fix_i, in_flight, w, ph):
 @nb.njit(**_JIT)
 def _position_measurements(x, P, Pv, m, r_dvl, r_depth, var_heading, ph, fix_i, w):
     """Apply one step's DVL (NED, rotated with the AHRS-referenced attitude) and depth measurements ``m``
-    (layout ``M_*``); the USBL clones in flight (``fix_i``) take their share.
+    (layout ``M_*``; the caller calls it on a step with either); the USBL clones in flight (``fix_i``) take their
+    share.
 
     The DVL's horizontal velocity turned by ``-d`` is ``v + (d_true - d) J v``: ``H = [0, 0, 1, 0, -v_y]`` and
     ``[0, 0, 0, 1, v_x]``; its variance adds the white heading noise of the attitude filter (``var_heading |v_h|^2``).
     """
-    if m[M_DVL_OK] <= 0.0 and m[M_DEPTH_OK] <= 0.0:
-        return
     in_flight = _fixes_in_flight(fix_i)
     if m[M_DVL_OK] > 0.0:
         c, s = np.cos(x[X_HEADING]), np.sin(x[X_HEADING])
@@ -915,13 +912,10 @@ def _estimator_range(lo, hi, active, step_count, new, held, sens_cfg, nav_cfg, e
                      r_depth):
     """One control step of the filter (docs/ocean.md, "The estimator") for environments ``lo .. hi - 1``;
     ``new[i - lo]``: the sensors with a new sample."""
-    work, P, w = np.empty(5 * 6 + 3 * N_X + 3 * 3 + N_H + M_SIZE), np.empty((N_H, N_H)), np.empty(fix.shape[2])
-    trig0, trig, prev, cur, trig_past = work[0:6], work[6:12], work[12:18], work[18:24], work[24:30]
-    o = 30
-    x, x_before, v = work[o:o + N_X], work[o + N_X:o + 2 * N_X], work[o + 2 * N_X:o + 3 * N_X]
-    o += 3 * N_X
-    acc, z, r_usbl, ph, m_row = (work[o:o + 3], work[o + 3:o + 6], work[o + 6:o + 9], work[o + 9:o + 9 + N_H],
-                                 work[o + 9 + N_H:o + 9 + N_H + M_SIZE])
+    work, P, w = np.empty((11, 8)), np.empty((N_H, N_H)), np.empty(fix.shape[2])  # scratch: one buffer, row views
+    trig0, trig, prev, cur, trig_past = work[0, :6], work[1, :6], work[2, :6], work[3, :6], work[4, :6]
+    x, x_before, v = work[5, :N_X], work[6, :N_X], work[7, :N_X]
+    acc, z, r_usbl, ph, m_row = work[8, :3], work[8, 3:6], work[9, :3], work[9, 3:3 + N_H], work[10, :M_SIZE]
     u_lat, u_period = int(sens_cfg[S_USBL, SC_LATENCY]), int(sens_cfg[S_USBL, SC_PERIOD])
     n_hist = hist.shape[1]
     for i in range(lo, hi):
