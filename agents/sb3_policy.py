@@ -48,6 +48,8 @@ from agents.base import observation_batch
 from rov_gym.wrappers import is_reward_only, replayed_observation
 
 SB3_ALGORITHMS = ("SAC", "TD3", "PPO", "A2C", "DDPG")
+#: sb3-contrib's algorithms with a stateless ``predict`` (loaded when sb3-contrib is installed).
+CONTRIB_ALGORITHMS = ("TQC",)
 #: Model files of a plain directory, in the order a directory means them.
 SB3_MODEL_FILES = ("best_model.zip", "model.zip", "final_model.zip")
 VECNORMALIZE_FILES = ("vecnormalize.pkl", "vec_normalize.pkl")
@@ -371,22 +373,30 @@ def sb3_algorithm_from_archive(path: Path) -> str | None:
     except (KeyError, OSError, ValueError, zipfile.BadZipFile):
         return None
     module = str(data.get("policy_class", {}).get("__module__", ""))
-    m = re.match(r"stable_baselines3\.(\w+)\.policies", module)
+    m = re.match(r"(?:stable_baselines3|sb3_contrib)\.(\w+)\.policies", module)
     return m.group(1).upper() if m else None
 
 
 def load_sb3_model(model_path: Path) -> Any:
-    """The SB3 algorithm saved in ``model_path`` (its own class first, then :data:`SB3_ALGORITHMS`), on the CPU."""
+    """The SB3 algorithm saved in ``model_path`` (its own class first, then :data:`SB3_ALGORITHMS` and, where
+    sb3-contrib is installed, :data:`CONTRIB_ALGORITHMS`), on the CPU."""
     try:
         import stable_baselines3 as sb3
     except ImportError as exc:
         raise RuntimeError("loading a saved model needs stable-baselines3 (pip install 'rovtrack[rl]')") from exc
+    classes = {name: getattr(sb3, name) for name in SB3_ALGORITHMS}
+    try:
+        import sb3_contrib
+    except ImportError:
+        pass
+    else:
+        classes.update({name: getattr(sb3_contrib, name) for name in CONTRIB_ALGORITHMS})
     guess = sb3_algorithm_from_archive(model_path)
-    order = ([guess] if guess in SB3_ALGORITHMS else []) + [a for a in SB3_ALGORITHMS if a != guess]
+    order = ([guess] if guess in classes else []) + [a for a in classes if a != guess]
     errors = []
     for name in order:
         try:
-            return getattr(sb3, name).load(str(model_path), device="cpu")
+            return classes[name].load(str(model_path), device="cpu")
         except Exception as exc:  # noqa: BLE001 - try the next algorithm
             errors.append(f"{name}: {type(exc).__name__}: {exc}")
     raise ValueError(f"could not load {str(model_path)!r} as any of {order}: " + "; ".join(errors))

@@ -1,4 +1,4 @@
-"""``python -m train``: short runs of SAC, TD3 and PPO, save/reload, resume, and no silent overwrite."""
+"""``python -m train``: short runs of SAC, TD3, TQC and PPO, save/reload, resume, and no silent overwrite."""
 
 from __future__ import annotations
 
@@ -12,14 +12,17 @@ torch = pytest.importorskip("torch")
 
 from agents.residual import NumpyActor, ResidualPolicy  # noqa: E402
 from agents.residual_features import FEATURE_DIM, ResidualConfig, residual_features  # noqa: E402
+from train import ALGORITHM_NAMES  # noqa: E402
 from train.__main__ import main  # noqa: E402
-from train.algos import ALGORITHMS, build_model, hyperparameters  # noqa: E402
+from train.algos import ALGORITHMS, DEFAULTS, build_model, hyperparameters  # noqa: E402
 from train.cli import build_parser, run  # noqa: E402
 from train.envs import make_train_env  # noqa: E402
 
 TINY = {
     "sac": ['net_arch={"pi": [16], "qf": [16]}', "learning_starts=100", "batch_size=64", "buffer_size=5000"],
     "td3": ['net_arch={"pi": [16], "qf": [16]}', "learning_starts=100", "batch_size=64", "buffer_size=5000"],
+    "tqc": ['net_arch={"pi": [16], "qf": [16]}', "learning_starts=100", "batch_size=64", "buffer_size=5000",
+            "n_quantiles=5", "top_quantiles_to_drop_per_net=1"],
     "ppo": ['net_arch={"pi": [16], "vf": [16]}', "n_steps=50", "batch_size=100", "n_epochs=2"],
 }
 
@@ -42,7 +45,11 @@ def features(n: int = 32, dim: int = FEATURE_DIM) -> np.ndarray:
     return np.random.default_rng(0).uniform(-3, 3, (n, dim)).astype(np.float32)
 
 
-@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_every_command_line_learner_has_a_class_and_defaults():
+    assert set(ALGORITHM_NAMES) == set(ALGORITHMS) == set(DEFAULTS)
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo", "tqc"])
 def test_fresh_model_outputs_exactly_zero_residual(algo):
     env = make_train_env(2, ResidualConfig(), train_duration=0.5)
     hp = hyperparameters(algo, {k: json.loads(v) if v[0] in "{[" else v
@@ -52,7 +59,7 @@ def test_fresh_model_outputs_exactly_zero_residual(algo):
     assert np.array_equal(action, np.zeros_like(action))
 
 
-@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo", "tqc"])
 def test_short_training_saves_and_reloads(algo, tmp_path):
     out = tmp_path / algo
     args = build_parser().parse_args(cli(algo, out, 1200))

@@ -15,13 +15,16 @@ Defaults, sized for the batched residual env with hundreds of environments (``py
   on a 2-core CPU an update costs milliseconds, so fewer, larger batches keep the learner near the env's speed),
   entropy coefficient auto-tuned from 0.1, actor and critics ``[128, 128]``, ReLU; the actor's log-std head
   starts at -1.
+* **TQC** (sb3-contrib's truncated quantile critics): SAC's defaults, with 2 critics of 25 quantiles each and the
+  top 2 quantiles of each net dropped from the target (sb3-contrib's defaults), which curbs the critic's
+  overestimation.
 * **TD3**: ``lr 3e-4``, replay 300k, ``batch 512``, ``tau 0.005``, ``gamma 0.98``, ``learning_starts 5000``,
   Gaussian exploration noise ``sigma 0.1``, target policy noise 0.1 clipped at 0.3, ``policy_delay 2``,
   ``gradient_steps = n_envs // 32``, actor and critics ``[128, 128]``.
 
 :func:`zero_init_actor` zeroes the actor's output layer so that the deterministic residual is exactly zero at
 the start (training starts at M4): SAC's mean head (weights and bias; the log-std head keeps only a bias),
-TD3's last linear layer (and its target copy), PPO's action-mean net.
+TD3's last linear layer (and its target copy), PPO's action-mean net; TQC's actor is SAC's.
 """
 
 from __future__ import annotations
@@ -30,12 +33,15 @@ import copy
 from typing import Any
 
 import torch as th
+from sb3_contrib import TQC
 from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.noise import NormalActionNoise
 
-ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "td3": TD3, "ppo": PPO}
-OFF_POLICY = ("sac", "td3")
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "td3": TD3, "ppo": PPO, "tqc": TQC}
+OFF_POLICY = ("sac", "td3", "tqc")
+#: The learners whose actor is a tanh-squashed Gaussian (mean head ``mu``, log-std head ``log_std``).
+SQUASHED_GAUSSIAN: tuple[type[BaseAlgorithm], ...] = (SAC, TQC)
 
 #: Default hyper-parameters per algorithm (JSON-friendly; see the module docstring). ``gradient_steps`` of
 #: ``None`` means ``max(1, n_envs // 4)``; ``net_arch`` and ``activation`` go to ``policy_kwargs``.
@@ -43,6 +49,12 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     "sac": {
         "learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": 10_000, "batch_size": 1024, "tau": 0.005,
         "gamma": 0.98, "train_freq": 1, "gradient_steps": None, "ent_coef": "auto_0.1", "target_entropy": "auto",
+        "net_arch": {"pi": [128, 128], "qf": [128, 128]}, "activation": "relu", "init_log_std": -1.0,
+    },
+    "tqc": {
+        "learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": 10_000, "batch_size": 1024, "tau": 0.005,
+        "gamma": 0.98, "train_freq": 1, "gradient_steps": None, "ent_coef": "auto_0.1", "target_entropy": "auto",
+        "top_quantiles_to_drop_per_net": 2, "n_quantiles": 25, "n_critics": 2,
         "net_arch": {"pi": [128, 128], "qf": [128, 128]}, "activation": "relu", "init_log_std": -1.0,
     },
     "td3": {
@@ -93,6 +105,9 @@ def build_model(algo: str, env: Any, hp: dict[str, Any], *, seed: int | None = N
     init_log_std = hp.pop("init_log_std", None)
     if algo == "ppo":
         policy_kwargs["log_std_init"] = hp.pop("log_std_init")
+    if algo == "tqc":
+        policy_kwargs["n_quantiles"] = hp.pop("n_quantiles")
+        policy_kwargs["n_critics"] = hp.pop("n_critics")
     if algo == "td3":
         sigma = hp.pop("action_noise_sigma")
         n_act = env.action_space.shape[0]
@@ -113,7 +128,7 @@ def zero_init_actor(model: BaseAlgorithm, init_log_std: float | None = None, sta
     if start_action is not None and not isinstance(model, PPO):
         raise ValueError(f"start_action is implemented for PPO only, got {type(model).__name__}")
     policy = model.policy
-    if isinstance(model, SAC):
+    if isinstance(model, SQUASHED_GAUSSIAN):
         actor = policy.actor
         mu = actor.mu[0] if isinstance(actor.mu, th.nn.Sequential) else actor.mu
         mu.weight.zero_()

@@ -1,5 +1,5 @@
 """``python -m train`` / ``rovtrack-train``: train a residual policy on top of M4, or a policy from scratch
-(``--base none``), with SB3 PPO, SAC or TD3 on the native batched residual environment.
+(``--base none``), with SB3 PPO, SAC, TD3 or sb3-contrib TQC on the native batched residual environment.
 
 Examples (each shipped policy's command is recorded in ``agents/pretrained/*.json``)::
 
@@ -54,6 +54,7 @@ from agents.residual_features import MODULATED_PARAMETERS, ResidualConfig, ZeroP
 from agents.training_run import RUN_FORMAT, resume_command, training_run_state
 from evaluate.cli_common import integer_type, real_type, run_checked, scenario_type
 from rov_gym.scenarios import get_scenario
+from train import ALGORITHM_NAMES
 from train.residual_env import RewardShaping
 
 #: ``--base none``: no base controller, the learner's action is the whole normalised wrench (from scratch).
@@ -63,7 +64,7 @@ NO_BASE = ZeroPolicy.name
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m train", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--algo", choices=("sac", "td3", "ppo"), default="ppo")
+    p.add_argument("--algo", choices=ALGORITHM_NAMES, default="ppo")
     p.add_argument("--base", default="M4",
                    help="base controller (a name of agents.make_policy, e.g. M4), or 'none' to learn from scratch")
     p.add_argument("--base-kwargs", type=_json_object, default={}, metavar="JSON",

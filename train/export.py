@@ -1,7 +1,7 @@
 """Export a trained SB3 actor to a small, torch-free file pair that :class:`agents.residual.ResidualPolicy` loads.
 
 ``<stem>.npz`` holds the deterministic actor's layers ``W0, b0, W1, b1, ...`` (float32, ``y = x W^T + b``);
-``<stem>.json`` holds the format tag, the hidden activation, the output map (``"tanh"`` for SAC/TD3,
+``<stem>.json`` holds the format tag, the hidden activation, the output map (``"tanh"`` for SAC/TQC/TD3,
 ``"clip"`` for PPO's Gaussian mean), the residual configuration, the base controller and whatever
 provenance the caller adds (training command, seed, steps, wall time, measured figures).
 """
@@ -14,9 +14,10 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from stable_baselines3 import PPO, SAC, TD3
+from stable_baselines3 import PPO, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 
+from train.algos import SQUASHED_GAUSSIAN
 from train.rundir import atomic_write, write_text
 
 FORMAT = "rovtrack-residual-actor/1"
@@ -33,9 +34,9 @@ def _linear_layers(modules: list[th.nn.Module]) -> tuple[list[th.nn.Linear], str
 
 
 def actor_layers(model: BaseAlgorithm) -> tuple[list[tuple[np.ndarray, np.ndarray]], str, str]:
-    """``([(W, b), ...], hidden_activation, output)`` of the deterministic actor of a SAC, TD3 or PPO model."""
+    """``([(W, b), ...], hidden_activation, output)`` of the deterministic actor of a SAC, TQC, TD3 or PPO model."""
     policy = model.policy
-    if isinstance(model, SAC):
+    if isinstance(model, SQUASHED_GAUSSIAN):
         hidden, act = _linear_layers(list(policy.actor.latent_pi))
         mu = policy.actor.mu
         mu = mu[0] if isinstance(mu, th.nn.Sequential) else mu

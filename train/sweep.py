@@ -49,6 +49,7 @@ from typing import Any
 
 from agents.training_run import training_run_state
 from evaluate.cli_common import OutputExistsError, integer_type, prepare_out_dir, real_type, scenario_type
+from train import ALGORITHM_NAMES
 from train.rundir import write_csv_rows, write_json
 
 #: ``python -m train`` options the sweep sets itself.
@@ -223,7 +224,7 @@ def _tune_trainable(config: dict[str, Any], ctx: dict[str, Any]) -> None:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m train.sweep", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--algo", choices=("sac", "td3", "ppo"), default="sac")
+    p.add_argument("--algo", choices=ALGORITHM_NAMES, default="sac")
     p.add_argument("--seeds", type=integer_type(0), nargs="+", default=[0],
                    help="training seeds (one trial per seed and point)")
     p.add_argument("--grid", nargs="*", default=[], metavar="KEY=V1,V2", help="hyper-parameter grid (see above)")
