@@ -118,83 +118,70 @@ def attitude_trig(x, trig):
 
 
 @nb.njit(inline="always", **_JIT)
-def _trig_shift(x0, trig0, x, trig):
-    """sin/cos of the angles of ``x`` from those of ``x0`` by the addition theorem.
+def _shifted_cos_sin(c0, s0, d):
+    """cos and sin of ``angle + d`` from those of ``angle`` (``c0``, ``s0``), for ``|d| <= TRIG_SHIFT_MAX``.
 
-    Inside one RK4 step the angles move by ``|d| <= TRIG_SHIFT_MAX`` rad; the Taylor series of
-    ``sin d`` and ``cos d`` below are then exact to double precision (truncation below 1e-18),
-    and three sin/cos pairs per stage become a few multiplications. Larger increments fall back
-    to the library functions.
+    The Taylor series of ``sin d`` and ``cos d`` below are exact to double precision there (truncation below
+    1e-18): three sin/cos pairs per RK4 stage become a few multiplications.
     """
+    d2 = d * d
+    sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0))))
+    cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0 * (1.0 - d2 / 90.0))))
+    return c0 * cd - s0 * sd, s0 * cd + c0 * sd
+
+
+@nb.njit(inline="always", **_JIT)
+def _trig_shift(x0, trig0, x, trig):
+    """sin/cos of the angles of ``x`` from those of ``x0`` by the addition theorem (:func:`_shifted_cos_sin`);
+    increments above ``TRIG_SHIFT_MAX`` fall back to the library functions."""
     for k in range(3):
         d = x[3 + k] - x0[3 + k]
         if abs(d) > TRIG_SHIFT_MAX:
             trig[2 * k] = np.cos(x[3 + k])
             trig[2 * k + 1] = np.sin(x[3 + k])
         else:
-            d2 = d * d
-            sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0))))
-            cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0 * (1.0 - d2 / 90.0))))
-            c0, s0 = trig0[2 * k], trig0[2 * k + 1]
-            trig[2 * k] = c0 * cd - s0 * sd
-            trig[2 * k + 1] = s0 * cd + c0 * sd
+            trig[2 * k], trig[2 * k + 1] = _shifted_cos_sin(trig0[2 * k], trig0[2 * k + 1], d)
 
 
 # ---------------------------------------------------------------------------------------------
-# The equations of motion, one term per function (Fossen 2021; docs/model.md#kinetics), inlined into _derivative.
+# The equations of motion, one term per function (Fossen 2021; docs/model.md#kinetics), inlined into
+# _kinetics. They run across environments: a block of up to LANES environments lives in a workspace of rows
+# (``ws``, one row of LANES floats per quantity, environment = lane), and every function reads lane ``l`` of
+# the rows it names. With every row offset a constant the compiler proves the rows apart and vectorises the
+# loop over lanes; each lane's arithmetic is the same IEEE operations in the same order as one environment's
+# alone, so results do not depend on the block an environment is stepped in.
+
+#: Environments per block of the vectorised dynamics (a row of the workspace).
+LANES = 16
+# Rows of the workspace: the state's eta and nu, the RK4 stage state and the four slopes (NAV_STATES rows
+# each), the cos/sin of the stage's and the step's start attitude, the wrench, the parameters and the fluid.
+W_X, W_TMP, W_K1, W_K2, W_K3, W_K4 = (k * NAV_STATES for k in range(6))
+W_TRIG0 = 6 * NAV_STATES
+W_TRIG = W_TRIG0 + 6
+W_TAU = W_TRIG + 6
+W_PRM = W_TAU + 6
+W_FLUID = W_PRM + PARAM_SIZE
+W_ROWS = W_FLUID + CURRENT_SIZE
 
 
 @nb.njit(inline="always", **_JIT)
-def _rotation(trig):
-    """The entries of ``R = Rz Ry Rx`` (body -> NED), row-major, from :func:`attitude_trig`."""
-    cf, sf = trig[0], trig[1]
-    ct, st = trig[2], trig[3]
-    cp, sp = trig[4], trig[5]
+def _w(ws, row, l):
+    """Lane ``l`` of workspace row ``row``."""
+    return ws[row * LANES + l]
+
+
+@nb.njit(inline="always", **_JIT)
+def _rotation_entries(cf, sf, ct, st, cp, sp):
+    """The entries of ``R = Rz Ry Rx`` (body -> NED), row-major, from the cos/sin of roll, pitch and yaw."""
     return (cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st,
             sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf,
             -st, ct * sf, ct * cf)
 
 
 @nb.njit(inline="always", **_JIT)
-def _pose_rate(x, trig, rot, dx):
-    """``dx[:6] = J(eta) nu`` (kinematics)."""
-    uu, vv, ww, p, q, r = x[NU0], x[NU0 + 1], x[NU0 + 2], x[NU0 + 3], x[NU0 + 4], x[NU0 + 5]
-    cf, sf, ct, st = trig[0], trig[1], trig[2], trig[3]
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
-    dx[0] = r00 * uu + r01 * vv + r02 * ww
-    dx[1] = r10 * uu + r11 * vv + r12 * ww
-    dx[2] = r20 * uu + r21 * vv + r22 * ww
-    tt = st / ct
-    dx[3] = p + (sf * q + cf * r) * tt
-    dx[4] = cf * q - sf * r
-    dx[5] = (sf * q + cf * r) / ct
-
-
-@nb.njit(inline="always", **_JIT)
-def _actuator_wrench(x, u, alloc, act_a, act_b, act_c, act_d, order, dx, tau):
-    """Per-thruster linear SISO dynamics (order 0 = pass-through) into ``dx``, allocated wrench into ``tau[:6]``.
-
-    Without actuator dynamics the wrench is constant over the step: computed once (``tau[6]`` flags it).
-    """
-    n_thr = u.shape[0]
-    if order == 0 and tau[6] > 0.0:
-        n_thr = 0
-    else:
-        for i in range(6):
-            tau[i] = 0.0
-        if order == 0:
-            tau[6] = 1.0
-    for j in range(n_thr):
-        y = act_d * u[j]
-        base = NAV_STATES + j * order
-        for a in range(order):
-            y += act_c[a] * x[base + a]
-            acc = act_b[a] * u[j]
-            for b in range(order):
-                acc += act_a[a, b] * x[base + b]
-            dx[base + a] = acc
-        for i in range(6):
-            tau[i] += alloc[i, j] * y
+def _rotation(trig):
+    """The entries of ``R`` from :func:`attitude_trig`'s ``trig``."""
+    return _rotation_entries(trig[0], trig[1], trig[2], trig[3], trig[4], trig[5])
 
 
 @nb.njit(inline="always", **_JIT)
@@ -204,6 +191,28 @@ def _to_body(rot, vn, ve, vd):
     return (r00 * vn + r10 * ve + r20 * vd,
             r01 * vn + r11 * ve + r21 * vd,
             r02 * vn + r12 * ve + r22 * vd)
+
+
+@nb.njit(inline="always", **_JIT)
+def _nu(ws, x, l):
+    """``nu = (u, v, w, p, q, r)`` of the state in rows ``x``."""
+    return (_w(ws, x + NU0, l), _w(ws, x + NU0 + 1, l), _w(ws, x + NU0 + 2, l), _w(ws, x + NU0 + 3, l),
+            _w(ws, x + NU0 + 4, l), _w(ws, x + NU0 + 5, l))
+
+
+@nb.njit(inline="always", **_JIT)
+def _pose_rate(ws, x, t, d, rot, l):
+    """``d/dt eta = J(eta) nu`` (kinematics) into rows ``d``."""
+    uu, vv, ww, p, q, r = _nu(ws, x, l)
+    cf, sf, ct, st = _w(ws, t, l), _w(ws, t + 1, l), _w(ws, t + 2, l), _w(ws, t + 3, l)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
+    ws[d * LANES + l] = r00 * uu + r01 * vv + r02 * ww
+    ws[(d + 1) * LANES + l] = r10 * uu + r11 * vv + r12 * ww
+    ws[(d + 2) * LANES + l] = r20 * uu + r21 * vv + r22 * ww
+    tt = st / ct
+    ws[(d + 3) * LANES + l] = p + (sf * q + cf * r) * tt
+    ws[(d + 4) * LANES + l] = cf * q - sf * r
+    ws[(d + 5) * LANES + l] = (sf * q + cf * r) / ct
 
 
 @nb.njit(inline="always", **_JIT)
@@ -219,49 +228,51 @@ def _coriolis_from_momenta(u, v, w, p, q, r, ax, ay, az, bx, by, bz):
 
 
 @nb.njit(inline="always", **_JIT)
-def _rigid_body_coriolis(x, prm):
+def _rigid_body_coriolis(ws, x, l):
     """``C_RB(nu) nu`` with ``a = m (v + w x r_g)``, ``b = m r_g x v + I_o w``."""
-    uu, vv, ww, p, q, r = x[NU0], x[NU0 + 1], x[NU0 + 2], x[NU0 + 3], x[NU0 + 4], x[NU0 + 5]
-    m = prm[P_MASS]
-    gx, gy, gz = prm[P_RG0], prm[P_RG0 + 1], prm[P_RG0 + 2]
-    io = P_IO0
+    uu, vv, ww, p, q, r = _nu(ws, x, l)
+    m = _w(ws, W_PRM + P_MASS, l)
+    g = W_PRM + P_RG0
+    gx, gy, gz = _w(ws, g, l), _w(ws, g + 1, l), _w(ws, g + 2, l)
+    io = W_PRM + P_IO0
     ax = m * (uu + (q * gz - r * gy))
     ay = m * (vv + (r * gx - p * gz))
     az = m * (ww + (p * gy - q * gx))
-    bx = m * (gy * ww - gz * vv) + prm[io] * p + prm[io + 1] * q + prm[io + 2] * r
-    by = m * (gz * uu - gx * ww) + prm[io + 3] * p + prm[io + 4] * q + prm[io + 5] * r
-    bz = m * (gx * vv - gy * uu) + prm[io + 6] * p + prm[io + 7] * q + prm[io + 8] * r
+    bx = m * (gy * ww - gz * vv) + _w(ws, io, l) * p + _w(ws, io + 1, l) * q + _w(ws, io + 2, l) * r
+    by = m * (gz * uu - gx * ww) + _w(ws, io + 3, l) * p + _w(ws, io + 4, l) * q + _w(ws, io + 5, l) * r
+    bz = m * (gx * vv - gy * uu) + _w(ws, io + 6, l) * p + _w(ws, io + 7, l) * q + _w(ws, io + 8, l) * r
     return _coriolis_from_momenta(uu, vv, ww, p, q, r, ax, ay, az, bx, by, bz)
 
 
 @nb.njit(inline="always", **_JIT)
-def _added_mass_coriolis(ur, vr, wr, p, q, r, prm):
+def _added_mass_coriolis(ur, vr, wr, p, q, r, ws, l):
     """``C_A(nu_r) nu_r`` with diagonal ``M_A``."""
-    ma = P_MA0
-    aax, aay, aaz = prm[ma] * ur, prm[ma + 1] * vr, prm[ma + 2] * wr
-    bax, bay, baz = prm[ma + 3] * p, prm[ma + 4] * q, prm[ma + 5] * r
+    ma = W_PRM + P_MA0
+    aax, aay, aaz = _w(ws, ma, l) * ur, _w(ws, ma + 1, l) * vr, _w(ws, ma + 2, l) * wr
+    bax, bay, baz = _w(ws, ma + 3, l) * p, _w(ws, ma + 4, l) * q, _w(ws, ma + 5, l) * r
     return _coriolis_from_momenta(ur, vr, wr, p, q, r, aax, aay, aaz, bax, bay, baz)
 
 
 @nb.njit(inline="always", **_JIT)
-def _damping(ur, vr, wr, p, q, r, prm):
+def _damping(ur, vr, wr, p, q, r, ws, l):
     """``D(nu_r) nu_r = (D_lin + D_quad |nu_r|) nu_r``."""
-    dl, dq = P_DLIN0, P_DQUAD0
-    return ((prm[dl] + prm[dq] * abs(ur)) * ur,
-            (prm[dl + 1] + prm[dq + 1] * abs(vr)) * vr,
-            (prm[dl + 2] + prm[dq + 2] * abs(wr)) * wr,
-            (prm[dl + 3] + prm[dq + 3] * abs(p)) * p,
-            (prm[dl + 4] + prm[dq + 4] * abs(q)) * q,
-            (prm[dl + 5] + prm[dq + 5] * abs(r)) * r)
+    dl, dq = W_PRM + P_DLIN0, W_PRM + P_DQUAD0
+    return ((_w(ws, dl, l) + _w(ws, dq, l) * abs(ur)) * ur,
+            (_w(ws, dl + 1, l) + _w(ws, dq + 1, l) * abs(vr)) * vr,
+            (_w(ws, dl + 2, l) + _w(ws, dq + 2, l) * abs(wr)) * wr,
+            (_w(ws, dl + 3, l) + _w(ws, dq + 3, l) * abs(p)) * p,
+            (_w(ws, dl + 4, l) + _w(ws, dq + 4, l) * abs(q)) * q,
+            (_w(ws, dl + 5, l) + _w(ws, dq + 5, l) * abs(r)) * r)
 
 
 @nb.njit(inline="always", **_JIT)
-def _restoring(trig, prm):
+def _restoring(ws, t, l):
     """``g(eta)``, Fossen's ``gvect``."""
-    cf, sf, ct, st = trig[0], trig[1], trig[2], trig[3]
-    W, B = prm[P_WEIGHT], prm[P_BUOYANCY]
-    gx, gy, gz = prm[P_RG0], prm[P_RG0 + 1], prm[P_RG0 + 2]
-    bxb, byb, bzb = prm[P_RB0], prm[P_RB0 + 1], prm[P_RB0 + 2]
+    cf, sf, ct, st = _w(ws, t, l), _w(ws, t + 1, l), _w(ws, t + 2, l), _w(ws, t + 3, l)
+    W, B = _w(ws, W_PRM + P_WEIGHT, l), _w(ws, W_PRM + P_BUOYANCY, l)
+    g, b = W_PRM + P_RG0, W_PRM + P_RB0
+    gx, gy, gz = _w(ws, g, l), _w(ws, g + 1, l), _w(ws, g + 2, l)
+    bxb, byb, bzb = _w(ws, b, l), _w(ws, b + 1, l), _w(ws, b + 2, l)
     wb = W - B
     return (wb * st,
             -wb * ct * sf,
@@ -272,86 +283,231 @@ def _restoring(trig, prm):
 
 
 @nb.njit(inline="always", **_JIT)
-def _current_rotation_force(cbx, cby, cbz, p, q, r, prm):
+def _current_rotation_force(cbx, cby, cbz, p, q, r, ws, l):
     """``M_A [nu_c_dot; 0]`` with ``nu_c_dot = -w x v_c^b`` (the body-frame change of a current fixed in NED)."""
-    ma = P_MA0
-    return (prm[ma] * -(q * cbz - r * cby),
-            prm[ma + 1] * -(r * cbx - p * cbz),
-            prm[ma + 2] * -(p * cby - q * cbx))
+    ma = W_PRM + P_MA0
+    return (_w(ws, ma, l) * -(q * cbz - r * cby),
+            _w(ws, ma + 1, l) * -(r * cbx - p * cbz),
+            _w(ws, ma + 2, l) * -(p * cby - q * cbx))
 
 
 @nb.njit(inline="always", **_JIT)
-def _fluid_acceleration_force(rot, vc, prm):
+def _fluid_acceleration_force(rot, ws, l):
     """``(rho V + M_A) R^T a_f``: Froude-Krylov and added-mass force of a fluid accelerating at ``a_f`` (NED).
 
     ``rho V = B m / W`` (displaced mass; ``W / m`` is the vehicle's gravity). Zero for ``a_f = 0``.
     """
-    an, ae, ad = vc[CUR_ACCELERATION], vc[CUR_ACCELERATION + 1], vc[CUR_ACCELERATION + 2]
-    abx, aby, abz = _to_body(rot, an, ae, ad)
-    displaced = prm[P_BUOYANCY] * prm[P_MASS] / prm[P_WEIGHT]
-    ma = P_MA0
-    return ((displaced + prm[ma]) * abx, (displaced + prm[ma + 1]) * aby, (displaced + prm[ma + 2]) * abz)
+    a = W_FLUID + CUR_ACCELERATION
+    abx, aby, abz = _to_body(rot, _w(ws, a, l), _w(ws, a + 1, l), _w(ws, a + 2, l))
+    displaced = _w(ws, W_PRM + P_BUOYANCY, l) * _w(ws, W_PRM + P_MASS, l) / _w(ws, W_PRM + P_WEIGHT, l)
+    ma = W_PRM + P_MA0
+    return ((displaced + _w(ws, ma, l)) * abx, (displaced + _w(ws, ma + 1, l)) * aby,
+            (displaced + _w(ws, ma + 2, l)) * abz)
 
 
 @nb.njit(inline="always", **_JIT)
-def _derivative(x, trig, u, prm, vc, alloc, act_a, act_b, act_c, act_d, order, dx, tau):
-    """Write ``d/dt [eta, nu, actuator states]`` into ``dx`` and the applied wrench into ``tau[:6]``.
+def _inverse_mass_row(ws, i, l, f0, f1, f2, f3, f4, f5):
+    """Row ``i`` of ``(M_RB + M_A)^-1 f`` (written out: a loop over ``i`` would keep the lanes from vectorising)."""
+    o = W_PRM + P_MINV0 + 6 * i
+    return (_w(ws, o, l) * f0 + _w(ws, o + 1, l) * f1 + _w(ws, o + 2, l) * f2
+            + _w(ws, o + 3, l) * f3 + _w(ws, o + 4, l) * f4 + _w(ws, o + 5, l) * f5)
 
-    ``tau[6] > 0`` marks ``tau[:6]`` as already holding the wrench of a dynamics-free actuator for
-    this input (set here, cleared by the caller when the input changes).
 
-    ``trig`` holds the cosines and sines of the Euler angles of ``x`` (see :func:`attitude_trig`);
-    ``vc`` the fluid row (layout ``CUR_*``).
-    """
-    rot = _rotation(trig)
-    _pose_rate(x, trig, rot, dx)
-    _actuator_wrench(x, u, alloc, act_a, act_b, act_c, act_d, order, dx, tau)
-    uu, vv, ww, p, q, r = x[NU0], x[NU0 + 1], x[NU0 + 2], x[NU0 + 3], x[NU0 + 4], x[NU0 + 5]
+@nb.njit(inline="always", **_JIT)
+def _kinetics(ws, x, t, d, l):
+    """``d/dt [eta, nu]`` of lane ``l`` into rows ``d``, from the state in rows ``x``, its cos/sin in rows ``t``,
+    the wrench, parameters and fluid rows."""
+    rot = _rotation_entries(_w(ws, t, l), _w(ws, t + 1, l), _w(ws, t + 2, l), _w(ws, t + 3, l), _w(ws, t + 4, l),
+                            _w(ws, t + 5, l))
+    _pose_rate(ws, x, t, d, rot, l)
+    uu, vv, ww, p, q, r = _nu(ws, x, l)
     # current in body frame, relative velocity
-    cbx, cby, cbz = _to_body(rot, vc[CUR_VELOCITY], vc[CUR_VELOCITY + 1], vc[CUR_VELOCITY + 2])
+    v = W_FLUID + CUR_VELOCITY
+    cbx, cby, cbz = _to_body(rot, _w(ws, v, l), _w(ws, v + 1, l), _w(ws, v + 2, l))
     ur, vr, wr = uu - cbx, vv - cby, ww - cbz
-    crb0, crb1, crb2, crb3, crb4, crb5 = _rigid_body_coriolis(x, prm)
-    ca0, ca1, ca2, ca3, ca4, ca5 = _added_mass_coriolis(ur, vr, wr, p, q, r, prm)
-    d0, d1, d2, d3, d4, d5 = _damping(ur, vr, wr, p, q, r, prm)
-    g0, g1, g2, g3, g4, g5 = _restoring(trig, prm)
-    mc0, mc1, mc2 = _current_rotation_force(cbx, cby, cbz, p, q, r, prm)
-    fa0, fa1, fa2 = _fluid_acceleration_force(rot, vc, prm)
-    f0 = tau[0] - crb0 - ca0 - d0 - g0 + mc0 + fa0
-    f1 = tau[1] - crb1 - ca1 - d1 - g1 + mc1 + fa1
-    f2 = tau[2] - crb2 - ca2 - d2 - g2 + mc2 + fa2
-    f3 = tau[3] - crb3 - ca3 - d3 - g3
-    f4 = tau[4] - crb4 - ca4 - d4 - g4
-    f5 = tau[5] - crb5 - ca5 - d5 - g5
-    for i in range(6):
-        o = P_MINV0 + 6 * i
-        dx[NU0 + i] = (prm[o] * f0 + prm[o + 1] * f1 + prm[o + 2] * f2
-                       + prm[o + 3] * f3 + prm[o + 4] * f4 + prm[o + 5] * f5)
+    crb0, crb1, crb2, crb3, crb4, crb5 = _rigid_body_coriolis(ws, x, l)
+    ca0, ca1, ca2, ca3, ca4, ca5 = _added_mass_coriolis(ur, vr, wr, p, q, r, ws, l)
+    d0, d1, d2, d3, d4, d5 = _damping(ur, vr, wr, p, q, r, ws, l)
+    g0, g1, g2, g3, g4, g5 = _restoring(ws, t, l)
+    mc0, mc1, mc2 = _current_rotation_force(cbx, cby, cbz, p, q, r, ws, l)
+    fa0, fa1, fa2 = _fluid_acceleration_force(rot, ws, l)
+    f0 = _w(ws, W_TAU, l) - crb0 - ca0 - d0 - g0 + mc0 + fa0
+    f1 = _w(ws, W_TAU + 1, l) - crb1 - ca1 - d1 - g1 + mc1 + fa1
+    f2 = _w(ws, W_TAU + 2, l) - crb2 - ca2 - d2 - g2 + mc2 + fa2
+    f3 = _w(ws, W_TAU + 3, l) - crb3 - ca3 - d3 - g3
+    f4 = _w(ws, W_TAU + 4, l) - crb4 - ca4 - d4 - g4
+    f5 = _w(ws, W_TAU + 5, l) - crb5 - ca5 - d5 - g5
+    n = d + NU0
+    ws[n * LANES + l] = _inverse_mass_row(ws, 0, l, f0, f1, f2, f3, f4, f5)
+    ws[(n + 1) * LANES + l] = _inverse_mass_row(ws, 1, l, f0, f1, f2, f3, f4, f5)
+    ws[(n + 2) * LANES + l] = _inverse_mass_row(ws, 2, l, f0, f1, f2, f3, f4, f5)
+    ws[(n + 3) * LANES + l] = _inverse_mass_row(ws, 3, l, f0, f1, f2, f3, f4, f5)
+    ws[(n + 4) * LANES + l] = _inverse_mass_row(ws, 4, l, f0, f1, f2, f3, f4, f5)
+    ws[(n + 5) * LANES + l] = _inverse_mass_row(ws, 5, l, f0, f1, f2, f3, f4, f5)
 
 
 @nb.njit(inline="always", **_JIT)
-def _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
-             k1, k2, k3, k4, tmp, tau, trig0, trig):
-    ns = state.shape[1]
-    x = state[i]
-    ui, prm, vc = u[i], params[i], current[i]
+def _actuator_wrench(n, ws, act, act_x, act_dx, alloc, act_a, act_b, act_c, act_d, order):
+    """Per-thruster linear SISO dynamics (order 0 = pass-through) into ``act_dx``, allocated wrench into the
+    wrench rows; the actuator states ``act_x`` and the rest of the actuator workspace ``act`` (lanes in the
+    last axis, their own arrays: their row offsets vary with the actuator's order)."""
+    y = act[ACT_Y]
+    for i in range(6):
+        for l in range(n):
+            ws[(W_TAU + i) * LANES + l] = 0.0
+    for j in range(alloc.shape[1]):
+        uj = act[ACT_U + j]
+        for l in range(n):
+            y[l] = act_d * uj[l]
+        base = j * order
+        for a in range(order):
+            ca, ba = act_c[a], act_b[a]
+            for l in range(n):
+                y[l] += ca * act_x[base + a, l]
+            for l in range(n):
+                act_dx[base + a, l] = ba * uj[l]
+            for b in range(order):
+                aab = act_a[a, b]
+                for l in range(n):
+                    act_dx[base + a, l] += aab * act_x[base + b, l]
+        for i in range(6):
+            aij = alloc[i, j]
+            for l in range(n):
+                ws[(W_TAU + i) * LANES + l] += aij * y[l]
+
+
+@nb.njit(inline="always", **_JIT)
+def _derivative(n, ws, x, t, d, act, act_x, act_dx, alloc, act_a, act_b, act_c, act_d, order):
+    """``d/dt [eta, nu, actuator states]`` of lanes ``0..n-1``: rows ``d`` and ``act_dx``, from the state in rows
+    ``x`` and ``act_x`` with its cos/sin in rows ``t``. Without actuator dynamics (order 0) the wrench rows are
+    the caller's, computed once for the control period."""
+    if order > 0:
+        _actuator_wrench(n, ws, act, act_x, act_dx, alloc, act_a, act_b, act_c, act_d, order)
+    for l in range(n):
+        _kinetics(ws, x, t, d, l)
+
+
+@nb.njit(inline="always", **_JIT)
+def _attitude_trig_lanes(n, ws, x, t):
+    """:func:`attitude_trig` of the state in rows ``x`` into rows ``t``."""
+    for k in range(3):
+        for l in range(n):
+            ws[(t + 2 * k) * LANES + l] = np.cos(_w(ws, x + 3 + k, l))
+            ws[(t + 2 * k + 1) * LANES + l] = np.sin(_w(ws, x + 3 + k, l))
+
+
+@nb.njit(inline="always", **_JIT)
+def _trig_shift_lanes(n, ws, x0, t0, x, t):
+    """:func:`_trig_shift` across lanes: the series on every lane (a loop that vectorises), then the library
+    functions on the lanes whose angle moved more than ``TRIG_SHIFT_MAX``."""
+    for k in range(3):
+        far = False
+        for l in range(n):
+            d = _w(ws, x + 3 + k, l) - _w(ws, x0 + 3 + k, l)
+            far |= abs(d) > TRIG_SHIFT_MAX
+            c, s = _shifted_cos_sin(_w(ws, t0 + 2 * k, l), _w(ws, t0 + 2 * k + 1, l), d)
+            ws[(t + 2 * k) * LANES + l] = c
+            ws[(t + 2 * k + 1) * LANES + l] = s
+        if far:
+            for l in range(n):
+                angle = _w(ws, x + 3 + k, l)
+                if abs(angle - _w(ws, x0 + 3 + k, l)) > TRIG_SHIFT_MAX:
+                    ws[(t + 2 * k) * LANES + l] = np.cos(angle)
+                    ws[(t + 2 * k + 1) * LANES + l] = np.sin(angle)
+
+
+# The actuator workspace ``act`` (LANES columns): the stage's actuator states, the four slopes, the thruster
+# commands and one scratch row, after the states themselves (ACT_X).
+ACT_X, ACT_TMP, ACT_K1, ACT_K2, ACT_K3, ACT_K4 = 0, 1, 2, 3, 4, 5
+ACT_Y = 6
+ACT_U = 7
+
+
+@nb.njit(**_JIT)
+def rk4_workspace(n_act_states, n_act):
+    """``(ws, act_states, act)``: the workspace rows of a block of LANES environments, the actuator-state blocks
+    ``(6, n_act_states, LANES)`` (state, stage state, four slopes) and the commands and scratch rows
+    ``(ACT_U + n_act, LANES)``."""
+    return (np.empty(W_ROWS * LANES), np.empty((6, n_act_states, LANES)), np.empty((ACT_U + n_act, LANES)))
+
+
+@nb.njit(inline="always", **_JIT)
+def _load_lanes(rows, n, state, u, params, current, ws, act_x, act):
+    """Copy environments ``rows[:n]`` into lanes ``0..n-1``: state, thruster commands, parameters, fluid."""
+    na = act_x.shape[0]
+    for l in range(n):
+        i = rows[l]
+        for k in range(NAV_STATES):
+            ws[(W_X + k) * LANES + l] = state[i, k]
+        for k in range(na):
+            act_x[k, l] = state[i, NAV_STATES + k]
+        for k in range(PARAM_SIZE):
+            ws[(W_PRM + k) * LANES + l] = params[i, k]
+        for k in range(CURRENT_SIZE):
+            ws[(W_FLUID + k) * LANES + l] = current[i, k]
+        for k in range(u.shape[1]):
+            act[ACT_U + k, l] = u[i, k]
+
+
+@nb.njit(inline="always", **_JIT)
+def _stage(n, ws, act_states, h, k, act_k):
+    """The RK4 stage state ``x + h k``: rows ``W_TMP`` and ``act_states[ACT_TMP]``."""
+    for j in range(NAV_STATES):
+        for l in range(n):
+            ws[(W_TMP + j) * LANES + l] = _w(ws, W_X + j, l) + h * _w(ws, k + j, l)
+    act_x, act_tmp, act_slope = act_states[ACT_X], act_states[ACT_TMP], act_states[act_k]
+    for j in range(act_x.shape[0]):
+        for l in range(n):
+            act_tmp[j, l] = act_x[j, l] + h * act_slope[j, l]
+
+
+@nb.njit(inline="always", **_JIT)
+def _rk4_update(n, ws, act_states, h):
+    """``x += h / 6 (k1 + 2 k2 + 2 k3 + k4)``."""
+    for j in range(NAV_STATES):
+        for l in range(n):
+            ws[(W_X + j) * LANES + l] += h / 6.0 * (_w(ws, W_K1 + j, l) + 2.0 * _w(ws, W_K2 + j, l)
+                                                    + 2.0 * _w(ws, W_K3 + j, l) + _w(ws, W_K4 + j, l))
+    act_x, k1, k2, k3, k4 = (act_states[ACT_X], act_states[ACT_K1], act_states[ACT_K2], act_states[ACT_K3],
+                             act_states[ACT_K4])
+    for j in range(act_x.shape[0]):
+        for l in range(n):
+            act_x[j, l] += h / 6.0 * (k1[j, l] + 2.0 * k2[j, l] + 2.0 * k3[j, l] + k4[j, l])
+
+
+@nb.njit(**_JIT)
+def rk4_lanes(rows, n, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
+              ws, act_states, act):
+    """Advance environments ``rows[:n]`` (``n <= LANES``) by ``dt`` in ``n_sub`` classical RK4 steps, thruster
+    commands ``u`` held (workspace from :func:`rk4_workspace`)."""
+    _load_lanes(rows, n, state, u, params, current, ws, act_states[ACT_X], act)
+    act_x, act_tmp = act_states[ACT_X], act_states[ACT_TMP]
+    if order == 0:  # no actuator dynamics: the wrench is constant over the control period
+        _actuator_wrench(n, ws, act, act_x, act_states[ACT_K1], alloc, act_a, act_b, act_c, act_d, 0)
     h = dt / n_sub
     for _ in range(n_sub):
-        attitude_trig(x, trig0)
-        _derivative(x, trig0, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k1, tau)
-        for j in range(ns):
-            tmp[j] = x[j] + 0.5 * h * k1[j]
-        _trig_shift(x, trig0, tmp, trig)
-        _derivative(tmp, trig, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k2, tau)
-        for j in range(ns):
-            tmp[j] = x[j] + 0.5 * h * k2[j]
-        _trig_shift(x, trig0, tmp, trig)
-        _derivative(tmp, trig, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k3, tau)
-        for j in range(ns):
-            tmp[j] = x[j] + h * k3[j]
-        _trig_shift(x, trig0, tmp, trig)
-        _derivative(tmp, trig, ui, prm, vc, alloc, act_a, act_b, act_c, act_d, order, k4, tau)
-        for j in range(ns):
-            x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        _attitude_trig_lanes(n, ws, W_X, W_TRIG0)
+        _derivative(n, ws, W_X, W_TRIG0, W_K1, act, act_x, act_states[ACT_K1], alloc, act_a, act_b, act_c,
+                    act_d, order)
+        _stage(n, ws, act_states, 0.5 * h, W_K1, ACT_K1)
+        _trig_shift_lanes(n, ws, W_X, W_TRIG0, W_TMP, W_TRIG)
+        _derivative(n, ws, W_TMP, W_TRIG, W_K2, act, act_tmp, act_states[ACT_K2], alloc, act_a, act_b, act_c,
+                    act_d, order)
+        _stage(n, ws, act_states, 0.5 * h, W_K2, ACT_K2)
+        _trig_shift_lanes(n, ws, W_X, W_TRIG0, W_TMP, W_TRIG)
+        _derivative(n, ws, W_TMP, W_TRIG, W_K3, act, act_tmp, act_states[ACT_K3], alloc, act_a, act_b, act_c,
+                    act_d, order)
+        _stage(n, ws, act_states, h, W_K3, ACT_K3)
+        _trig_shift_lanes(n, ws, W_X, W_TRIG0, W_TMP, W_TRIG)
+        _derivative(n, ws, W_TMP, W_TRIG, W_K4, act, act_tmp, act_states[ACT_K4], alloc, act_a, act_b, act_c,
+                    act_d, order)
+        _rk4_update(n, ws, act_states, h)
+    for l in range(n):
+        i = rows[l]
+        for k in range(NAV_STATES):
+            state[i, k] = _w(ws, W_X + k, l)
+        for k in range(act_x.shape[0]):
+            state[i, NAV_STATES + k] = act_x[k, l]
 
 
 @nb.njit(**_JIT)
@@ -360,12 +516,23 @@ def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_
 
     ``current`` ``(N, CURRENT_SIZE)``: fluid velocity and acceleration in NED (layout ``CUR_*``).
     """
-    tau, trig = np.empty(7), np.empty(6)
-    for i in range(state.shape[0]):
-        tau[6] = 0.0
-        attitude_trig(state[i], trig)
-        _derivative(state[i], trig, u[i], params[i], current[i], alloc, act_a, act_b, act_c, act_d, order,
-                    out[i], tau)
+    ws, act_states, act = rk4_workspace(state.shape[1] - NAV_STATES, u.shape[1])
+    act_x, act_dx = act_states[ACT_X], act_states[ACT_K1]
+    rows = np.empty(LANES, dtype=np.int64)
+    for b0 in range(0, state.shape[0], LANES):
+        n = min(LANES, state.shape[0] - b0)
+        for l in range(n):
+            rows[l] = b0 + l
+        _load_lanes(rows, n, state, u, params, current, ws, act_x, act)
+        _attitude_trig_lanes(n, ws, W_X, W_TRIG0)
+        if order == 0:
+            _actuator_wrench(n, ws, act, act_x, act_dx, alloc, act_a, act_b, act_c, act_d, 0)
+        _derivative(n, ws, W_X, W_TRIG0, W_K1, act, act_x, act_dx, alloc, act_a, act_b, act_c, act_d, order)
+        for l in range(n):
+            for k in range(NAV_STATES):
+                out[b0 + l, k] = _w(ws, W_K1 + k, l)
+            for k in range(act_x.shape[0]):
+                out[b0 + l, NAV_STATES + k] = act_dx[k, l]
 
 
 #: The error of a step refused for a non-finite action (raised by the simulator and by :func:`noise_blocks_due`).
@@ -553,7 +720,8 @@ def _write_info(i, state, ref, tau_req, tau_app, info):
 @nb.njit(**_JIT)
 def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, faults, params, current, step_count,
                    ref_rows, noise_block, taus, flags, reward, obs, info):
-    """Advance environments ``lo..hi-1`` with ``active[i]`` by one control period (see ``control_step_serial``)."""
+    """Advance environments ``lo..hi-1`` with ``active[i]`` by one control period (see ``control_step_serial``),
+    LANES environments at a time through the vectorised dynamics."""
     dt, n_sub, act_d = cfg[C_DT], int(cfg[C_NSUB]), cfg[C_ACT_D]
     limits, weights, scale = cfg[C_LIMITS:C_LIMITS + 3], cfg[C_WEIGHTS:C_WEIGHTS + 4], cfg[C_SCALE:C_SCALE + 6]
     pinv_t, alloc = mats[0], mats[1]
@@ -564,35 +732,38 @@ def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, faul
     saturated, diverged, pitch_flag, truncated = flags[0], flags[1], flags[2], flags[3]
     ns = state.shape[1]
     n_ref = int(cfg[C_NSTEPS])
-    k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
-    tmp, tau, before = np.empty(ns), np.empty(7), np.empty(ns)
-    trig0, trig = np.empty(6), np.empty(6)
+    ws, act_states, act_ws = rk4_workspace(ns - NAV_STATES, u.shape[1])
+    rows, effort, before = np.empty(LANES, dtype=np.int64), np.empty(LANES), np.empty((LANES, ns))
     ref = np.empty(OBS_REF_SIZE)
-    for i in range(lo, hi):
-        if not active[i]:
-            continue
-        effort, sat = _thruster_commands(i, action, scale, pinv_t, u_min, u_max, faults, tau_req, u)
-        saturated[i] = sat
-        for j in range(ns):
-            before[j] = state[i, j]
-        tau[6] = 0.0  # the input changed: recompute the wrench
-        _rk4_one(i, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
-                 k1, k2, k3, k4, tmp, tau, trig0, trig)
-        step_count[i] += 1
-        _applied_wrench(i, state, u, alloc, act_c, act_d, order, tau_app)
-        _load_reference(ref_rows, i, ref)
-        bad, pitch = _divergence(i, state, ref, limits)
-        diverged[i] = bad
-        pitch_flag[i] = pitch
-        truncated[i] = step_count[i] >= n_ref and not bad
-        if bad:  # keep the last finite state
-            for j in range(ns):
-                state[i, j] = before[j]
-            for j in range(6):
-                tau_app[i, j] = 0.0
-        reward[i] = _tracking_reward(i, state, ref, limits, weights, effort, bad)
-        _write_observation(i, state, ref, step_count[i] * dt, cfg, noise_block, step_count[i], obs)
-        _write_info(i, state, ref, tau_req, tau_app, info)
+    for b0 in range(lo, hi, LANES):
+        n = 0
+        for i in range(b0, min(b0 + LANES, hi)):
+            if active[i]:
+                effort[n], saturated[i] = _thruster_commands(i, action, scale, pinv_t, u_min, u_max, faults,
+                                                             tau_req, u)
+                for j in range(ns):
+                    before[n, j] = state[i, j]
+                rows[n] = i
+                n += 1
+        rk4_lanes(rows, n, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
+                  ws, act_states, act_ws)
+        for m in range(n):
+            i = rows[m]
+            step_count[i] += 1
+            _applied_wrench(i, state, u, alloc, act_c, act_d, order, tau_app)
+            _load_reference(ref_rows, i, ref)
+            bad, pitch = _divergence(i, state, ref, limits)
+            diverged[i] = bad
+            pitch_flag[i] = pitch
+            truncated[i] = step_count[i] >= n_ref and not bad
+            if bad:  # keep the last finite state
+                for j in range(ns):
+                    state[i, j] = before[m, j]
+                for j in range(6):
+                    tau_app[i, j] = 0.0
+            reward[i] = _tracking_reward(i, state, ref, limits, weights, effort[m], bad)
+            _write_observation(i, state, ref, step_count[i] * dt, cfg, noise_block, step_count[i], obs)
+            _write_info(i, state, ref, tau_req, tau_app, info)
 
 
 #: Threaded kernels split the environments into at most this many chunks, one ``prange`` iteration each.
