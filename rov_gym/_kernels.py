@@ -152,11 +152,12 @@ def _trig_shift(x0, trig0, x, trig):
 # alone, so results do not depend on the block an environment is stepped in.
 
 #: Environments per block of the vectorised dynamics (a row of the workspace).
-LANES = 16
-# Rows of the workspace: the state's eta and nu, the RK4 stage state and the four slopes (NAV_STATES rows
-# each), the cos/sin of the stage's and the step's start attitude, the wrench, the parameters and the fluid.
-W_X, W_TMP, W_K1, W_K2, W_K3, W_K4 = (k * NAV_STATES for k in range(6))
-W_TRIG0 = 6 * NAV_STATES
+LANES = 4
+# Rows of the workspace: the state's eta and nu, the RK4 stage state, its slope and the slopes' weighted sum
+# (NAV_STATES rows each), the cos/sin of the step's start and of the stage's attitude, the wrench, the
+# parameters and the fluid.
+W_X, W_STAGE, W_SLOPE, W_SUM = (k * NAV_STATES for k in range(4))
+W_TRIG0 = 4 * NAV_STATES
 W_TRIG = W_TRIG0 + 6
 W_TAU = W_TRIG + 6
 W_PRM = W_TAU + 6
@@ -347,44 +348,46 @@ def _kinetics(ws, x, t, d, l):
 
 
 @nb.njit(inline="always", **_JIT)
-def _actuator_wrench(n, ws, act, act_x, act_dx, alloc, act_a, act_b, act_c, act_d, order):
+def _actuator_wrench(n, ws, u_lanes, act_x, act_dx, alloc, act_a, act_b, act_c, act_d, order):
     """Per-thruster linear SISO dynamics (order 0 = pass-through) into ``act_dx``, allocated wrench into the
-    wrench rows; the actuator states ``act_x`` and the rest of the actuator workspace ``act`` (lanes in the
-    last axis, their own arrays: their row offsets vary with the actuator's order)."""
-    y = act[ACT_Y]
-    for i in range(6):
-        for l in range(n):
-            ws[(W_TAU + i) * LANES + l] = 0.0
-    for j in range(alloc.shape[1]):
-        uj = act[ACT_U + j]
-        for l in range(n):
-            y[l] = act_d * uj[l]
-        base = j * order
-        for a in range(order):
-            ca, ba = act_c[a], act_b[a]
-            for l in range(n):
-                y[l] += ca * act_x[base + a, l]
-            for l in range(n):
-                act_dx[base + a, l] = ba * uj[l]
-            for b in range(order):
-                aab = act_a[a, b]
-                for l in range(n):
-                    act_dx[base + a, l] += aab * act_x[base + b, l]
-        for i in range(6):
-            aij = alloc[i, j]
-            for l in range(n):
-                ws[(W_TAU + i) * LANES + l] += aij * y[l]
+    wrench rows, from the thruster commands ``u_lanes`` and the actuator states ``act_x`` (their own arrays,
+    lanes in the last axis: their row offsets vary with the actuator). Lane by lane, the wrench summed in
+    registers: its loops' lengths are the actuator's, too short to vectorise across lanes with profit."""
+    for l in range(n):
+        t0, t1, t2, t3, t4, t5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        for j in range(alloc.shape[1]):
+            uj = u_lanes[j, l]
+            y = act_d * uj
+            base = j * order
+            for a in range(order):
+                y += act_c[a] * act_x[base + a, l]
+                acc = act_b[a] * uj
+                for b in range(order):
+                    acc += act_a[a, b] * act_x[base + b, l]
+                act_dx[base + a, l] = acc
+            t0 += alloc[0, j] * y
+            t1 += alloc[1, j] * y
+            t2 += alloc[2, j] * y
+            t3 += alloc[3, j] * y
+            t4 += alloc[4, j] * y
+            t5 += alloc[5, j] * y
+        ws[W_TAU * LANES + l] = t0
+        ws[(W_TAU + 1) * LANES + l] = t1
+        ws[(W_TAU + 2) * LANES + l] = t2
+        ws[(W_TAU + 3) * LANES + l] = t3
+        ws[(W_TAU + 4) * LANES + l] = t4
+        ws[(W_TAU + 5) * LANES + l] = t5
 
 
 @nb.njit(inline="always", **_JIT)
-def _derivative(n, ws, x, t, d, act, act_x, act_dx, alloc, act_a, act_b, act_c, act_d, order):
-    """``d/dt [eta, nu, actuator states]`` of lanes ``0..n-1``: rows ``d`` and ``act_dx``, from the state in rows
-    ``x`` and ``act_x`` with its cos/sin in rows ``t``. Without actuator dynamics (order 0) the wrench rows are
-    the caller's, computed once for the control period."""
+def _derivative(n, ws, u_lanes, act_stage, act_slope, alloc, act_a, act_b, act_c, act_d, order):
+    """``d/dt [eta, nu, actuator states]`` of lanes ``0..n-1`` at the stage state (rows ``W_STAGE``, cos/sin in
+    rows ``W_TRIG``, actuator states ``act_stage``) into rows ``W_SLOPE`` and ``act_slope``. Without actuator
+    dynamics (order 0) the wrench rows are the caller's, computed once for the control period."""
     if order > 0:
-        _actuator_wrench(n, ws, act, act_x, act_dx, alloc, act_a, act_b, act_c, act_d, order)
+        _actuator_wrench(n, ws, u_lanes, act_stage, act_slope, alloc, act_a, act_b, act_c, act_d, order)
     for l in range(n):
-        _kinetics(ws, x, t, d, l)
+        _kinetics(ws, W_STAGE, W_TRIG, W_SLOPE, l)
 
 
 @nb.njit(inline="always", **_JIT)
@@ -416,23 +419,16 @@ def _trig_shift_lanes(n, ws, x0, t0, x, t):
                     ws[(t + 2 * k + 1) * LANES + l] = np.sin(angle)
 
 
-# The actuator workspace ``act`` (LANES columns): the stage's actuator states, the four slopes, the thruster
-# commands and one scratch row, after the states themselves (ACT_X).
-ACT_X, ACT_TMP, ACT_K1, ACT_K2, ACT_K3, ACT_K4 = 0, 1, 2, 3, 4, 5
-ACT_Y = 6
-ACT_U = 7
-
-
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def rk4_workspace(n_act_states, n_act):
-    """``(ws, act_states, act)``: the workspace rows of a block of LANES environments, the actuator-state blocks
-    ``(6, n_act_states, LANES)`` (state, stage state, four slopes) and the commands and scratch rows
-    ``(ACT_U + n_act, LANES)``."""
-    return (np.empty(W_ROWS * LANES), np.empty((6, n_act_states, LANES)), np.empty((ACT_U + n_act, LANES)))
+    """``(ws, act_states, u_lanes)``: the workspace rows of a block of LANES environments, the actuator states
+    ``(4, n_act_states, LANES)`` (the state, the stage state, its slope and the slopes' sum) and the thruster
+    commands ``(n_act, LANES)``."""
+    return np.empty(W_ROWS * LANES), np.empty((4, n_act_states, LANES)), np.empty((n_act, LANES))
 
 
 @nb.njit(inline="always", **_JIT)
-def _load_lanes(rows, n, state, u, params, current, ws, act_x, act):
+def _load_lanes(rows, n, state, u, params, current, ws, act_x, u_lanes):
     """Copy environments ``rows[:n]`` into lanes ``0..n-1``: state, thruster commands, parameters, fluid."""
     na = act_x.shape[0]
     for l in range(n):
@@ -446,67 +442,80 @@ def _load_lanes(rows, n, state, u, params, current, ws, act_x, act):
         for k in range(CURRENT_SIZE):
             ws[(W_FLUID + k) * LANES + l] = current[i, k]
         for k in range(u.shape[1]):
-            act[ACT_U + k, l] = u[i, k]
+            u_lanes[k, l] = u[i, k]
 
 
 @nb.njit(inline="always", **_JIT)
-def _stage(n, ws, act_states, h, k, act_k):
-    """The RK4 stage state ``x + h k``: rows ``W_TMP`` and ``act_states[ACT_TMP]``."""
-    for j in range(NAV_STATES):
+def _copy_rows(n, ws, src, dst, count):
+    for j in range(count):
         for l in range(n):
-            ws[(W_TMP + j) * LANES + l] = _w(ws, W_X + j, l) + h * _w(ws, k + j, l)
-    act_x, act_tmp, act_slope = act_states[ACT_X], act_states[ACT_TMP], act_states[act_k]
-    for j in range(act_x.shape[0]):
-        for l in range(n):
-            act_tmp[j, l] = act_x[j, l] + h * act_slope[j, l]
+            ws[(dst + j) * LANES + l] = _w(ws, src + j, l)
 
 
 @nb.njit(inline="always", **_JIT)
-def _rk4_update(n, ws, act_states, h):
-    """``x += h / 6 (k1 + 2 k2 + 2 k3 + k4)``."""
+def _axpy_rows(n, ws, x, a, k, out, count):
+    """Rows ``out = x + a k``."""
+    for j in range(count):
+        for l in range(n):
+            ws[(out + j) * LANES + l] = _w(ws, x + j, l) + a * _w(ws, k + j, l)
+
+
+@nb.njit(inline="always", **_JIT)
+def _add_slope(n, ws, stage, act_slope, act_sum):
+    """The slopes' sum ``k1 + 2 k2 + 2 k3 + k4`` after stage ``stage``, summed left to right as it is written
+    (``1.0 * k`` is ``k`` exactly)."""
+    w = 2.0 if stage == 1 or stage == 2 else 1.0
     for j in range(NAV_STATES):
         for l in range(n):
-            ws[(W_X + j) * LANES + l] += h / 6.0 * (_w(ws, W_K1 + j, l) + 2.0 * _w(ws, W_K2 + j, l)
-                                                    + 2.0 * _w(ws, W_K3 + j, l) + _w(ws, W_K4 + j, l))
-    act_x, k1, k2, k3, k4 = (act_states[ACT_X], act_states[ACT_K1], act_states[ACT_K2], act_states[ACT_K3],
-                             act_states[ACT_K4])
-    for j in range(act_x.shape[0]):
+            k = _w(ws, W_SLOPE + j, l)
+            ws[(W_SUM + j) * LANES + l] = k if stage == 0 else _w(ws, W_SUM + j, l) + w * k
+    for j in range(act_slope.shape[0]):
         for l in range(n):
-            act_x[j, l] += h / 6.0 * (k1[j, l] + 2.0 * k2[j, l] + 2.0 * k3[j, l] + k4[j, l])
+            k = act_slope[j, l]
+            act_sum[j, l] = k if stage == 0 else act_sum[j, l] + w * k
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def rk4_lanes(rows, n, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
-              ws, act_states, act):
+              ws, act_states, u_lanes):
     """Advance environments ``rows[:n]`` (``n <= LANES``) by ``dt`` in ``n_sub`` classical RK4 steps, thruster
-    commands ``u`` held (workspace from :func:`rk4_workspace`)."""
-    _load_lanes(rows, n, state, u, params, current, ws, act_states[ACT_X], act)
-    act_x, act_tmp = act_states[ACT_X], act_states[ACT_TMP]
+    commands ``u`` held (workspace from :func:`rk4_workspace`). One derivative evaluation site serves the four
+    stages (one copy of the vectorised kinetics in the compiled code, which the instruction cache holds)."""
+    # the views once per block: each view costs two atomic reference-count updates
+    act_x, act_stage, act_slope, act_sum = act_states[0], act_states[1], act_states[2], act_states[3]
+    na = act_x.shape[0]
+    _load_lanes(rows, n, state, u, params, current, ws, act_x, u_lanes)
     if order == 0:  # no actuator dynamics: the wrench is constant over the control period
-        _actuator_wrench(n, ws, act, act_x, act_states[ACT_K1], alloc, act_a, act_b, act_c, act_d, 0)
+        _actuator_wrench(n, ws, u_lanes, act_x, act_slope, alloc, act_a, act_b, act_c, act_d, 0)
     h = dt / n_sub
     for _ in range(n_sub):
-        _attitude_trig_lanes(n, ws, W_X, W_TRIG0)
-        _derivative(n, ws, W_X, W_TRIG0, W_K1, act, act_x, act_states[ACT_K1], alloc, act_a, act_b, act_c,
-                    act_d, order)
-        _stage(n, ws, act_states, 0.5 * h, W_K1, ACT_K1)
-        _trig_shift_lanes(n, ws, W_X, W_TRIG0, W_TMP, W_TRIG)
-        _derivative(n, ws, W_TMP, W_TRIG, W_K2, act, act_tmp, act_states[ACT_K2], alloc, act_a, act_b, act_c,
-                    act_d, order)
-        _stage(n, ws, act_states, 0.5 * h, W_K2, ACT_K2)
-        _trig_shift_lanes(n, ws, W_X, W_TRIG0, W_TMP, W_TRIG)
-        _derivative(n, ws, W_TMP, W_TRIG, W_K3, act, act_tmp, act_states[ACT_K3], alloc, act_a, act_b, act_c,
-                    act_d, order)
-        _stage(n, ws, act_states, h, W_K3, ACT_K3)
-        _trig_shift_lanes(n, ws, W_X, W_TRIG0, W_TMP, W_TRIG)
-        _derivative(n, ws, W_TMP, W_TRIG, W_K4, act, act_tmp, act_states[ACT_K4], alloc, act_a, act_b, act_c,
-                    act_d, order)
-        _rk4_update(n, ws, act_states, h)
+        for stage in range(4):
+            if stage == 0:  # the stage state is the state itself
+                _attitude_trig_lanes(n, ws, W_X, W_TRIG0)
+                _copy_rows(n, ws, W_X, W_STAGE, NAV_STATES)
+                _copy_rows(n, ws, W_TRIG0, W_TRIG, 6)
+                for j in range(na):
+                    for l in range(n):
+                        act_stage[j, l] = act_x[j, l]
+            else:
+                _trig_shift_lanes(n, ws, W_X, W_TRIG0, W_STAGE, W_TRIG)
+            _derivative(n, ws, u_lanes, act_stage, act_slope, alloc, act_a, act_b, act_c, act_d, order)
+            _add_slope(n, ws, stage, act_slope, act_sum)
+            if stage < 3:  # the next stage state: x + h/2 k1, x + h/2 k2, x + h k3
+                a = h if stage == 2 else 0.5 * h
+                _axpy_rows(n, ws, W_X, a, W_SLOPE, W_STAGE, NAV_STATES)
+                for j in range(na):
+                    for l in range(n):
+                        act_stage[j, l] = act_x[j, l] + a * act_slope[j, l]
+        _axpy_rows(n, ws, W_X, h / 6.0, W_SUM, W_X, NAV_STATES)
+        for j in range(na):
+            for l in range(n):
+                act_x[j, l] += h / 6.0 * act_sum[j, l]
     for l in range(n):
         i = rows[l]
         for k in range(NAV_STATES):
             state[i, k] = _w(ws, W_X + k, l)
-        for k in range(act_x.shape[0]):
+        for k in range(na):
             state[i, NAV_STATES + k] = act_x[k, l]
 
 
@@ -516,21 +525,22 @@ def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_
 
     ``current`` ``(N, CURRENT_SIZE)``: fluid velocity and acceleration in NED (layout ``CUR_*``).
     """
-    ws, act_states, act = rk4_workspace(state.shape[1] - NAV_STATES, u.shape[1])
-    act_x, act_dx = act_states[ACT_X], act_states[ACT_K1]
+    ws, act_states, u_lanes = rk4_workspace(state.shape[1] - NAV_STATES, u.shape[1])
+    act_x, act_dx = act_states[0], act_states[1]
     rows = np.empty(LANES, dtype=np.int64)
     for b0 in range(0, state.shape[0], LANES):
         n = min(LANES, state.shape[0] - b0)
         for l in range(n):
             rows[l] = b0 + l
-        _load_lanes(rows, n, state, u, params, current, ws, act_x, act)
-        _attitude_trig_lanes(n, ws, W_X, W_TRIG0)
+        _load_lanes(rows, n, state, u, params, current, ws, act_x, u_lanes)
+        _copy_rows(n, ws, W_X, W_STAGE, NAV_STATES)
+        _attitude_trig_lanes(n, ws, W_STAGE, W_TRIG)
         if order == 0:
-            _actuator_wrench(n, ws, act, act_x, act_dx, alloc, act_a, act_b, act_c, act_d, 0)
-        _derivative(n, ws, W_X, W_TRIG0, W_K1, act, act_x, act_dx, alloc, act_a, act_b, act_c, act_d, order)
+            _actuator_wrench(n, ws, u_lanes, act_x, act_dx, alloc, act_a, act_b, act_c, act_d, 0)
+        _derivative(n, ws, u_lanes, act_x, act_dx, alloc, act_a, act_b, act_c, act_d, order)
         for l in range(n):
             for k in range(NAV_STATES):
-                out[b0 + l, k] = _w(ws, W_K1 + k, l)
+                out[b0 + l, k] = _w(ws, W_SLOPE + k, l)
             for k in range(act_x.shape[0]):
                 out[b0 + l, NAV_STATES + k] = act_dx[k, l]
 
@@ -732,7 +742,7 @@ def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, faul
     saturated, diverged, pitch_flag, truncated = flags[0], flags[1], flags[2], flags[3]
     ns = state.shape[1]
     n_ref = int(cfg[C_NSTEPS])
-    ws, act_states, act_ws = rk4_workspace(ns - NAV_STATES, u.shape[1])
+    ws, act_states, u_lanes = rk4_workspace(ns - NAV_STATES, u.shape[1])
     rows, effort, before = np.empty(LANES, dtype=np.int64), np.empty(LANES), np.empty((LANES, ns))
     ref = np.empty(OBS_REF_SIZE)
     for b0 in range(lo, hi, LANES):
@@ -746,7 +756,7 @@ def _control_range(lo, hi, active, action, cfg, mats, u_lim, act, state, u, faul
                 rows[n] = i
                 n += 1
         rk4_lanes(rows, n, state, u, params, current, alloc, act_a, act_b, act_c, act_d, order, dt, n_sub,
-                  ws, act_states, act_ws)
+                  ws, act_states, u_lanes)
         for m in range(n):
             i = rows[m]
             step_count[i] += 1
