@@ -25,8 +25,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-import rov_gym._kernels
-from rov_gym.kernel_cache import drop_stale_cache
+from rov_gym.kernel_cache import VEHICLE_KERNELS_SOURCE, drop_stale_cache
 from rov_gym.kinematics import (
     SINGULAR_COS_THETA,
     attitude_trig,
@@ -37,7 +36,7 @@ from rov_gym.kinematics import (
 from rov_gym.kinetics import coriolis_force_row, restoring_force_row
 from rov_gym.spaces import DOF_NAMES, OBS_SLICES
 
-drop_stale_cache(__file__, [rov_gym._kernels.__file__])  # it inlines the kinematics of rov_gym._kernels
+drop_stale_cache(__file__, [VEHICLE_KERNELS_SOURCE])  # it inlines the vehicle kernels' kinematics
 
 # Strict IEEE, as rov_gym's kernels: results independent of batching and threading.
 _JIT = dict(nogil=True, cache=True, fastmath=False, error_model="numpy")

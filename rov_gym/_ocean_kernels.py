@@ -20,7 +20,6 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from rov_gym import _kernels as vehicle_kernels
 from rov_gym._kernels import (
     C_DT,
     CUR_ACCELERATION,
@@ -40,11 +39,11 @@ from rov_gym._kernels import (
     chunk_bounds,
     ssa_scalar,
 )
-from rov_gym.kernel_cache import drop_stale_cache
+from rov_gym.kernel_cache import VEHICLE_KERNELS_SOURCE, drop_stale_cache
 from rov_gym.ocean import GRAVITY
 from rov_gym.spaces import OBS_ETA, OBS_NU
 
-drop_stale_cache(__file__, [vehicle_kernels.__file__])  # it inlines the vehicle step
+drop_stale_cache(__file__, [VEHICLE_KERNELS_SOURCE])  # it inlines the vehicle step
 
 _JIT = dict(nogil=True, cache=True, fastmath=False, error_model="numpy")
 #: Environments per chunk of the whole ocean step (every stage over a chunk before the next chunk).

@@ -14,6 +14,10 @@ import hashlib
 from collections.abc import Sequence
 from pathlib import Path
 
+#: The source of the vehicle's compiled kernels (``rov_gym._kernels``), which ``rov_gym._ocean_kernels`` and
+#: ``agents._kernels`` inline.
+VEHICLE_KERNELS_SOURCE = str(Path(__file__).with_name("_kernels.py"))
+
 
 def numba_cache_dir(module_file: str) -> Path | None:
     """The directory in which numba caches the functions of ``module_file`` (its own search order), or ``None``."""

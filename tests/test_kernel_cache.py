@@ -39,3 +39,12 @@ def test_the_kernels_that_inline_the_vehicle_step_record_its_source(tmp_path):
         cache_dir = numba_cache_dir(module.__file__)
         stem = module.__name__.rsplit(".", 1)[1]
         assert len(list(cache_dir.glob(f"{stem}.inlines-*"))) == 1, name
+
+
+def test_the_recorded_source_is_the_vehicle_kernels_file():
+    from pathlib import Path
+
+    import rov_gym._kernels
+    from rov_gym.kernel_cache import VEHICLE_KERNELS_SOURCE
+
+    assert Path(VEHICLE_KERNELS_SOURCE).resolve() == Path(rov_gym._kernels.__file__).resolve()
