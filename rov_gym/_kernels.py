@@ -447,6 +447,7 @@ def _load_lanes(rows, n, state, u, params, current, ws, act_x, u_lanes):
 
 @nb.njit(inline="always", **_JIT)
 def _copy_rows(n, ws, src, dst, count):
+    """Rows ``dst = src`` (``count`` rows)."""
     for j in range(count):
         for l in range(n):
             ws[(dst + j) * LANES + l] = _w(ws, src + j, l)
@@ -458,6 +459,14 @@ def _axpy_rows(n, ws, x, a, k, out, count):
     for j in range(count):
         for l in range(n):
             ws[(out + j) * LANES + l] = _w(ws, x + j, l) + a * _w(ws, k + j, l)
+
+
+@nb.njit(inline="always", **_JIT)
+def _axpy_actuators(n, x, a, k, out):
+    """Actuator states ``out = x + a k`` (lanes ``0..n-1``; ``out`` may be ``x``)."""
+    for j in range(x.shape[0]):
+        for l in range(n):
+            out[j, l] = x[j, l] + a * k[j, l]
 
 
 @nb.njit(inline="always", **_JIT)
@@ -504,13 +513,9 @@ def rk4_lanes(rows, n, state, u, params, current, alloc, act_a, act_b, act_c, ac
             if stage < 3:  # the next stage state: x + h/2 k1, x + h/2 k2, x + h k3
                 a = h if stage == 2 else 0.5 * h
                 _axpy_rows(n, ws, W_X, a, W_SLOPE, W_STAGE, NAV_STATES)
-                for j in range(na):
-                    for l in range(n):
-                        act_stage[j, l] = act_x[j, l] + a * act_slope[j, l]
+                _axpy_actuators(n, act_x, a, act_slope, act_stage)
         _axpy_rows(n, ws, W_X, h / 6.0, W_SUM, W_X, NAV_STATES)
-        for j in range(na):
-            for l in range(n):
-                act_x[j, l] += h / 6.0 * act_sum[j, l]
+        _axpy_actuators(n, act_x, h / 6.0, act_sum, act_x)
     for l in range(n):
         i = rows[l]
         for k in range(NAV_STATES):
@@ -526,7 +531,7 @@ def derivative_batch(state, u, params, current, alloc, act_a, act_b, act_c, act_
     ``current`` ``(N, CURRENT_SIZE)``: fluid velocity and acceleration in NED (layout ``CUR_*``).
     """
     ws, act_states, u_lanes = rk4_workspace(state.shape[1] - NAV_STATES, u.shape[1])
-    act_x, act_dx = act_states[0], act_states[1]
+    act_x, act_dx = act_states[0], act_states[2]  # the state and its slope
     rows = np.empty(LANES, dtype=np.int64)
     for b0 in range(0, state.shape[0], LANES):
         n = min(LANES, state.shape[0] - b0)

@@ -33,7 +33,7 @@ def test_a_module_cached_with_other_sources_of_what_it_inlines_loses_its_cache(t
     assert not any(p.exists() for p in cached) and other.exists()
 
 
-def test_the_kernels_that_inline_the_vehicle_step_record_its_source(tmp_path):
+def test_the_kernels_that_inline_the_vehicle_step_record_its_source():
     for name in ("rov_gym._ocean_kernels", "agents._kernels"):
         module = importlib.import_module(name)
         cache_dir = numba_cache_dir(module.__file__)
