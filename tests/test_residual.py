@@ -209,6 +209,23 @@ def test_excess_weight_prices_the_undelivered_request_and_the_metrics_carry_both
     np.testing.assert_allclose([i["episode_metrics"]["effort"] for i in infos], applied, rtol=1e-9)
 
 
+def test_rate_weight_prices_the_change_of_the_held_residual_once_per_rl_step():
+    """``RewardShaping.rate_weight`` charges ``rate_weight * hold * ||r_t - r_{t-1}||^2`` per RL step, from a zero
+    residual at the episode's start, and nothing while the residual is held (the only term here)."""
+    venv = ResidualVecEnv(2, base=m4, seeds=[5, 6], scenario="field",
+                          reward={"env_weight": 0.0, "rate_weight": 0.01}, **SHORT)
+    hold = venv.config.hold
+    venv.reset()
+    a = np.array([[0.5, -0.5, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 1.0, 0.0, 0.0, 0.0]], dtype=np.float32)
+    _, r0, _, _ = venv.step(a)
+    _, r1, _, _ = venv.step(a)
+    _, r2, _, _ = venv.step(-a)
+    scale = venv.batch.reward.reward_scale
+    np.testing.assert_allclose(r0, -scale * 0.01 * hold * np.sum(a.astype(float) ** 2, axis=1), rtol=1e-6)
+    assert np.all(r1 == 0.0)
+    np.testing.assert_allclose(r2, -scale * 0.01 * hold * np.sum((2 * a.astype(float)) ** 2, axis=1), rtol=1e-6)
+
+
 def test_vector_env_seed_list_restarts_and_autoresets():
     venv = ResidualVecEnv(2, base=m4, seeds=[5, 6, 7, 8], scenario="field", duration=0.1)  # 10 steps = 2 RL steps
     o1 = venv.reset()

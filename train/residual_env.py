@@ -27,6 +27,10 @@ Per control step ``k`` of the hold, on the true state after the step, summed ove
   after the approach carries the learning signal instead of the approach's noise;
 * steps with ``t < window_start`` (s) contribute nothing.
 
+Once per RL step, ``- rate_weight * hold * ||r_t - r_{t-1}||^2`` prices the change of the held wrench residual
+``r`` (normalised, in [-1, 1] per DOF; ``r_{-1}`` = 0 at an episode's start, as the features show it): a
+learner from scratch that flips its wrench between the bounds every RL step pays up to ``4 hold`` per DOF.
+
 ``divergence_penalty`` is added once on the step that diverges, whatever the weights (``python -m train`` uses
 1e5, more than a whole episode's loss: with less, PPO from scratch learned to end its episodes early).
 Episodes end (``terminated`` on divergence, ``truncated`` at the duration) inside the hold; the inner steps after
@@ -106,6 +110,7 @@ class RewardShaping:
     log_att_weight: float = 1.0
     window_start: float = 0.0
     divergence_penalty: float = 0.0
+    rate_weight: float = 0.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -142,6 +147,13 @@ class RewardShaping:
         if self.divergence_penalty > 0:
             r = r - self.divergence_penalty * np.asarray(info["diverged"], dtype=float)
         return r
+
+    def rate_price(self, residual: np.ndarray, previous: np.ndarray, hold: int) -> np.ndarray:
+        """The price of one RL step's change of the held wrench residual, ``(n,)`` (before ``reward_scale``;
+        module docstring)."""
+        if self.rate_weight <= 0:
+            return np.zeros(len(residual))
+        return self.rate_weight * hold * np.sum((residual - previous) ** 2, axis=1)
 
 
 def _l1_error(eta: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
@@ -229,11 +241,12 @@ class ResidualBatch:
         environment).
         """
         n, cfg, stepper = self.n, self.config, self.stepper
+        previous = stepper.residual.copy()
         stepper.hold(np.asarray(residual, dtype=float).reshape(n, -1))
         alive = np.ones(n, dtype=bool)
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
-        total = np.zeros(n)
+        total = -self.reward.rate_price(stepper.residual, previous, cfg.hold)
         final_raw = np.zeros((n, OBS_DIM))
         final_base = np.zeros((n, 6))
         none = np.zeros(n, dtype=bool)
