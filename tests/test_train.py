@@ -86,6 +86,67 @@ def test_short_training_saves_and_reloads(algo, tmp_path):
     assert meta["algo"] == algo and meta["steps"] == config["num_timesteps"] and "training_command" in meta
 
 
+def _tiny_off_policy(algo: str, n_envs: int = 4, **overrides):
+    env = make_train_env(n_envs, ResidualConfig(), train_duration=0.5, base="none")
+    tiny = {"net_arch": {"pi": [16], "qf": [16]}, "learning_starts": 64, "batch_size": 64, "buffer_size": 5000,
+            **({"n_quantiles": 5, "top_quantiles_to_drop_per_net": 1} if algo == "tqc" else {}), **overrides}
+    return build_model(algo, env, hyperparameters(algo, tiny, n_envs=n_envs), seed=0)
+
+
+def _actor_state(model) -> dict:
+    return {k: v.clone() for k, v in model.actor.state_dict().items()}
+
+
+@pytest.mark.parametrize("algo", ["sac", "tqc"])
+def test_smoothness_regulariser_off_is_the_plain_learner_and_on_changes_only_the_actor_update(algo, monkeypatch):
+    """With both weights 0 the learner trains exactly as SB3's / sb3-contrib's class does; with a weight it
+    trains otherwise, and its hooks do not outlive ``train`` (the instances' methods are the classes' again)."""
+    from sb3_contrib import TQC
+    from stable_baselines3 import SAC
+
+    plain_cls = {"sac": SAC, "tqc": TQC}[algo]
+    runs = {}
+    for name, overrides in (("off", {}), ("on", {"smooth_temporal": 1.0, "smooth_spatial": 1.0})):
+        torch.manual_seed(0)
+        model = _tiny_off_policy(algo, **overrides)
+        model.learn(400)
+        assert "sample" not in vars(model.replay_buffer) and "step" not in vars(model.actor.optimizer)
+        runs[name] = _actor_state(model)
+    monkeypatch.setitem(ALGORITHMS, algo, lambda *args, smooth_temporal, smooth_spatial, smooth_sigma, **kwargs:
+                        plain_cls(*args, **kwargs))  # build_model with the plain class
+    torch.manual_seed(0)
+    plain = _tiny_off_policy(algo)
+    assert type(plain) is plain_cls
+    plain.learn(400)
+    for k, v in _actor_state(plain).items():
+        assert torch.equal(v, runs["off"][k]), k
+    assert any(not torch.equal(v, runs["on"][k]) for k, v in runs["off"].items())
+
+
+def test_spatial_smoothness_flattens_the_actor():
+    """A heavy spatial weight makes a steep deterministic actor insensitive to its features: from the same steep
+    start (random output weights), after the same training, its mean squared change under feature noise is far
+    below the unregularised actor's, on the states it was trained on."""
+    sensitivity = {}
+    for weight in (0.0, 100.0):
+        torch.manual_seed(0)
+        model = _tiny_off_policy("sac", smooth_spatial=weight, learning_rate=3e-3)
+        with torch.no_grad():
+            model.actor.mu.weight.normal_(0.0, 3.0, generator=torch.Generator().manual_seed(2))
+        model.learn(1200)
+        obs = torch.as_tensor(model.replay_buffer.observations[:model.replay_buffer.pos].reshape(-1, FEATURE_DIM))
+        noise = 0.05 * torch.randn(obs.shape, generator=torch.Generator().manual_seed(1))
+        with torch.no_grad():
+            mu, mu_noisy = model.actor(obs, deterministic=True), model.actor(obs + noise, deterministic=True)
+        sensitivity[weight] = float(((mu - mu_noisy) ** 2).sum(1).mean())
+    assert sensitivity[0.0] > 0 and sensitivity[100.0] < 0.5 * sensitivity[0.0], sensitivity
+
+
+def test_bad_smoothness_weight_is_refused():
+    with pytest.raises(ValueError, match="smooth_temporal must be a finite number >= 0"):
+        _tiny_off_policy("sac", smooth_temporal=-1.0)
+
+
 def test_resume_continues_step_count(tmp_path):
     out = tmp_path / "run"
     main(cli("sac", out, 800))

@@ -18,6 +18,12 @@ Defaults, sized for the batched residual env with hundreds of environments (``py
 * **TQC** (sb3-contrib's truncated quantile critics): SAC's defaults, with 2 critics of 25 quantiles each and the
   top 2 quantiles of each net dropped from the target (sb3-contrib's defaults), which curbs the critic's
   overestimation.
+* **Smoothness (SAC and TQC)**: ``smooth_temporal`` and ``smooth_spatial`` (default 0: off) add Mysore et al.'s
+  CAPS regularisers (ICRA 2021) to the actor's loss in every gradient step,
+  ``smooth_temporal ||mu(s) - mu(s')||^2 + smooth_spatial ||mu(s) - mu(s + smooth_sigma n)||^2`` (batch means;
+  ``mu`` the deterministic squashed action, ``s'`` the replayed next observation, ``n`` standard normal): a
+  deterministic actor from scratch otherwise learns a gain so high that its action flips sign every other RL
+  step (:class:`SmoothnessMixin`).
 * **TD3**: ``lr 3e-4``, replay 300k, ``batch 512``, ``tau 0.005``, ``gamma 0.98``, ``learning_starts 5000``,
   Gaussian exploration noise ``sigma 0.1``, target policy noise 0.1 clipped at 0.3, ``policy_delay 2``,
   ``gradient_steps = n_envs // 32``, actor and critics ``[128, 128]``.
@@ -30,16 +36,94 @@ TD3's last linear layer (and its target copy), PPO's action-mean net; TQC's acto
 from __future__ import annotations
 
 import copy
+import math
 from typing import Any
 
+import numpy as np
 import torch as th
 from sb3_contrib import TQC
 from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.noise import NormalActionNoise
 
-ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "td3": TD3, "ppo": PPO, "tqc": TQC}
+
+class SmoothnessMixin:
+    """CAPS smoothness regularisers for the actor of a squashed-Gaussian off-policy learner (module docstring).
+
+    SB3's ``train`` samples a batch, updates the critic and then the actor; while it runs, this mixin remembers
+    each sampled batch and adds the regularisers' gradient to the actor's just before its optimiser steps, so the
+    actor descends ``actor_loss + regularisers`` with the batch of the same gradient step. The hooks are
+    attributes of the instances for the duration of :meth:`train` only (nothing of them is saved).
+    """
+
+    def __init__(self, *args: Any, smooth_temporal: float = 0.0, smooth_spatial: float = 0.0,
+                 smooth_sigma: float = 0.05, **kwargs: Any) -> None:
+        for name, value in (("smooth_temporal", smooth_temporal), ("smooth_spatial", smooth_spatial),
+                            ("smooth_sigma", smooth_sigma)):
+            if not (float(value) >= 0.0 and math.isfinite(float(value))):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        self.smooth_temporal, self.smooth_spatial = float(smooth_temporal), float(smooth_spatial)
+        self.smooth_sigma = float(smooth_sigma)
+        super().__init__(*args, **kwargs)
+
+    def smoothness_loss(self, observations: th.Tensor, next_observations: th.Tensor) -> th.Tensor:
+        """The weighted regularisers on a batch (a scalar tensor with the actor's graph)."""
+        actor = self.actor
+        mu = actor(observations, deterministic=True)
+        loss = th.zeros((), device=mu.device)
+        if self.smooth_temporal > 0:
+            mu_next = actor(next_observations, deterministic=True)
+            loss = loss + self.smooth_temporal * ((mu - mu_next) ** 2).sum(1).mean()
+        if self.smooth_spatial > 0:
+            noisy = observations + self.smooth_sigma * th.randn_like(observations)
+            loss = loss + self.smooth_spatial * ((mu - actor(noisy, deterministic=True)) ** 2).sum(1).mean()
+        return loss
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        if self.smooth_temporal <= 0 and self.smooth_spatial <= 0:
+            super().train(gradient_steps, batch_size)
+            return
+        buffer, optimizer = self.replay_buffer, self.actor.optimizer
+        sample, step = buffer.sample, optimizer.step
+        batch: list[Any] = []
+        losses: list[float] = []
+
+        def remembered_sample(*args: Any, **kwargs: Any) -> Any:
+            batch[:] = [sample(*args, **kwargs)]
+            return batch[0]
+
+        def regularised_step(*args: Any, **kwargs: Any) -> Any:
+            loss = self.smoothness_loss(batch[0].observations, batch[0].next_observations)
+            loss.backward()
+            losses.append(loss.item())
+            return step(*args, **kwargs)
+
+        buffer.sample, optimizer.step = remembered_sample, regularised_step
+        try:
+            super().train(gradient_steps, batch_size)
+        finally:
+            del buffer.sample, optimizer.step  # the instance attributes: the class's methods again
+        self.logger.record("train/smoothness_loss", float(np.mean(losses)) if losses else 0.0)
+
+
+class SmoothSAC(SmoothnessMixin, SAC):
+    """SB3's SAC with the :class:`SmoothnessMixin` regularisers (off by default: SAC exactly)."""
+
+
+class SmoothTQC(SmoothnessMixin, TQC):
+    """sb3-contrib's TQC with the :class:`SmoothnessMixin` regularisers (off by default: TQC exactly)."""
+
+
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"sac": SmoothSAC, "td3": TD3, "ppo": PPO, "tqc": SmoothTQC}
 OFF_POLICY = ("sac", "td3", "tqc")
+
+
+def algorithm_name(model: BaseAlgorithm) -> str:
+    """The :data:`ALGORITHMS` name of ``model`` (an instance of its class, or of the SB3 class it extends)."""
+    for name, cls in ALGORITHMS.items():
+        if isinstance(model, cls) or type(model) in cls.__bases__:
+            return name
+    return type(model).__name__.lower()
 #: The learners whose actor is a tanh-squashed Gaussian (mean head ``mu``, log-std head ``log_std``).
 SQUASHED_GAUSSIAN: tuple[type[BaseAlgorithm], ...] = (SAC, TQC)
 
@@ -49,12 +133,14 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     "sac": {
         "learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": 10_000, "batch_size": 1024, "tau": 0.005,
         "gamma": 0.98, "train_freq": 1, "gradient_steps": None, "ent_coef": "auto_0.1", "target_entropy": "auto",
+        "smooth_temporal": 0.0, "smooth_spatial": 0.0, "smooth_sigma": 0.05,
         "net_arch": {"pi": [128, 128], "qf": [128, 128]}, "activation": "relu", "init_log_std": -1.0,
     },
     "tqc": {
         "learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": 10_000, "batch_size": 1024, "tau": 0.005,
         "gamma": 0.98, "train_freq": 1, "gradient_steps": None, "ent_coef": "auto_0.1", "target_entropy": "auto",
         "top_quantiles_to_drop_per_net": 2, "n_quantiles": 25, "n_critics": 2,
+        "smooth_temporal": 0.0, "smooth_spatial": 0.0, "smooth_sigma": 0.05,
         "net_arch": {"pi": [128, 128], "qf": [128, 128]}, "activation": "relu", "init_log_std": -1.0,
     },
     "td3": {
@@ -111,8 +197,6 @@ def build_model(algo: str, env: Any, hp: dict[str, Any], *, seed: int | None = N
     if algo == "td3":
         sigma = hp.pop("action_noise_sigma")
         n_act = env.action_space.shape[0]
-        import numpy as np
-
         hp["action_noise"] = NormalActionNoise(np.zeros(n_act), sigma * np.ones(n_act)) if sigma > 0 else None
     model = ALGORITHMS[algo]("MlpPolicy", env, policy_kwargs=policy_kwargs, seed=seed, verbose=verbose,
                              device=device, **hp)

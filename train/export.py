@@ -17,7 +17,7 @@ import torch as th
 from stable_baselines3 import PPO, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from train.algos import SQUASHED_GAUSSIAN
+from train.algos import SQUASHED_GAUSSIAN, algorithm_name
 from train.rundir import atomic_write, write_text
 
 FORMAT = "rovtrack-residual-actor/1"
@@ -73,7 +73,7 @@ def export_actor(model: BaseAlgorithm, path: str | Path, residual_config: dict[s
     meta = {
         "format": FORMAT,
         "weights": npz.name,
-        "algo": type(model).__name__.lower(),
+        "algo": algorithm_name(model),
         "activation": act,
         "output": output,
         "layer_sizes": [int(layers[0][0].shape[1])] + [int(w.shape[0]) for w, _ in layers],
