@@ -226,6 +226,20 @@ def test_rate_weight_prices_the_change_of_the_held_residual_once_per_rl_step():
     np.testing.assert_allclose(r2, -scale * 0.01 * hold * np.sum((2 * a.astype(float)) ** 2, axis=1), rtol=1e-6)
 
 
+def test_residual_flip_rate_counts_the_sign_changes_of_the_held_residual():
+    """An action that flips sign every RL step on X and Y and holds on Z (authority on X, Y, Z) ends its
+    episode with ``residual_flip_rate`` = (flips on X and Y) / (RL steps x 3 DOFs)."""
+    venv = ResidualVecEnv(1, base=m4, config={"authority": (1.5, 1.5, 1.5, 0, 0, 0)}, seeds=[5], scenario="field",
+                          **SHORT)
+    n_rl = int(round(SHORT["duration"] / venv.batch.venv.dt)) // venv.config.hold
+    venv.reset()
+    for k in range(n_rl):
+        sign = 1.0 if k % 2 == 0 else -1.0
+        _, _, done, infos = venv.step(np.array([[0.3 * sign, -0.2 * sign, 0.1]], dtype=np.float32))
+    assert done.all()
+    assert infos[0]["episode_metrics"]["residual_flip_rate"] == pytest.approx(2 * (n_rl - 1) / (3 * n_rl))
+
+
 def test_vector_env_seed_list_restarts_and_autoresets():
     venv = ResidualVecEnv(2, base=m4, seeds=[5, 6, 7, 8], scenario="field", duration=0.1)  # 10 steps = 2 RL steps
     o1 = venv.reset()

@@ -17,7 +17,7 @@ from train.rundir import EVAL_CSV, read_eval_csv, save_best, write_csv_rows  # n
 
 EVAL_CSV_FIELDS = ("timesteps", "wall_time_s", "mean_reward", "std_reward", "pos_rmse", "pos_rmse_std", "att_rmse",
                    "pos_rmse_tc", "pos_rmse_ss", "att_rmse_tc", "att_rmse_ss", "effort", "effort_request",
-                   "saturated_fraction", "n_episodes")
+                   "saturated_fraction", "residual_flip_rate", "n_episodes")
 
 
 class ResidualEvalCallback(EvalCallback):
@@ -98,6 +98,7 @@ class ResidualEvalCallback(EvalCallback):
                    for k in ("pos_rmse_tc", "pos_rmse_ss", "att_rmse_tc", "att_rmse_ss")},
                 "effort": mean("effort"), "effort_request": mean("effort_request"),
                 "saturated_fraction": mean("saturated_fraction"),
+                "residual_flip_rate": _mean_or_nan([m.get("residual_flip_rate", np.nan) for m in ms]),
                 "n_episodes": len(rewards)}
 
 

@@ -43,7 +43,8 @@ episodes use successive seeds (a permutation of the list, drawn from ``seed()``,
 :meth:`ResidualVecEnv.reset` restarts the list, so evaluations see the same episodes every time.
 At the end of each episode ``info["episode_metrics"]`` holds the true position RMSE (m), attitude
 RMSE (rad), the applied and requested efforts ``sum ||tau||^2 dt`` (``effort``, ``effort_request``), saturated
-fraction and step count.
+fraction, step count and ``residual_flip_rate``: the fraction of RL steps at which an active DOF's wrench residual
+changed sign, averaged over those DOFs (about 0.5 for an action that flips every other RL step).
 The base command in a terminal observation is the last command applied (the base controller is not
 asked about a terminal state).
 """
@@ -216,6 +217,8 @@ class ResidualBatch:
         self.stats = RunningTrackingMetrics(self.n, float(venv.dt), {"tc": float(sc.tc), "ss": float(sc.t_ss)})
         self.raw = np.zeros((self.n, OBS_DIM))
         self.reset_info: dict[str, Any] = {}
+        self.sign_flips = np.zeros(self.n)  # per episode so far: active DOFs' residual sign changes, RL steps
+        self.rl_steps = np.zeros(self.n, dtype=np.int64)
 
     @property
     def base(self) -> Any:
@@ -227,6 +230,8 @@ class ResidualBatch:
         self.raw = np.asarray(raw, dtype=float)
         for i in range(self.n):
             self.stats.pop(i)
+        self.sign_flips[:] = 0.0
+        self.rl_steps[:] = 0
         self.stepper.observe(self.raw, np.ones(self.n, dtype=bool))
         return self.stepper.features()
 
@@ -243,6 +248,9 @@ class ResidualBatch:
         n, cfg, stepper = self.n, self.config, self.stepper
         previous = stepper.residual.copy()
         stepper.hold(np.asarray(residual, dtype=float).reshape(n, -1))
+        dofs = cfg.active_dofs
+        self.sign_flips += np.sum(stepper.residual[:, dofs] * previous[:, dofs] < 0.0, axis=1)
+        self.rl_steps += 1
         alive = np.ones(n, dtype=bool)
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
@@ -270,7 +278,7 @@ class ResidualBatch:
                     break
         done = ~alive
         idx = np.flatnonzero(done)
-        metrics = {int(i): self.stats.pop(i) for i in idx}
+        metrics = {int(i): self._episode_metrics(int(i)) for i in idx}
         terminal = stepper.terminal_features(final_raw[idx], final_base[idx], idx)
         if reset_seeds is not None and done.any():
             raw, _ = self.venv.reset(seed=reset_seeds(idx), options={"reset_mask": done})
@@ -281,6 +289,14 @@ class ResidualBatch:
         return {"features": stepper.features(), "terminal_features": terminal,
                 "reward": self.reward.reward_scale * total, "terminated": terminated, "truncated": truncated,
                 "done": done, "info": info, "episode_metrics": metrics}
+
+    def _episode_metrics(self, i: int) -> dict[str, float]:
+        """Environment ``i``'s episode figures (its statistics restart)."""
+        out = self.stats.pop(i)
+        n_dofs = max(self.config.residual_dim, 1)
+        out["residual_flip_rate"] = float(self.sign_flips[i] / (max(int(self.rl_steps[i]), 1) * n_dofs))
+        self.sign_flips[i], self.rl_steps[i] = 0.0, 0
+        return out
 
 
 # ---------------------------------------------------------------------------------------------- single env
