@@ -1,6 +1,6 @@
 """Shared test fixtures."""
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -10,6 +10,16 @@ import pytest
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(autouse=True, scope="session")
+def sb3_log_dir(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """SB3's ``learn`` without a custom logger makes an empty ``SB3-<time>`` folder per call in the system temp
+    directory (or ``$SB3_LOGDIR``): keep those inside pytest's own temp tree."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3-logs")))
+    yield
+    mp.undo()
 
 
 @pytest.fixture
