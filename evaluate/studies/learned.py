@@ -8,8 +8,9 @@ position DOFs and ``M4`` with leakage on the position DOFs only (``M4+RL``'s sta
 ``DIR`` (refused if it exists, unless ``--overwrite``):
 
 * ``learned.md`` / ``learned.csv``: per task, and pooled over the training families when there are several, per
-  policy: diverged episodes, mean position and attitude RMSE over the whole run, ``t >= Tc`` and ``t >= t_ss`` and
-  effort, each with its paired per-episode difference against M4 (relative, 95 % Student-t CI over episodes) and,
+  policy: diverged episodes, mean position and attitude RMSE over the whole run, ``t >= Tc`` and ``t >= t_ss``,
+  effort and chattering (the total variation of the requested wrench, summed over the DOFs), each with its paired
+  per-episode difference against M4 (relative, 95 % Student-t CI over episodes) and,
   for the learned policies, against each classical fix; across training seeds, the IQM of the per-episode relative
   improvement over M4 with its stratified-bootstrap 95 % CI and the probability of improvement over M4
   (:mod:`evaluate.metrics.rl_stats`);
@@ -67,6 +68,7 @@ COLUMNS = (
     ("att_tc", "rmse_attitude", "tc", "attitude RMSE, t ≥ Tc (rad)"),
     ("att_ss", "rmse_attitude", "ss", "attitude RMSE, t ≥ t_ss (rad)"),
     ("effort", "effort", None, "effort ∫‖τ‖² dt (N² s)"),
+    ("chattering", "chattering_total", None, "chattering Σₖ ‖Δτₖ‖₁ (N, N·m)"),
 )
 
 
