@@ -203,6 +203,26 @@ def test_init_from_starts_a_new_run_at_a_saved_policy(tmp_path, cli_error):
     assert status == 2 and "--init-from must name a saved SB3 model" in line
 
 
+def test_init_from_carries_the_learned_entropy_coefficient_of_sac_and_tqc(tmp_path):
+    """SAC/TQC keep their learned entropy coefficient outside the policy: ``--init-from`` copies it too (a restart
+    at the initial 0.1 undoes a trained policy), and a fixed-coefficient run is left as it is."""
+    from train.cli import _environments, _model, _new_config
+
+    first = tmp_path / "first"
+    main(cli("sac", first, 400, "--checkpoint-freq", "0", "--eval-freq", "0"))
+    source = ALGORITHMS["sac"].load(first / "model.zip", device="cpu")
+    with torch.no_grad():
+        source.log_ent_coef.fill_(-6.5)
+    source.save(first / "trained.zip")
+    argv = cli("sac", tmp_path / "second", 400, "--init-from", str(first / "trained.zip"), "--eval-freq", "0")
+    config = _new_config(build_parser().parse_args(argv), None)
+    model = _model(config, _environments(config)[0], None)
+    assert float(model.log_ent_coef) == pytest.approx(-6.5)
+    fresh = _model(_new_config(build_parser().parse_args(cli("sac", tmp_path / "third", 400)), None),
+                   _environments(config)[0], None)
+    assert float(fresh.log_ent_coef) == pytest.approx(np.log(0.1))
+
+
 def test_output_dir_not_overwritten(tmp_path, cli_error):
     out = tmp_path / "run"
     out.mkdir()

@@ -401,6 +401,13 @@ def init_policy_from(model: Any, path: str) -> None:
         model.policy.load_state_dict(source.policy.state_dict())
     except RuntimeError as exc:
         raise ValueError(f"--init-from {path}: its policy does not fit this run's ({exc})") from exc
+    # SAC/TQC's learned entropy coefficient lives outside the policy: restarting it at its initial value (0.1, about
+    # 100 x a trained one) lets the entropy bonus swamp the reward and undoes the policy it was started from.
+    if getattr(model, "log_ent_coef", None) is not None and getattr(source, "log_ent_coef", None) is not None:
+        import torch as th
+
+        with th.no_grad():
+            model.log_ent_coef.copy_(source.log_ent_coef)
     print(f"policy initialised from {path} ({source.num_timesteps} steps)", flush=True)
 
 
