@@ -10,13 +10,14 @@ learner's wrench action: the mean ``|a|``, the mean ``|a_t - a_{t-1}|`` per RL s
 which ``a`` changes sign; the episode metrics of the training callback (position and attitude RMSE at t >= Tc,
 requested effort, saturated fraction, ``residual_flip_rate``); and per attitude axis the true error's RMS, mean,
 dominant frequency and share of its power (mean removed per episode) above 1 Hz. ``--noise-off`` runs the
-episodes without sensor noise; ``--mask-previous`` zeroes the previous-action features (33:39) before the policy
-sees them.
+episodes without sensor noise; ``--mask-previous`` zeroes the previous-action features (``prev_res_*``) before the
+policy sees them.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from collections.abc import Sequence
@@ -25,11 +26,15 @@ from typing import Any
 
 import numpy as np
 
+from agents.residual_features import FEATURE_NAMES
 from evaluate.cli_common import integer_type, real_type
+from evaluate.metrics.tracking import tracking_error
+from rov_gym.scenarios import Randomization
 from rov_gym.spaces import OBS_SLICES
 
-NOISE_OFF = {"noise_position": 0.0, "noise_angle": 0.0, "noise_velocity": 0.0, "noise_angular_rate": 0.0}
-PREVIOUS_ACTION = slice(33, 39)  # agents.residual_features: the held residual in the learner's features
+NOISE_OFF = {f.name: 0.0 for f in dataclasses.fields(Randomization) if f.name.startswith("noise_")}
+#: The held residual's place in the learner's features.
+PREVIOUS_ACTION = [i for i, name in enumerate(FEATURE_NAMES) if name.startswith("prev_res_")]
 
 
 def run_config(checkpoint: Path) -> dict[str, Any]:
@@ -49,21 +54,17 @@ def rollout(checkpoint: Path, episodes: int, noise_off: bool = False, mask_previ
     """
     from rov_gym.scenarios import get_scenario
     from train.algos import ALGORITHMS
-    from train.envs import base_factory
-    from train.residual_env import ResidualConfig, ResidualVecEnv, RewardShaping
+    from train.envs import make_eval_env
+    from train.residual_env import ResidualConfig, RewardShaping
 
     cfg = run_config(checkpoint)
     if cfg.get("vecnormalize"):
         raise SystemExit("train.diagnose: error: runs with VecNormalize are not supported")
     residual = ResidualConfig.from_dict(cfg["residual"])
-    sc = get_scenario(cfg["scenario"])
-    overrides: dict[str, Any] = {"randomization": dict(NOISE_OFF)} if noise_off else {}
-    if duration is not None:
-        overrides["duration"] = float(duration)
-    env = ResidualVecEnv(episodes, base=base_factory(cfg.get("base", "M4"), cfg.get("base_kwargs", {})),
-                         config=residual, reward=RewardShaping.from_dict(cfg.get("reward")),
-                         seeds=list(sc.validation_seeds[:episodes]), shuffle=False, scenario=cfg["scenario"],
-                         **overrides)
+    env = make_eval_env(episodes, residual, reward=RewardShaping.from_dict(cfg.get("reward")),
+                        scenario=cfg["scenario"], base=cfg.get("base", "M4"), base_kwargs=cfg.get("base_kwargs", {}),
+                        duration=duration, randomization=NOISE_OFF if noise_off else None)
+    batch = env.venv.batch
     model = ALGORITHMS[cfg["algo"]].load(str(checkpoint), device="cpu")
     eta, eta_d = OBS_SLICES["eta"], OBS_SLICES["eta_d"]
     obs, actions, errors, metrics = env.reset(), [], [], {}
@@ -74,13 +75,12 @@ def rollout(checkpoint: Path, episodes: int, noise_off: bool = False, mask_previ
         action, _ = model.predict(seen, deterministic=True)
         actions.append(np.asarray(action, dtype=float).copy())
         obs, _, done, infos = env.step(action)
-        raw = env.batch.raw
-        errors.append(np.angle(np.exp(1j * (raw[:, eta][:, 3:] - raw[:, eta_d][:, 3:]))))
+        errors.append(tracking_error(batch.raw[:, eta], batch.raw[:, eta_d])[:, 3:])
         metrics.update({i: info["episode_metrics"] for i, info in enumerate(infos) if "episode_metrics" in info})
         if done.all():
             break
     return {"actions": np.array(actions)[:-1], "attitude_error": np.array(errors)[:-1], "metrics": metrics,
-            "rl_dt": float(env.batch.venv.dt) * residual.hold, "config": cfg, "tc": float(sc.tc)}
+            "rl_dt": float(batch.venv.dt) * residual.hold, "config": cfg, "tc": float(get_scenario(cfg["scenario"]).tc)}
 
 
 def action_statistics(actions: np.ndarray) -> dict[str, np.ndarray]:
@@ -98,7 +98,7 @@ def spectrum_statistics(error: np.ndarray, dt: float, split_hz: float = 1.0) -> 
     freq = np.fft.rfftfreq(x.shape[0], dt)[1:]
     total = power.sum(axis=0)
     # A constant error has no fluctuation: its share is 0, not the ratio of two rounding residues.
-    flat = total <= 1e-20 * np.maximum((error ** 2).sum(axis=(0, 1)) * x.shape[0] / x.shape[1], np.finfo(float).tiny)
+    flat = (x ** 2).sum(axis=(0, 1)) <= 1e-20 * np.maximum((error ** 2).sum(axis=(0, 1)), np.finfo(float).tiny)
     share = np.where(flat, 0.0, power[freq > split_hz].sum(axis=0) / np.where(flat, 1.0, total))
     return {"rms": np.sqrt((error ** 2).mean(axis=(0, 1))), "mean": error.mean(axis=(0, 1)),
             "dominant_hz": freq[np.argmax(power, axis=0)], "share_above": share}

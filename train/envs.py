@@ -55,12 +55,17 @@ def make_train_env(n_envs: int, residual: ResidualConfig, *, reward: RewardShapi
 
 def make_eval_env(n_eval: int, residual: ResidualConfig, *, reward: RewardShaping | None = None,
                   scenario: str = "field", base: str = "M4", base_kwargs: dict[str, Any] | None = None,
-                  seed_offset: int = 0, duration: float | None = None) -> VecMonitor:
+                  seed_offset: int = 0, duration: float | None = None,
+                  randomization: dict[str, Any] | None = None) -> VecMonitor:
+    """The validation env: the scenario's validation seeds from ``seed_offset`` on, in order; ``duration`` shortens
+    the episodes, ``randomization`` overrides fields of the scenario's :class:`~rov_gym.Randomization`."""
     sc = get_scenario(scenario)
     seeds = list(sc.validation_seeds[seed_offset:seed_offset + n_eval]) if sc.validation_seeds else None
     if seeds is not None and len(seeds) < n_eval:
         raise ValueError(f"scenario {scenario!r} has only {len(sc.validation_seeds)} validation seeds")
-    overrides = {} if duration is None or duration >= sc.duration else {"duration": float(duration)}
+    overrides: dict[str, Any] = {} if duration is None or duration >= sc.duration else {"duration": float(duration)}
+    if randomization:
+        overrides["randomization"] = dict(randomization)
     env = ResidualVecEnv(n_eval, base=base_factory(base, base_kwargs), config=residual, reward=reward, seeds=seeds,
                          shuffle=False, scenario=scenario, **overrides)
     if seeds is None:
