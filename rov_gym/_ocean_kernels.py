@@ -136,20 +136,22 @@ _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(
 _TWO_M53 = 1.0 / 9007199254740992.0
 
 
+# Each draw takes the stream's state ``s`` (a uint64) and returns the new one: a kernel loads ``rng[i]`` once, draws
+# through a local and stores it back, so the state stays in a register (a store to any other array may alias
+# ``rng``, and through memory the draws cost 4 times as much). ``normal(rng, i)``/``uniform(rng, i)``: one draw.
 @nb.njit(inline="always", **_JIT)
-def _next_u64(rng, i):
-    """splitmix64 (Steele, Lea and Flood 2014): the next 64 random bits of environment ``i``'s stream."""
-    s = rng[i] + _GOLDEN
-    rng[i] = s
+def _mix64(s):
+    """splitmix64's output function (Steele, Lea and Flood 2014) of the state ``s``."""
     z = (s ^ (s >> _S30)) * _MIX1
     z = (z ^ (z >> _S27)) * _MIX2
     return z ^ (z >> _S31)
 
 
 @nb.njit(inline="always", **_JIT)
-def uniform(rng, i):
-    """Uniform in ``[0, 1)`` (53 random bits)."""
-    return float(_next_u64(rng, i) >> _S11) * _TWO_M53
+def uniform_draw(s):
+    """Uniform in ``[0, 1)`` (53 random bits) and the stream's next state."""
+    s = s + _GOLDEN
+    return float(_mix64(s) >> _S11) * _TWO_M53, s
 
 
 _ZIG_R = 3.6541528853610088  # where the base strip's tail starts (NumPy's 256-strip ziggurat)
@@ -182,33 +184,72 @@ _S8, _S9, _ONE = np.uint64(8), np.uint64(9), np.uint64(1)
 
 
 @nb.njit(inline="always", **_JIT)
-def normal(rng, i):
-    """Standard normal by the ziggurat (:func:`_ziggurat_tables`): one 64-bit draw (strip, sign, 52-bit abscissa)
-    returns in 99 % of the calls; the wedges and the tail (Marsaglia's exponential method) take extra uniforms."""
+def _signed(bits, x):
+    """``x``, negated if bit 8 of ``bits`` is set, without a branch (the sign is a coin flip: a branch on it is
+    mispredicted half the time)."""
+    return x * (1.0 - 2.0 * float((bits >> _S8) & _ONE))
+
+
+@nb.njit(**_JIT)
+def _normal_rejected(s, bits):
+    """The ziggurat's slow path from a draw ``bits`` outside its strip's fast-acceptance bound (1.5 % of the
+    draws): the wedge test, the tail beyond ``r`` (Marsaglia's exponential method), or a fresh draw."""
     while True:
-        bits = _next_u64(rng, i)
         layer = int(bits & _M8)
-        negative = ((bits >> _S8) & _ONE) != 0
         mag = (bits >> _S9) & _M52
         x = float(mag) * _ZIG_W[layer]
         if mag < _ZIG_K[layer]:
-            return -x if negative else x
+            return _signed(bits, x), s
         if layer == 0:
             while True:  # the tail beyond r
-                xx = -np.log1p(-uniform(rng, i)) / _ZIG_R
-                yy = -np.log1p(-uniform(rng, i))
+                u, s = uniform_draw(s)
+                xx = -np.log1p(-u) / _ZIG_R
+                u, s = uniform_draw(s)
+                yy = -np.log1p(-u)
                 if yy + yy > xx * xx:
-                    return -(_ZIG_R + xx) if negative else _ZIG_R + xx
-        if (_ZIG_F[layer - 1] - _ZIG_F[layer]) * uniform(rng, i) + _ZIG_F[layer] < np.exp(-0.5 * x * x):
-            return -x if negative else x
+                    return _signed(bits, _ZIG_R + xx), s
+        u, s = uniform_draw(s)
+        if (_ZIG_F[layer - 1] - _ZIG_F[layer]) * u + _ZIG_F[layer] < np.exp(-0.5 * x * x):
+            return _signed(bits, x), s
+        s = s + _GOLDEN
+        bits = _mix64(s)
+
+
+@nb.njit(inline="always", **_JIT)
+def normal_draw(s):
+    """Standard normal by the ziggurat (:func:`_ziggurat_tables`) and the stream's next state: one 64-bit draw
+    (strip, sign, 52-bit abscissa) returns in 98.5 % of the calls; the rest take :func:`_normal_rejected`."""
+    s = s + _GOLDEN
+    bits = _mix64(s)
+    layer = int(bits & _M8)
+    mag = (bits >> _S9) & _M52
+    if mag < _ZIG_K[layer]:
+        return _signed(bits, float(mag) * _ZIG_W[layer]), s
+    return _normal_rejected(s, bits)
+
+
+@nb.njit(inline="always", **_JIT)
+def normal(rng, i):
+    """One standard normal of environment ``i``'s stream ``rng[i]``."""
+    x, rng[i] = normal_draw(rng[i])
+    return x
+
+
+@nb.njit(inline="always", **_JIT)
+def uniform(rng, i):
+    """One uniform in ``[0, 1)`` of environment ``i``'s stream ``rng[i]``."""
+    u, rng[i] = uniform_draw(rng[i])
+    return u
 
 
 @nb.njit(**_JIT)
 def draw_normals(rng, i, n):
     """``n`` standard normals of environment ``i``'s stream (tests)."""
     out = np.empty(n)
+    s = rng[i]
     for k in range(n):
-        out[k] = normal(rng, i)
+        out[k], s = normal_draw(s)
+    rng[i] = s
     return out
 
 
@@ -356,41 +397,51 @@ def _sample(i, s, truth, r, sens_cfg, water_depth, bias, held, valid, bad, rng, 
     are indexed, never sliced: a view costs two atomic reference-count updates per environment and step.
     """
     n_ax = _axes(s)
+    st = rng[i]  # the stream's state, in a register until it is stored back (see normal_draw)
     for j in range(n_ax):
         if initial:
-            bias[i, s, j] = sens_cfg[s, SC_BIAS0 + j] * normal(rng, i)
+            g, st = normal_draw(st)
+            bias[i, s, j] = sens_cfg[s, SC_BIAS0 + j] * g
         elif sens_cfg[s, SC_BIAS_INNOV + j] > 0.0:
-            bias[i, s, j] = sens_cfg[s, SC_BIAS_DECAY] * bias[i, s, j] + sens_cfg[s, SC_BIAS_INNOV + j] * normal(rng, i)
+            g, st = normal_draw(st)
+            bias[i, s, j] = sens_cfg[s, SC_BIAS_DECAY] * bias[i, s, j] + sens_cfg[s, SC_BIAS_INNOV + j] * g
     lost = False
     if not initial:
         kind = int(sens_cfg[s, SC_DROPOUT])
         if kind == DROP_IID:
-            lost = uniform(rng, i) < sens_cfg[s, SC_P_ENTER]
+            u, st = uniform_draw(st)
+            lost = u < sens_cfg[s, SC_P_ENTER]
         elif kind == DROP_BURST:
-            u = uniform(rng, i)
+            u, st = uniform_draw(st)
             bad[i, s] = (u >= sens_cfg[s, SC_P_LEAVE]) if bad[i, s] > 0.0 else (u < sens_cfg[s, SC_P_ENTER])
             lost = bad[i, s] > 0.0
     if s == S_DVL and water_depth - truth[i, r, 2] > sens_cfg[s, SC_MAX_ALT]:
         lost = True  # no bottom lock
     if lost:
         valid[i, s] = 0.0
+        rng[i] = st
         return
     valid[i, s] = 1.0
     extra = 0.0
     if s == S_USBL:
         t0, t1, t2 = truth[i, r, 0], truth[i, r, 1], truth[i, r, 2]
         extra = sens_cfg[s, SC_RANGE_NOISE] * np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
-    outlier = (s == S_USBL and not initial and sens_cfg[s, SC_OUTLIER_P] > 0.0
-               and uniform(rng, i) < sens_cfg[s, SC_OUTLIER_P])
+    outlier = False
+    if s == S_USBL and not initial and sens_cfg[s, SC_OUTLIER_P] > 0.0:
+        u, st = uniform_draw(st)
+        outlier = u < sens_cfg[s, SC_OUTLIER_P]
     base = _truth_index(s)
     for j in range(n_ax):
         noise = sens_cfg[s, SC_NOISE + j]
         # sqrt(fl(n^2)) is |n| exactly in binary floating point: the common case skips the root
         sd = abs(noise) if extra == 0.0 else np.sqrt(noise * noise + extra * extra)
-        v = truth[i, r, base + j] + bias[i, s, j] + sd * normal(rng, i)
+        g, st = normal_draw(st)
+        v = truth[i, r, base + j] + bias[i, s, j] + sd * g
         if outlier:
-            v += sens_cfg[s, SC_OUTLIER_STD] * normal(rng, i)
+            g, st = normal_draw(st)
+            v += sens_cfg[s, SC_OUTLIER_STD] * g
         held[i, s, j] = v
+    rng[i] = st
 
 
 @nb.njit(inline="always", **_JIT)
