@@ -217,10 +217,10 @@ def test_init_from_carries_the_learned_entropy_coefficient_of_sac_and_tqc(tmp_pa
     argv = cli("sac", tmp_path / "second", 400, "--init-from", str(first / "trained.zip"), "--eval-freq", "0")
     config = _new_config(build_parser().parse_args(argv), None)
     model = _model(config, _environments(config)[0], None)
-    assert float(model.log_ent_coef) == pytest.approx(-6.5)
+    assert float(model.log_ent_coef.detach()) == pytest.approx(-6.5)
     fresh = _model(_new_config(build_parser().parse_args(cli("sac", tmp_path / "third", 400)), None),
                    _environments(config)[0], None)
-    assert float(fresh.log_ent_coef) == pytest.approx(np.log(0.1))
+    assert float(fresh.log_ent_coef.detach()) == pytest.approx(np.log(0.1))
 
 
 def test_output_dir_not_overwritten(tmp_path, cli_error):
