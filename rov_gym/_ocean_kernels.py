@@ -388,60 +388,64 @@ def _truth_index(s):
     return 0
 
 
-@nb.njit(inline="always", **_JIT)
-def _sample(i, s, truth, r, sens_cfg, water_depth, bias, held, valid, bad, rng, initial):
-    """Measure row ``r`` of environment ``i``'s truth ring with sensor ``s``: bias step, noise, outliers,
-    dropouts; update held/valid.
+@nb.njit(**_JIT)
+def _sample(due, n_due, truth, sens_cfg, water_depth, bias, held, valid, bad, rng, initial):
+    """For each of the first ``n_due`` rows ``[i, s, r]`` of ``due``: measure row ``r`` of environment ``i``'s
+    truth ring with sensor ``s`` (bias step, noise, outliers, dropouts) and update held/valid.
 
-    ``initial``: the fix at reset (always valid, no outlier, the bias drawn from its initial distribution). Arrays
-    are indexed, never sliced: a view costs two atomic reference-count updates per environment and step.
+    ``initial``: the fixes at reset (always valid, no outlier, the bias drawn from its initial distribution). One
+    call measures every sample due: an array passed into a function, inlined or not, costs two atomic
+    reference-count updates per call, 30 % of the sensors' time when it was called per sample. Arrays are indexed,
+    never sliced (a view costs the same two updates).
     """
-    n_ax = _axes(s)
-    st = rng[i]  # the stream's state, in a register until it is stored back (see normal_draw)
-    for j in range(n_ax):
-        if initial:
-            g, st = normal_draw(st)
-            bias[i, s, j] = sens_cfg[s, SC_BIAS0 + j] * g
-        elif sens_cfg[s, SC_BIAS_INNOV + j] > 0.0:
-            g, st = normal_draw(st)
-            bias[i, s, j] = sens_cfg[s, SC_BIAS_DECAY] * bias[i, s, j] + sens_cfg[s, SC_BIAS_INNOV + j] * g
-    lost = False
-    if not initial:
-        kind = int(sens_cfg[s, SC_DROPOUT])
-        if kind == DROP_IID:
+    for q in range(n_due):
+        i, s, r = due[q, 0], due[q, 1], due[q, 2]
+        n_ax = _axes(s)
+        st = rng[i]  # the stream's state, in a register until it is stored back (see normal_draw)
+        for j in range(n_ax):
+            if initial:
+                g, st = normal_draw(st)
+                bias[i, s, j] = sens_cfg[s, SC_BIAS0 + j] * g
+            elif sens_cfg[s, SC_BIAS_INNOV + j] > 0.0:
+                g, st = normal_draw(st)
+                bias[i, s, j] = sens_cfg[s, SC_BIAS_DECAY] * bias[i, s, j] + sens_cfg[s, SC_BIAS_INNOV + j] * g
+        lost = False
+        if not initial:
+            kind = int(sens_cfg[s, SC_DROPOUT])
+            if kind == DROP_IID:
+                u, st = uniform_draw(st)
+                lost = u < sens_cfg[s, SC_P_ENTER]
+            elif kind == DROP_BURST:
+                u, st = uniform_draw(st)
+                bad[i, s] = (u >= sens_cfg[s, SC_P_LEAVE]) if bad[i, s] > 0.0 else (u < sens_cfg[s, SC_P_ENTER])
+                lost = bad[i, s] > 0.0
+        if s == S_DVL and water_depth - truth[i, r, 2] > sens_cfg[s, SC_MAX_ALT]:
+            lost = True  # no bottom lock
+        if lost:
+            valid[i, s] = 0.0
+            rng[i] = st
+            continue
+        valid[i, s] = 1.0
+        extra = 0.0
+        if s == S_USBL:
+            t0, t1, t2 = truth[i, r, 0], truth[i, r, 1], truth[i, r, 2]
+            extra = sens_cfg[s, SC_RANGE_NOISE] * np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+        outlier = False
+        if s == S_USBL and not initial and sens_cfg[s, SC_OUTLIER_P] > 0.0:
             u, st = uniform_draw(st)
-            lost = u < sens_cfg[s, SC_P_ENTER]
-        elif kind == DROP_BURST:
-            u, st = uniform_draw(st)
-            bad[i, s] = (u >= sens_cfg[s, SC_P_LEAVE]) if bad[i, s] > 0.0 else (u < sens_cfg[s, SC_P_ENTER])
-            lost = bad[i, s] > 0.0
-    if s == S_DVL and water_depth - truth[i, r, 2] > sens_cfg[s, SC_MAX_ALT]:
-        lost = True  # no bottom lock
-    if lost:
-        valid[i, s] = 0.0
+            outlier = u < sens_cfg[s, SC_OUTLIER_P]
+        base = _truth_index(s)
+        for j in range(n_ax):
+            noise = sens_cfg[s, SC_NOISE + j]
+            # sqrt(fl(n^2)) is |n| exactly in binary floating point: the common case skips the root
+            sd = abs(noise) if extra == 0.0 else np.sqrt(noise * noise + extra * extra)
+            g, st = normal_draw(st)
+            v = truth[i, r, base + j] + bias[i, s, j] + sd * g
+            if outlier:
+                g, st = normal_draw(st)
+                v += sens_cfg[s, SC_OUTLIER_STD] * g
+            held[i, s, j] = v
         rng[i] = st
-        return
-    valid[i, s] = 1.0
-    extra = 0.0
-    if s == S_USBL:
-        t0, t1, t2 = truth[i, r, 0], truth[i, r, 1], truth[i, r, 2]
-        extra = sens_cfg[s, SC_RANGE_NOISE] * np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
-    outlier = False
-    if s == S_USBL and not initial and sens_cfg[s, SC_OUTLIER_P] > 0.0:
-        u, st = uniform_draw(st)
-        outlier = u < sens_cfg[s, SC_OUTLIER_P]
-    base = _truth_index(s)
-    for j in range(n_ax):
-        noise = sens_cfg[s, SC_NOISE + j]
-        # sqrt(fl(n^2)) is |n| exactly in binary floating point: the common case skips the root
-        sd = abs(noise) if extra == 0.0 else np.sqrt(noise * noise + extra * extra)
-        g, st = normal_draw(st)
-        v = truth[i, r, base + j] + bias[i, s, j] + sd * g
-        if outlier:
-            g, st = normal_draw(st)
-            v += sens_cfg[s, SC_OUTLIER_STD] * g
-        held[i, s, j] = v
-    rng[i] = st
 
 
 @nb.njit(inline="always", **_JIT)
@@ -891,6 +895,8 @@ def _sample_range(lo, hi, active, step_count, truth, sens_cfg, water_depth, bias
     """Every sensor due at step ``k`` samples the true state of its measurement time ``k - latency``, for
     environments ``lo .. hi - 1``; ``new[i - lo, s]``: a valid sample of sensor ``s`` arrived."""
     n_ring = truth.shape[1]
+    due = np.empty(((hi - lo) * N_SENSORS, 3), dtype=np.int64)  # [environment, sensor, truth-ring row]
+    n_due = 0
     for i in range(lo, hi):
         if not active[i]:
             continue
@@ -901,8 +907,11 @@ def _sample_range(lo, hi, active, step_count, truth, sens_cfg, water_depth, bias
                 continue
             m = k - int(sens_cfg[s, SC_LATENCY])
             if m >= 0 and m % int(sens_cfg[s, SC_PERIOD]) == 0:
-                _sample(i, s, truth, m % n_ring, sens_cfg, water_depth, bias, held, valid, bad, rng, False)
-                new[i - lo, s] = valid[i, s] > 0.0
+                due[n_due, 0], due[n_due, 1], due[n_due, 2] = i, s, m % n_ring
+                n_due += 1
+    _sample(due, n_due, truth, sens_cfg, water_depth, bias, held, valid, bad, rng, False)
+    for q in range(n_due):
+        new[due[q, 0] - lo, due[q, 1]] = valid[due[q, 0], due[q, 1]] > 0.0
 
 
 @nb.njit(inline="always", **_JIT)
@@ -995,8 +1004,9 @@ def _estimator_range(lo, hi, active, step_count, new, held, sens_cfg, nav_cfg, e
         f0, f1, f2, f3 = _predict(x, P, Pv, h, nav_cfg[NC_ACCEL_PSD], nav_cfg[NC_HEADING_PSD], acc)
         if _fixes_in_flight(fix_i):
             _clone_predict(fix_i, h, f0, f1, f2, f3)
-        _delayed_measurements(i, k, new_r, held, sens_cfg, hist_i, x, trig, trig_past, m_row)
-        if m_row[M_DVL_OK] > 0.0 or m_row[M_DEPTH_OK] > 0.0:  # a call costs its array arguments' reference counts
+        # a call, inlined or not, costs two atomic reference-count updates per array argument: only on a sample
+        if new_r[S_DVL] or new_r[S_DEPTH]:
+            _delayed_measurements(i, k, new_r, held, sens_cfg, hist_i, x, trig, trig_past, m_row)
             _position_measurements(x, P, Pv, m_row, r_dvl, r_depth, est_P[i, P_ATT + 2, 0], ph, fix_i, w)
         if new_r[S_USBL] and k - u_lat >= 0:
             for j in range(N_X):
@@ -1051,6 +1061,7 @@ def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, ba
     outlier), the truth ring filled with the initial state, the filter started from the fixes."""
     trig = np.empty(6)
     x, P = np.empty(N_X), np.empty((N_H, N_H))
+    due = np.zeros((N_SENSORS, 3), dtype=np.int64)  # [environment, sensor, truth-ring row 0]
     for i in idx:
         row = truth[i, 0]
         # no acceleration before the start: f = -g e_z in NED
@@ -1058,15 +1069,17 @@ def navigation_reset(idx, state, nav_cfg, sens_cfg, truth, bias, held, valid, ba
         for slot in range(1, truth.shape[1]):
             for j in range(TRUTH_ROW):
                 truth[i, slot, j] = row[j]
+        n_due = 0
         for s in range(N_SENSORS):
             bad[i, s] = 0.0
+            valid[i, s] = 0.0
             for j in range(3):
                 held[i, s, j] = 0.0
                 bias[i, s, j] = 0.0
             if sens_cfg[s, SC_ON] > 0.0:
-                _sample(i, s, truth, 0, sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, True)
-            else:
-                valid[i, s] = 0.0
+                due[n_due, 0], due[n_due, 1] = i, s
+                n_due += 1
+        _sample(due, n_due, truth, sens_cfg, nav_cfg[NC_DEPTH], bias, held, valid, bad, rng, True)
         _reset_estimate(i, state, nav_cfg, sens_cfg, held, valid, est, est_P, hist, fix, trig, x, P)
 
 
