@@ -30,11 +30,12 @@ from rov_gym._kernels import (
     NAV_STATES,
     NU0,
     THREAD_CHUNKS,
+    TRIG_SHIFT_MAX,
     _actions_finite,
     _control_range,
     _rotation,
+    _shifted_cos_sin,
     _to_body,
-    _trig_shift,
     attitude_trig,
     chunk_bounds,
     ssa_scalar,
@@ -756,48 +757,62 @@ def _cos_sin_shifted(c, s, d):
 
 
 @nb.njit(**_JIT)
-def _attitude_filter(i, est, est_P, held, new_ahrs, sens_cfg, h, trig, heading_bias):
-    """Angle / Euler-rate gyro bias filters per Euler angle: predict with ``T(Theta_mid) omega_bar - beta``, update
-    with the AHRS (the heading follows the AHRS's, bias included).
+def _attitude_range(lo, hi, active, new, est, est_P, held, sens_cfg, h, heading_bias):
+    """Angle / Euler-rate gyro bias filters per Euler angle, for environments ``lo .. hi - 1`` (one call for all: an
+    array argument costs two atomic reference counts per call): predict with ``T(Theta_mid) omega_bar - beta``,
+    update with the AHRS (the heading follows the AHRS's, bias included); then the estimate's cosines and sines
+    by the addition theorem (as ``rov_gym._kernels._trig_shift``: no sin/cos for a small change).
 
     ``omega_bar``: the mean of this step's and the last step's gyro samples (trapezoid); ``Theta_mid``: the
     attitude half a step ahead (``T`` changes fast in a turn: ``r tan(theta)`` couples the yaw rate into the roll
     rate). ``beta_j``: the bias of the rate of angle ``j`` (``T(Theta) b``, ``b`` the gyro's body-axis bias).
     """
-    wx = 0.5 * (held[i, S_GYRO, 0] + est[i, E_GYRO])
-    wy = 0.5 * (held[i, S_GYRO, 1] + est[i, E_GYRO + 1])
-    wz = 0.5 * (held[i, S_GYRO, 2] + est[i, E_GYRO + 2])
-    for a in range(3):
-        est[i, E_GYRO + a] = held[i, S_GYRO, a]
-    cf, sf, ct, st = trig[0], trig[1], trig[2], trig[3]
-    r0, r1, _ = _euler_rates(cf, sf, ct, st, wx, wy, wz)
-    cf, sf = _cos_sin_shifted(cf, sf, 0.5 * h * (r0 - est[i, E_BIAS]))
-    ct, st = _cos_sin_shifted(ct, st, 0.5 * h * (r1 - est[i, E_BIAS + 1]))
-    rates = _euler_rates(cf, sf, ct, st, wx, wy, wz)
-    for a in range(3):
-        est[i, E_ATT + a] += h * (rates[a] - est[i, E_BIAS + a])
-        q_angle = (sens_cfg[S_GYRO, SC_NOISE + a] * h) ** 2
-        q_bias = (sens_cfg[S_GYRO, SC_BIAS_INNOV + a] * sens_cfg[S_GYRO, SC_BIAS_INNOV + a]
-                  / sens_cfg[S_GYRO, SC_PERIOD])  # per control step
-        p00, p01, p11 = est_P[i, P_ATT + a, 0], est_P[i, P_ATT + a, 1], est_P[i, P_ATT + a, 2]
-        est_P[i, P_ATT + a, 0] = p00 - 2.0 * h * p01 + h * h * p11 + q_angle
-        est_P[i, P_ATT + a, 1] = p01 - h * p11
-        est_P[i, P_ATT + a, 2] = p11 + q_bias
-    if new_ahrs:
+    for i in range(lo, hi):
+        if not active[i]:
+            continue
+        att0, att1, att2 = est[i, E_ATT], est[i, E_ATT + 1], est[i, E_ATT + 2]
+        wx = 0.5 * (held[i, S_GYRO, 0] + est[i, E_GYRO])
+        wy = 0.5 * (held[i, S_GYRO, 1] + est[i, E_GYRO + 1])
+        wz = 0.5 * (held[i, S_GYRO, 2] + est[i, E_GYRO + 2])
         for a in range(3):
-            # roll and pitch: the AHRS's own bias is unobservable here (no second attitude reference), its variance
-            # is added to the noise's and kept under the angle's; the heading bias is the horizontal filter's d
-            b2 = sens_cfg[S_AHRS, SC_BIAS0 + a] ** 2 if a < 2 or not heading_bias else 0.0
-            r = sens_cfg[S_AHRS, SC_NOISE + a] ** 2 + b2
+            est[i, E_GYRO + a] = held[i, S_GYRO, a]
+        cf, sf, ct, st = est[i, E_TRIG], est[i, E_TRIG + 1], est[i, E_TRIG + 2], est[i, E_TRIG + 3]
+        r0, r1, _ = _euler_rates(cf, sf, ct, st, wx, wy, wz)
+        cf, sf = _cos_sin_shifted(cf, sf, 0.5 * h * (r0 - est[i, E_BIAS]))
+        ct, st = _cos_sin_shifted(ct, st, 0.5 * h * (r1 - est[i, E_BIAS + 1]))
+        rates = _euler_rates(cf, sf, ct, st, wx, wy, wz)
+        for a in range(3):
+            est[i, E_ATT + a] += h * (rates[a] - est[i, E_BIAS + a])
+            q_angle = (sens_cfg[S_GYRO, SC_NOISE + a] * h) ** 2
+            q_bias = (sens_cfg[S_GYRO, SC_BIAS_INNOV + a] * sens_cfg[S_GYRO, SC_BIAS_INNOV + a]
+                      / sens_cfg[S_GYRO, SC_PERIOD])  # per control step
             p00, p01, p11 = est_P[i, P_ATT + a, 0], est_P[i, P_ATT + a, 1], est_P[i, P_ATT + a, 2]
-            s = p00 + r
-            k0, k1 = p00 / s, p01 / s
-            innov = ssa_scalar(held[i, S_AHRS, a] - est[i, E_ATT + a])
-            est[i, E_ATT + a] += k0 * innov
-            est[i, E_BIAS + a] += k1 * innov
-            est_P[i, P_ATT + a, 0] = max(p00 - k0 * p00, b2)
-            est_P[i, P_ATT + a, 1] = p01 - k0 * p01
-            est_P[i, P_ATT + a, 2] = p11 - k1 * p01
+            est_P[i, P_ATT + a, 0] = p00 - 2.0 * h * p01 + h * h * p11 + q_angle
+            est_P[i, P_ATT + a, 1] = p01 - h * p11
+            est_P[i, P_ATT + a, 2] = p11 + q_bias
+        if new[i - lo, S_AHRS]:
+            for a in range(3):
+                # roll and pitch: the AHRS's own bias is unobservable here (no second attitude reference), its variance
+                # is added to the noise's and kept under the angle's; the heading bias is the horizontal filter's d
+                b2 = sens_cfg[S_AHRS, SC_BIAS0 + a] ** 2 if a < 2 or not heading_bias else 0.0
+                r = sens_cfg[S_AHRS, SC_NOISE + a] ** 2 + b2
+                p00, p01, p11 = est_P[i, P_ATT + a, 0], est_P[i, P_ATT + a, 1], est_P[i, P_ATT + a, 2]
+                s = p00 + r
+                k0, k1 = p00 / s, p01 / s
+                innov = ssa_scalar(held[i, S_AHRS, a] - est[i, E_ATT + a])
+                est[i, E_ATT + a] += k0 * innov
+                est[i, E_BIAS + a] += k1 * innov
+                est_P[i, P_ATT + a, 0] = max(p00 - k0 * p00, b2)
+                est_P[i, P_ATT + a, 1] = p01 - k0 * p01
+                est_P[i, P_ATT + a, 2] = p11 - k1 * p01
+        for a, before in enumerate((att0, att1, att2)):
+            d = est[i, E_ATT + a] - before
+            if abs(d) > TRIG_SHIFT_MAX:
+                est[i, E_TRIG + 2 * a] = np.cos(est[i, E_ATT + a])
+                est[i, E_TRIG + 2 * a + 1] = np.sin(est[i, E_ATT + a])
+            else:
+                est[i, E_TRIG + 2 * a], est[i, E_TRIG + 2 * a + 1] = _shifted_cos_sin(
+                    est[i, E_TRIG + 2 * a], est[i, E_TRIG + 2 * a + 1], d)
 
 
 @nb.njit(inline="always", **_JIT)
@@ -976,26 +991,19 @@ def _estimator_range(lo, hi, active, step_count, new, held, sens_cfg, nav_cfg, e
     """One control step of the filter (docs/ocean.md, "The estimator") for environments ``lo .. hi - 1``;
     ``new[i - lo]``: the sensors with a new sample."""
     work, P, w = np.empty((11, 8)), np.empty((N_H, N_H)), np.empty(fix.shape[2])  # scratch: one buffer, row views
-    trig0, trig, prev, cur, trig_past = work[0, :6], work[1, :6], work[2, :6], work[3, :6], work[4, :6]
+    trig, trig_past = work[1, :6], work[4, :6]
     x, x_before, v = work[5, :N_X], work[6, :N_X], work[7, :N_X]
     acc, z, r_usbl, ph, m_row = work[8, :3], work[8, 3:6], work[9, :3], work[9, 3:3 + N_H], work[10, :M_SIZE]
     u_lat, u_period = int(sens_cfg[S_USBL, SC_LATENCY]), int(sens_cfg[S_USBL, SC_PERIOD])
     n_hist = hist.shape[1]
+    _attitude_range(lo, hi, active, new, est, est_P, held, sens_cfg, h, nav_cfg[NC_HEADING_BIAS] > 0.0)
     for i in range(lo, hi):
         if not active[i]:
             continue
         k = step_count[i]
         hist_i, fix_i, new_r, Pv = hist[i], fix[i], new[i - lo], est_P[i, P_VERTICAL]  # Pv: updated in place
         for j in range(6):
-            trig0[j] = est[i, E_TRIG + j]
-        for j in range(3):
-            prev[3 + j] = est[i, E_ATT + j]
-        _attitude_filter(i, est, est_P, held, new_r[S_AHRS], sens_cfg, h, trig0, nav_cfg[NC_HEADING_BIAS] > 0.0)
-        for j in range(3):
-            cur[3 + j] = est[i, E_ATT + j]
-        _trig_shift(prev, trig0, cur, trig)  # angle addition: no sin/cos
-        for j in range(6):
-            est[i, E_TRIG + j] = trig[j]
+            trig[j] = est[i, E_TRIG + j]
         _load_estimate(est, i, x, P)
         if nav_cfg[NC_ACCELEROMETER] > 0.0:
             _ned_acceleration(trig, held[i, S_ACCEL, 0], held[i, S_ACCEL, 1], held[i, S_ACCEL, 2], acc)
