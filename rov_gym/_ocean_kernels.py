@@ -872,6 +872,30 @@ def _write_variance(est, est_P, i, out, r, c):
     out[r, c + 8] += est[i, E_PH + (N_H + 1) * 4]
 
 
+@nb.njit(inline="always", **_JIT)
+def _flag_rows(lo, hi, block, cols, out):
+    for i in range(lo, hi):
+        for c in range(cols.shape[0]):
+            out[i, c] = block[i, cols[c]] > 0.5
+
+
+@nb.njit(**_JIT)
+def flag_columns_serial(block, cols, out):
+    """``out[i, c] = block[i, cols[c]] > 0.5``: the info block's flag columns as bools, in one pass over its rows
+    (NumPy's comparison of each strided column block costs twice as much at 4096 environments)."""
+    _flag_rows(0, block.shape[0], block, cols, out)
+
+
+@nb.njit(parallel=True, **_JIT)
+def flag_columns_parallel(block, cols, out):
+    """:func:`flag_columns_serial` over the step's thread chunks, so that each thread reads the rows it wrote."""
+    n = block.shape[0]
+    n_chunks = min(n, THREAD_CHUNKS)
+    for c in nb.prange(n_chunks):
+        lo, hi = chunk_bounds(c, n, n_chunks)
+        _flag_rows(lo, hi, block, cols, out)
+
+
 @nb.njit(**_JIT)
 def navigation_variance(idx, est, est_P, out):
     """:func:`_write_variance` of environments ``idx`` into ``out[r]`` (the ``info`` at reset)."""

@@ -29,6 +29,7 @@ from gymnasium.vector.utils import batch_space
 from gymnasium.vector.vector_env import AutoresetMode
 
 from rov_gym import validation
+from rov_gym._ocean_kernels import flag_columns_parallel, flag_columns_serial
 from rov_gym.env import (
     RESET_OPTIONS,
     ScenarioAttributes,
@@ -37,6 +38,7 @@ from rov_gym.env import (
     check_reset_options,
     observation_space,
 )
+from rov_gym.kernel_dispatch import SerialOrThreaded
 from rov_gym.ocean_sim import BOOL_INFO_KEYS
 from rov_gym.params import VehicleParams
 from rov_gym.scenarios import Scenario
@@ -88,6 +90,9 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._all_present = np.ones(self.num_envs, dtype=bool)  # the infos' "_key" masks (read-only, shared)
         self._all_present.setflags(write=False)
+        # the bool infos: their columns of the info block, and each key's part of the bool block made of them
+        self._flag_cols, self._flag_parts = _flag_layout(self.sim.info_slices)
+        self._flag_kernel = SerialOrThreaded(flag_columns_serial, flag_columns_parallel)
 
     # ------------------------------------------------------------------ reset
     def _seed(self, seed: int | Sequence[int | None] | None) -> None:
@@ -201,8 +206,11 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
         block = sim.hand_out_outputs()[1]
         saturated, diverged, pitch, _ = sim.flags_copy()
         infos: dict[str, Any] = {"t": sim.step_count * sim.dt, "_t": ones}
+        flags = np.empty((self.num_envs, len(self._flag_cols)), dtype=bool)
+        if len(self._flag_cols):
+            self._flag_kernel.kernel_for(self.num_envs)(block, self._flag_cols, flags)
         for key, part in sim.info_slices.items():
-            infos[key] = block[:, part] > 0.5 if key in BOOL_INFO_KEYS else block[:, part]
+            infos[key] = flags[:, self._flag_parts[key]] if key in self._flag_parts else block[:, part]
             infos["_" + key] = ones
         infos.update(saturated=saturated, _saturated=ones, diverged=diverged, _diverged=ones,
                      pitch_singular=pitch, _pitch_singular=ones)
@@ -210,3 +218,20 @@ class ROVTrackVectorEnv(ScenarioAttributes, VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         pass
+
+
+def _flag_layout(info_slices: dict[str, slice | int]) -> tuple[np.ndarray, dict[str, slice | int]]:
+    """The info-block columns of the keys of :data:`~rov_gym.ocean_sim.BOOL_INFO_KEYS`, in order, and each such
+    key's column (scalar info) or columns of the bool block built from them."""
+    cols: list[int] = []
+    parts: dict[str, slice | int] = {}
+    for key, part in info_slices.items():
+        if key not in BOOL_INFO_KEYS:
+            continue
+        if isinstance(part, slice):
+            parts[key] = slice(len(cols), len(cols) + part.stop - part.start)
+            cols.extend(range(part.start, part.stop))
+        else:
+            parts[key] = len(cols)
+            cols.append(part)
+    return np.array(cols, dtype=np.int64), parts

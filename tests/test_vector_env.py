@@ -221,6 +221,29 @@ def test_the_ocean_kernels_serial_and_threaded_give_the_same_bits():
     np.testing.assert_array_equal(runs["serial"], runs["threaded"])
 
 
+@pytest.mark.parametrize("force", ["serial", "threaded"])
+def test_bool_infos_are_the_info_block_flags(force):
+    """``sensor_valid``, ``fault_active`` and ``thruster_stuck`` are the info block's columns > 0.5 (one compiled
+    pass over the rows, either version), with a fault active and sensors dropping out in some environments."""
+    venv = ROVTrackVectorEnv(70, scenario="ocean-fault")
+    venv._flag_kernel.force = force
+    venv.reset(seed=5)
+    seen = {key: False for key in ("sensor_valid", "fault_active", "thruster_stuck")}
+    for k in range(1500):
+        infos = venv.step(np.zeros((70, 6)))[4]
+        if k % 50:
+            continue
+        block = venv.sim.last_info
+        for key in seen:
+            expected = block[:, venv.sim.info_slices[key]] > 0.5
+            assert infos[key].dtype == bool and infos[key].shape == expected.shape
+            np.testing.assert_array_equal(infos[key], expected)
+            seen[key] |= bool(expected.any()) and not bool(expected.all())
+    # sensor validity and the fault flag both set and unset somewhere: the comparison can fail (no thruster sticks
+    # in ocean-fault's episodes, so thruster_stuck is all False, compared all the same)
+    assert seen["sensor_valid"] and seen["fault_active"], seen
+
+
 def test_serial_and_threaded_kernels_are_bit_identical_and_chosen_by_speed(rng):
     """The simulator picks its serial or threaded kernel by measured speed: both must give the same bits."""
     from rov_gym.kernel_dispatch import SerialOrThreaded
