@@ -54,9 +54,12 @@ class ReferenceRows:
 @nb.njit(cache=True)
 def _gather_next(table, steps, last, out):
     """``out[r] = table[min(steps[r] + 1, last)]`` (compiled: at one environment NumPy's gather costs more than
-    the control step's physics)."""
+    the control step's physics; element by element: a row view per environment costs two atomic
+    reference-count updates, more than the row's copy)."""
     for r in range(steps.shape[0]):
-        out[r] = table[min(steps[r] + 1, last)]
+        k = min(steps[r] + 1, last)
+        for c in range(table.shape[1]):
+            out[r, c] = table[k, c]
     return out
 
 
