@@ -46,8 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     active, count = np.ones(n, dtype=np.bool_), env.sim.step_count
     new = np.zeros((n, ok.N_SENSORS), dtype=np.bool_)
     h = o.nav_cfg[ok.NC_DT]
-    r_dvl = o.sens_cfg[ok.S_DVL, ok.SC_NOISE] ** 2
-    r_depth = o.sens_cfg[ok.S_DEPTH, ok.SC_NOISE] ** 2 + o.sens_cfg[ok.S_DEPTH, ok.SC_BIAS0] ** 2
+    r_dvl, r_depth = ok.measurement_variances(o.sens_cfg)
 
     def sensors() -> None:
         ok._sample_range(0, n, active, count, o.truth, o.sens_cfg, o.nav_cfg[ok.NC_DEPTH], o.bias, o.held, o.valid,

@@ -131,16 +131,19 @@ def _shifted_cos_sin(c0, s0, d):
 
 
 @nb.njit(inline="always", **_JIT)
+def _cos_sin_moved(c0, s0, angle, d):
+    """cos and sin of ``angle``, which moved by ``d`` from the angle whose are ``c0``, ``s0``: the addition theorem
+    (:func:`_shifted_cos_sin`) for ``|d| <= TRIG_SHIFT_MAX``, the library functions above."""
+    if abs(d) > TRIG_SHIFT_MAX:
+        return np.cos(angle), np.sin(angle)
+    return _shifted_cos_sin(c0, s0, d)
+
+
+@nb.njit(inline="always", **_JIT)
 def _trig_shift(x0, trig0, x, trig):
-    """sin/cos of the angles of ``x`` from those of ``x0`` by the addition theorem (:func:`_shifted_cos_sin`);
-    increments above ``TRIG_SHIFT_MAX`` fall back to the library functions."""
+    """sin/cos of the angles of ``x`` from those of ``x0`` (:func:`_cos_sin_moved` per angle)."""
     for k in range(3):
-        d = x[3 + k] - x0[3 + k]
-        if abs(d) > TRIG_SHIFT_MAX:
-            trig[2 * k] = np.cos(x[3 + k])
-            trig[2 * k + 1] = np.sin(x[3 + k])
-        else:
-            trig[2 * k], trig[2 * k + 1] = _shifted_cos_sin(trig0[2 * k], trig0[2 * k + 1], d)
+        trig[2 * k], trig[2 * k + 1] = _cos_sin_moved(trig0[2 * k], trig0[2 * k + 1], x[3 + k], x[3 + k] - x0[3 + k])
 
 
 # ---------------------------------------------------------------------------------------------

@@ -30,11 +30,10 @@ from rov_gym._kernels import (
     NAV_STATES,
     NU0,
     THREAD_CHUNKS,
-    TRIG_SHIFT_MAX,
     _actions_finite,
     _control_range,
+    _cos_sin_moved,
     _rotation,
-    _shifted_cos_sin,
     _to_body,
     attitude_trig,
     chunk_bounds,
@@ -761,7 +760,7 @@ def _attitude_range(lo, hi, active, new, est, est_P, held, sens_cfg, h, heading_
     """Angle / Euler-rate gyro bias filters per Euler angle, for environments ``lo .. hi - 1`` (one call for all: an
     array argument costs two atomic reference counts per call): predict with ``T(Theta_mid) omega_bar - beta``,
     update with the AHRS (the heading follows the AHRS's, bias included); then the estimate's cosines and sines
-    by the addition theorem (as ``rov_gym._kernels._trig_shift``: no sin/cos for a small change).
+    by :func:`rov_gym._kernels._cos_sin_moved` (no sin/cos for a small change).
 
     ``omega_bar``: the mean of this step's and the last step's gyro samples (trapezoid); ``Theta_mid``: the
     attitude half a step ahead (``T`` changes fast in a turn: ``r tan(theta)`` couples the yaw rate into the roll
@@ -806,13 +805,9 @@ def _attitude_range(lo, hi, active, new, est, est_P, held, sens_cfg, h, heading_
                 est_P[i, P_ATT + a, 1] = p01 - k0 * p01
                 est_P[i, P_ATT + a, 2] = p11 - k1 * p01
         for a, before in enumerate((att0, att1, att2)):
-            d = est[i, E_ATT + a] - before
-            if abs(d) > TRIG_SHIFT_MAX:
-                est[i, E_TRIG + 2 * a] = np.cos(est[i, E_ATT + a])
-                est[i, E_TRIG + 2 * a + 1] = np.sin(est[i, E_ATT + a])
-            else:
-                est[i, E_TRIG + 2 * a], est[i, E_TRIG + 2 * a + 1] = _shifted_cos_sin(
-                    est[i, E_TRIG + 2 * a], est[i, E_TRIG + 2 * a + 1], d)
+            angle = est[i, E_ATT + a]
+            est[i, E_TRIG + 2 * a], est[i, E_TRIG + 2 * a + 1] = _cos_sin_moved(
+                est[i, E_TRIG + 2 * a], est[i, E_TRIG + 2 * a + 1], angle, angle - before)
 
 
 @nb.njit(inline="always", **_JIT)
@@ -1058,6 +1053,12 @@ def _estimator_range(lo, hi, active, step_count, new, held, sens_cfg, nav_cfg, e
         _save_estimate(est, i, x, P)
 
 
+@nb.njit(inline="always", **_JIT)
+def measurement_variances(sens_cfg):
+    """The filter's measurement variances: the DVL's per axis, and the depth's (its noise and its bias)."""
+    return sens_cfg[S_DVL, SC_NOISE] ** 2, sens_cfg[S_DEPTH, SC_NOISE] ** 2 + sens_cfg[S_DEPTH, SC_BIAS0] ** 2
+
+
 @nb.njit(**_JIT)
 def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, truth, bias, held, valid, bad, est,
                       est_P, hist, fix, rng, faults, icol, obs, info):
@@ -1069,8 +1070,7 @@ def _navigation_range(lo, hi, active, step_count, state, nav_cfg, sens_cfg, trut
     n_ring = truth.shape[1]
     trig = np.empty(6)
     new = np.zeros((hi - lo, N_SENSORS), dtype=np.bool_)
-    r_dvl = sens_cfg[S_DVL, SC_NOISE] ** 2
-    r_depth = sens_cfg[S_DEPTH, SC_NOISE] ** 2 + sens_cfg[S_DEPTH, SC_BIAS0] ** 2
+    r_dvl, r_depth = measurement_variances(sens_cfg)
     for i in range(lo, hi):
         if active[i]:
             k = step_count[i]
