@@ -112,7 +112,7 @@ def test_smoothness_regulariser_off_is_the_plain_learner_and_on_changes_only_the
         model.learn(400)
         assert "sample" not in vars(model.replay_buffer) and "step" not in vars(model.actor.optimizer)
         runs[name] = _actor_state(model)
-    monkeypatch.setitem(ALGORITHMS, algo, lambda *args, smooth_temporal, smooth_spatial, smooth_sigma, **kwargs:
+    monkeypatch.setitem(ALGORITHMS, algo, lambda *args, smooth_temporal, smooth_spatial, smooth_sigma, critic_warmup, **kwargs:
                         plain_cls(*args, **kwargs))  # build_model with the plain class
     torch.manual_seed(0)
     plain = _tiny_off_policy(algo)
@@ -142,9 +142,29 @@ def test_spatial_smoothness_flattens_the_actor():
     assert sensitivity[0.0] > 0 and sensitivity[100.0] < 0.5 * sensitivity[0.0], sensitivity
 
 
+@pytest.mark.parametrize("algo", ["sac", "tqc"])
+def test_critic_warmup_trains_the_critics_only_then_the_actor(algo):
+    """During ``critic_warmup`` RL steps the critics move and the actor, its optimiser's state and the entropy
+    coefficient do not (CAPS on as well, whose hook wraps the actor's optimiser); past it the actor trains."""
+    torch.manual_seed(0)
+    model = _tiny_off_policy(algo, critic_warmup=400, smooth_temporal=1.0)
+    actor0, critic0 = _actor_state(model), {k: v.clone() for k, v in model.critic.state_dict().items()}
+    ent0 = model.log_ent_coef.detach().clone()
+    model.learn(400)
+    assert model.num_timesteps == 400 and model.replay_buffer.pos > model.learning_starts
+    assert all(torch.equal(v, actor0[k]) for k, v in _actor_state(model).items())
+    assert torch.equal(model.log_ent_coef.detach(), ent0) and not model.actor.optimizer.state
+    assert any(not torch.equal(v, critic0[k]) for k, v in model.critic.state_dict().items())
+    model.learn(200, reset_num_timesteps=False)
+    assert any(not torch.equal(v, actor0[k]) for k, v in _actor_state(model).items())
+    assert not torch.equal(model.log_ent_coef.detach(), ent0)
+
+
 def test_bad_smoothness_weight_is_refused():
     with pytest.raises(ValueError, match="smooth_temporal must be a finite number >= 0"):
         _tiny_off_policy("sac", smooth_temporal=-1.0)
+    with pytest.raises(ValueError, match="critic_warmup must be an integer >= 0"):
+        _tiny_off_policy("sac", critic_warmup=-5)
 
 
 def test_resume_continues_step_count(tmp_path):

@@ -24,6 +24,10 @@ Defaults, sized for the batched residual env with hundreds of environments (``py
   ``mu`` the deterministic squashed action, ``s'`` the replayed next observation, ``n`` standard normal): a
   deterministic actor from scratch otherwise learns a gain so high that its action flips sign every other RL
   step (:class:`SmoothnessMixin`).
+* **Critic warm-up (SAC and TQC)**: ``critic_warmup`` (default 0: off) RL steps during which only the critics
+  learn; the actor and the entropy coefficient stay as they are (:class:`CriticWarmupMixin`). For a stage started
+  ``--init-from`` with another hold or discount: the copied critics are calibrated to the old one, and an actor
+  following them from the first update undoes the copied policy.
 * **TD3**: ``lr 3e-4``, replay 300k, ``batch 512``, ``tau 0.005``, ``gamma 0.98``, ``learning_starts 5000``,
   Gaussian exploration noise ``sigma 0.1``, target policy noise 0.1 clipped at 0.3, ``policy_delay 2``,
   ``gradient_steps = n_envs // 32``, actor and critics ``[128, 128]``.
@@ -106,12 +110,47 @@ class SmoothnessMixin:
         self.logger.record("train/smoothness_loss", float(np.mean(losses)) if losses else 0.0)
 
 
-class SmoothSAC(SmoothnessMixin, SAC):
-    """SB3's SAC with the :class:`SmoothnessMixin` regularisers (off by default: SAC exactly)."""
+class CriticWarmupMixin:
+    """Critic-only training for the first ``critic_warmup`` RL steps of a squashed-Gaussian off-policy learner.
+
+    While ``num_timesteps <= critic_warmup`` (the RL steps collected so far), each :meth:`train` call runs SB3's updates and then puts back the
+    actor's weights, its optimiser's state, the entropy coefficient and its optimiser's state as they were before
+    the call: the critics (and their targets) learn the current policy's values, the policy does not move. The
+    restore is independent of any other hook on the optimisers (such as :class:`SmoothnessMixin`'s).
+    """
+
+    def __init__(self, *args: Any, critic_warmup: int = 0, **kwargs: Any) -> None:
+        if not (isinstance(critic_warmup, (int, np.integer)) and critic_warmup >= 0):
+            raise ValueError(f"critic_warmup must be an integer >= 0 (RL steps), got {critic_warmup!r}")
+        self.critic_warmup = int(critic_warmup)
+        super().__init__(*args, **kwargs)
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        if self.num_timesteps > self.critic_warmup:
+            super().train(gradient_steps, batch_size)
+            return
+        owners: list[Any] = [self.actor, self.actor.optimizer]
+        if self.ent_coef_optimizer is not None:
+            owners.append(self.ent_coef_optimizer)
+        states = [copy.deepcopy(owner.state_dict()) for owner in owners]
+        log_ent_coef = self.log_ent_coef.detach().clone() if self.ent_coef_optimizer is not None else None
+        super().train(gradient_steps, batch_size)
+        with th.no_grad():
+            for owner, state in zip(owners, states):
+                owner.load_state_dict(state)
+            if log_ent_coef is not None:
+                self.log_ent_coef.copy_(log_ent_coef)
+        self.logger.record("train/critic_warmup", 1.0)
 
 
-class SmoothTQC(SmoothnessMixin, TQC):
-    """sb3-contrib's TQC with the :class:`SmoothnessMixin` regularisers (off by default: TQC exactly)."""
+class SmoothSAC(CriticWarmupMixin, SmoothnessMixin, SAC):
+    """SB3's SAC with the :class:`SmoothnessMixin` regularisers and :class:`CriticWarmupMixin` (both off by
+    default: SAC exactly)."""
+
+
+class SmoothTQC(CriticWarmupMixin, SmoothnessMixin, TQC):
+    """sb3-contrib's TQC with the :class:`SmoothnessMixin` regularisers and :class:`CriticWarmupMixin` (both off
+    by default: TQC exactly)."""
 
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"sac": SmoothSAC, "td3": TD3, "ppo": PPO, "tqc": SmoothTQC}
@@ -133,14 +172,14 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     "sac": {
         "learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": 10_000, "batch_size": 1024, "tau": 0.005,
         "gamma": 0.98, "train_freq": 1, "gradient_steps": None, "ent_coef": "auto_0.1", "target_entropy": "auto",
-        "smooth_temporal": 0.0, "smooth_spatial": 0.0, "smooth_sigma": 0.05,
+        "smooth_temporal": 0.0, "smooth_spatial": 0.0, "smooth_sigma": 0.05, "critic_warmup": 0,
         "net_arch": {"pi": [128, 128], "qf": [128, 128]}, "activation": "relu", "init_log_std": -1.0,
     },
     "tqc": {
         "learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": 10_000, "batch_size": 1024, "tau": 0.005,
         "gamma": 0.98, "train_freq": 1, "gradient_steps": None, "ent_coef": "auto_0.1", "target_entropy": "auto",
         "top_quantiles_to_drop_per_net": 2, "n_quantiles": 25, "n_critics": 2,
-        "smooth_temporal": 0.0, "smooth_spatial": 0.0, "smooth_sigma": 0.05,
+        "smooth_temporal": 0.0, "smooth_spatial": 0.0, "smooth_sigma": 0.05, "critic_warmup": 0,
         "net_arch": {"pi": [128, 128], "qf": [128, 128]}, "activation": "relu", "init_log_std": -1.0,
     },
     "td3": {
