@@ -113,10 +113,11 @@ class SmoothnessMixin:
 class CriticWarmupMixin:
     """Critic-only training for the first ``critic_warmup`` RL steps of a squashed-Gaussian off-policy learner.
 
-    While ``num_timesteps <= critic_warmup`` (the RL steps collected so far), each :meth:`train` call runs SB3's updates and then puts back the
-    actor's weights, its optimiser's state, the entropy coefficient and its optimiser's state as they were before
-    the call: the critics (and their targets) learn the current policy's values, the policy does not move. The
-    restore is independent of any other hook on the optimisers (such as :class:`SmoothnessMixin`'s).
+    While ``num_timesteps <= critic_warmup`` (the RL steps collected so far), each :meth:`train` call runs SB3's
+    updates and then puts back the actor's weights, its optimiser's state, the entropy coefficient and its
+    optimiser's state as they were before the call: the critics (and their targets) learn the current policy's
+    values, the policy does not move. The restore is independent of any other hook on the optimisers (such as
+    :class:`SmoothnessMixin`'s).
     """
 
     def __init__(self, *args: Any, critic_warmup: int = 0, **kwargs: Any) -> None:
@@ -136,7 +137,7 @@ class CriticWarmupMixin:
         log_ent_coef = self.log_ent_coef.detach().clone() if self.ent_coef_optimizer is not None else None
         super().train(gradient_steps, batch_size)
         with th.no_grad():
-            for owner, state in zip(owners, states):
+            for owner, state in zip(owners, states, strict=True):
                 owner.load_state_dict(state)
             if log_ent_coef is not None:
                 self.log_ent_coef.copy_(log_ent_coef)
