@@ -112,10 +112,10 @@ def test_smoothness_regulariser_off_is_the_plain_learner_and_on_changes_only_the
         model.learn(400)
         assert "sample" not in vars(model.replay_buffer) and "step" not in vars(model.actor.optimizer)
         runs[name] = _actor_state(model)
-    def plain(*args, smooth_temporal, smooth_spatial, smooth_sigma, critic_warmup, **kwargs):
+    def build_plain(*args, smooth_temporal, smooth_spatial, smooth_sigma, critic_warmup, **kwargs):
         return plain_cls(*args, **kwargs)  # build_model with the plain class
 
-    monkeypatch.setitem(ALGORITHMS, algo, plain)
+    monkeypatch.setitem(ALGORITHMS, algo, build_plain)
     torch.manual_seed(0)
     plain = _tiny_off_policy(algo)
     assert type(plain) is plain_cls
