@@ -139,13 +139,6 @@ def _cos_sin_moved(c0, s0, angle, d):
     return _shifted_cos_sin(c0, s0, d)
 
 
-@nb.njit(inline="always", **_JIT)
-def _trig_shift(x0, trig0, x, trig):
-    """sin/cos of the angles of ``x`` from those of ``x0`` (:func:`_cos_sin_moved` per angle)."""
-    for k in range(3):
-        trig[2 * k], trig[2 * k + 1] = _cos_sin_moved(trig0[2 * k], trig0[2 * k + 1], x[3 + k], x[3 + k] - x0[3 + k])
-
-
 # ---------------------------------------------------------------------------------------------
 # The equations of motion, one term per function (Fossen 2021; docs/model.md#kinetics), inlined into
 # _kinetics. They run across environments: a block of up to LANES environments lives in a workspace of rows
@@ -404,8 +397,8 @@ def _attitude_trig_lanes(n, ws, x, t):
 
 @nb.njit(inline="always", **_JIT)
 def _trig_shift_lanes(n, ws, x0, t0, x, t):
-    """:func:`_trig_shift` across lanes: the series on every lane (a loop that vectorises), then the library
-    functions on the lanes whose angle moved more than ``TRIG_SHIFT_MAX``."""
+    """:func:`_cos_sin_moved` of the three angles across lanes: the series on every lane (a loop that vectorises),
+    then the library functions on the lanes whose angle moved more than ``TRIG_SHIFT_MAX``."""
     for k in range(3):
         far = False
         for l in range(n):

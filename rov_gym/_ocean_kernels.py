@@ -1009,10 +1009,10 @@ def _estimator_range(lo, hi, active, step_count, new, held, sens_cfg, nav_cfg, e
                      r_depth):
     """One control step of the filter (docs/ocean.md, "The estimator") for environments ``lo .. hi - 1``;
     ``new[i - lo]``: the sensors with a new sample."""
-    work, P, w = np.empty((11, 8)), np.empty((N_H, N_H)), np.empty(fix.shape[2])  # scratch: one buffer, row views
-    trig, trig_past = work[1, :6], work[4, :6]
-    x, x_before, v = work[5, :N_X], work[6, :N_X], work[7, :N_X]
-    acc, z, r_usbl, ph, m_row = work[8, :3], work[8, 3:6], work[9, :3], work[9, 3:3 + N_H], work[10, :M_SIZE]
+    work, P, w = np.empty((8, 8)), np.empty((N_H, N_H)), np.empty(fix.shape[2])  # scratch: one buffer, row views
+    trig, trig_past = work[0, :6], work[1, :6]
+    x, x_before, v = work[2, :N_X], work[3, :N_X], work[4, :N_X]
+    acc, z, r_usbl, ph, m_row = work[5, :3], work[5, 3:6], work[6, :3], work[6, 3:3 + N_H], work[7, :M_SIZE]
     u_lat, u_period = int(sens_cfg[S_USBL, SC_LATENCY]), int(sens_cfg[S_USBL, SC_PERIOD])
     n_hist = hist.shape[1]
     _attitude_range(lo, hi, active, new, est, est_P, held, sens_cfg, h, nav_cfg[NC_HEADING_BIAS] > 0.0)
