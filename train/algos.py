@@ -127,7 +127,10 @@ class CriticWarmupMixin:
         super().__init__(*args, **kwargs)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        if self.num_timesteps > self.critic_warmup:
+        warming = self.num_timesteps <= self.critic_warmup
+        if self.critic_warmup > 0:  # 1 while the actor is held, 0 after: a row is not left showing a stale 1
+            self.logger.record("train/critic_warmup", float(warming))
+        if not warming:
             super().train(gradient_steps, batch_size)
             return
         owners: list[Any] = [self.actor, self.actor.optimizer]
@@ -141,7 +144,6 @@ class CriticWarmupMixin:
                 owner.load_state_dict(state)
             if log_ent_coef is not None:
                 self.log_ent_coef.copy_(log_ent_coef)
-        self.logger.record("train/critic_warmup", 1.0)
 
 
 class SmoothSAC(CriticWarmupMixin, SmoothnessMixin, SAC):
