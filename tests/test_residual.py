@@ -463,3 +463,28 @@ def test_numpy_actor_gives_a_row_the_same_bits_in_any_batch(activation):
         ref = act[activation](ref) if k < len(layers) - 1 else np.clip(ref, -1, 1)
     np.testing.assert_allclose(whole, ref, atol=2e-5)
     assert whole.dtype == np.float64 and np.abs(whole).max() > 0.1
+
+
+def test_att_window_start_prices_the_attitude_term_from_its_own_start_and_the_rest_from_window_start():
+    """With ``att_window_start`` set, a step before ``window_start`` costs the attitude log term alone (from
+    ``att_window_start`` on); from ``window_start`` on it costs what the shared window costs; unset, the reward is
+    the shared window's, bit for bit."""
+    from train.residual_env import RewardShaping
+
+    rng = np.random.default_rng(3)
+    eta_d = rng.normal(size=(4, 6))
+    eta = eta_d + rng.normal(scale=0.01, size=(4, 6))
+    info = {"eta": eta, "eta_d": eta_d, "t": np.array([0.5, 2.0, 4.99, 6.0]), "diverged": np.zeros(4)}
+    env_reward = -rng.random(4)
+    common = {"log_weight": 0.5, "log_pos_scale": 0.002, "log_att_scale": 0.003, "log_att_weight": 3.0,
+              "window_start": 5.0}
+    shared = RewardShaping(**common).step_reward(env_reward, info)
+    split = RewardShaping(**common, att_window_start=1.0).step_reward(env_reward, info)
+    e_att = np.angle(np.exp(1j * (eta[:, 3:] - eta_d[:, 3:])))  # wrapped attitude error
+    att_only = -0.5 * 3.0 * np.log1p(np.sum(e_att**2, axis=1) / 0.003**2)
+    assert shared[0] == shared[1] == shared[2] == 0.0
+    assert split[0] == 0.0  # before both starts
+    np.testing.assert_allclose(split[1:3], att_only[1:3], rtol=1e-9)
+    assert np.all(split[1:3] < 0.0)
+    np.testing.assert_allclose(split[3], shared[3], rtol=1e-12)
+    assert np.array_equal(RewardShaping(**common, att_window_start=None).step_reward(env_reward, info), shared)

@@ -112,8 +112,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "leakage (1 or 6 values, per DOF, at most leakage_max; the zero action stays M4): training "
                         "starts from M4 with sigma-modification instead of from M4")
     for name in ("reward_scale", "env_weight", "effort_weight", "excess_weight", "l1_weight", "log_weight",
-                 "log_pos_scale", "log_att_scale", "log_att_weight", "window_start", "divergence_penalty",
-                 "rate_weight"):
+                 "log_pos_scale", "log_att_scale", "log_att_weight", "window_start", "att_window_start",
+                 "divergence_penalty", "rate_weight"):
         p.add_argument("--" + name.replace("_", "-"), type=real_type(0.0), default=None,
                        help=f"RewardShaping.{name} (default TRAIN_DEFAULTS)")
     p.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE",

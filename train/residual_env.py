@@ -25,7 +25,9 @@ Per control step ``k`` of the hold, on the true state after the step, summed ove
   squared position error lies in the saturated approach (a ~3 m initial error), where no controller does better;
   under this loss a 1 m error costs 9.2 per step and a 1 cm error 0.69 (scales 1 cm), so the centimetre tracking
   after the approach carries the learning signal instead of the approach's noise;
-* steps with ``t < window_start`` (s) contribute nothing.
+* steps with ``t < window_start`` (s) contribute nothing, except to the attitude log term when
+  ``att_window_start`` is set: that term counts from ``t = att_window_start`` instead (an attitude error the
+  approach leaves behind is then priced where it is made, while the position term still skips the approach).
 
 Once per RL step, ``- rate_weight * hold * ||r_t - r_{t-1}||^2`` prices the change of the held wrench residual
 ``r`` (normalised, in [-1, 1] per DOF; ``r_{-1}`` = 0 at an episode's start, as the features show it): a
@@ -110,11 +112,14 @@ class RewardShaping:
     log_att_scale: float = 0.01
     log_att_weight: float = 1.0
     window_start: float = 0.0
+    att_window_start: float | None = None
     divergence_penalty: float = 0.0
     rate_weight: float = 0.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
+            if f.name == "att_window_start" and self.att_window_start is None:
+                continue  # None: the attitude term shares window_start
             positive = f.name in ("reward_scale", "log_pos_scale", "log_att_scale")
             value = validation.real_number(getattr(self, f.name), f"reward shaping {f.name}", minimum=0.0,
                                            strict_minimum=positive)
@@ -137,14 +142,20 @@ class RewardShaping:
             r = r - self.excess_weight * np.sum((info["tau_request"] - info["tau_applied"]) ** 2, axis=1)
         if self.l1_weight > 0:
             r = r - self.l1_weight * _l1_error(info["eta"], info["eta_d"])
+        att_loss = None  # the attitude log term, when it has its own window
         if self.log_weight > 0:
             e = tracking_error(info["eta"], info["eta_d"])
-            ep2 = np.sum(e[:, :3] ** 2, axis=1)
-            ea2 = np.sum(e[:, 3:] ** 2, axis=1)
-            r = r - self.log_weight * (np.log1p(ep2 / self.log_pos_scale**2)
-                                       + self.log_att_weight * np.log1p(ea2 / self.log_att_scale**2))
+            pos_loss = np.log1p(np.sum(e[:, :3] ** 2, axis=1) / self.log_pos_scale**2)
+            att_term = self.log_att_weight * np.log1p(np.sum(e[:, 3:] ** 2, axis=1) / self.log_att_scale**2)
+            if self.att_window_start is None:
+                r = r - self.log_weight * (pos_loss + att_term)
+            else:
+                r, att_loss = r - self.log_weight * pos_loss, self.log_weight * att_term
+        t = np.asarray(info["t"])
         if self.window_start > 0:
-            r = np.where(np.asarray(info["t"]) >= self.window_start - 1e-9, r, 0.0)
+            r = np.where(t >= self.window_start - 1e-9, r, 0.0)
+        if att_loss is not None:
+            r = r - np.where(t >= self.att_window_start - 1e-9, att_loss, 0.0)
         if self.divergence_penalty > 0:
             r = r - self.divergence_penalty * np.asarray(info["diverged"], dtype=float)
         return r
