@@ -354,3 +354,18 @@ def test_m4_line_of_the_learning_curves_is_the_training_validation_of_the_zero_a
     for key, _ in CURVE_METRICS:  # the runner's effort leaves out the last step's interval (zero-order hold)
         assert m4[key] == pytest.approx(np.mean([metrics[i][key] for i in (0, 1)]),
                                         rel=1e-3 if key == "effort" else 1e-9), key
+
+
+@pytest.mark.parametrize("algo", ["sac", "tqc"])
+def test_n_steps_gives_the_critics_n_step_targets_beside_caps(algo):
+    """``n_steps`` > 1 reaches SB3's ``NStepReplayBuffer``: a sampled transition's discount is ``gamma**n``, or
+    ``gamma**k`` (k < n) where its episode ends after k steps; the learner trains with the CAPS hook on."""
+    from stable_baselines3.common.buffers import NStepReplayBuffer
+
+    model = _tiny_off_policy(algo, n_steps=3, gamma=0.9, smooth_temporal=1.0)
+    assert isinstance(model.replay_buffer, NStepReplayBuffer) and model.replay_buffer.n_steps == 3
+    model.learn(200)
+    discounts = model.replay_buffer.sample(256).discounts.numpy().ravel()
+    assert np.all(np.isclose(discounts[:, None], 0.9 ** np.arange(1, 4)).any(axis=1))
+    assert np.mean(np.isclose(discounts, 0.9**3)) > 0.5
+    assert not isinstance(_tiny_off_policy(algo).replay_buffer, NStepReplayBuffer)  # the default: 1-step

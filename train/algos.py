@@ -24,6 +24,9 @@ Defaults, sized for the batched residual env with hundreds of environments (``py
   ``mu`` the deterministic squashed action, ``s'`` the replayed next observation, ``n`` standard normal): a
   deterministic actor from scratch otherwise learns a gain so high that its action flips sign every other RL
   step (:class:`SmoothnessMixin`).
+* **Multi-step targets and coherent exploration (SAC and TQC)**: ``n_steps`` (default 1) is SB3's n-step
+  return for the critics' target (its ``NStepReplayBuffer``); ``use_sde`` (default off) is generalised
+  state-dependent exploration, noise drawn once per rollout step instead of per action.
 * **Critic warm-up (SAC and TQC)**: ``critic_warmup`` (default 0: off) RL steps during which only the critics
   learn; the actor and the entropy coefficient stay as they are (:class:`CriticWarmupMixin`). For a stage started
   ``--init-from`` with another hold or discount: the copied critics are calibrated to the old one, and an actor
@@ -175,14 +178,16 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     "sac": {
         "learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": 10_000, "batch_size": 1024, "tau": 0.005,
         "gamma": 0.98, "train_freq": 1, "gradient_steps": None, "ent_coef": "auto_0.1", "target_entropy": "auto",
-        "smooth_temporal": 0.0, "smooth_spatial": 0.0, "smooth_sigma": 0.05, "critic_warmup": 0,
+        "smooth_temporal": 0.0, "smooth_spatial": 0.0, "smooth_sigma": 0.05, "critic_warmup": 0, "n_steps": 1,
+        "use_sde": False,
         "net_arch": {"pi": [128, 128], "qf": [128, 128]}, "activation": "relu", "init_log_std": -1.0,
     },
     "tqc": {
         "learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": 10_000, "batch_size": 1024, "tau": 0.005,
         "gamma": 0.98, "train_freq": 1, "gradient_steps": None, "ent_coef": "auto_0.1", "target_entropy": "auto",
         "top_quantiles_to_drop_per_net": 2, "n_quantiles": 25, "n_critics": 2,
-        "smooth_temporal": 0.0, "smooth_spatial": 0.0, "smooth_sigma": 0.05, "critic_warmup": 0,
+        "smooth_temporal": 0.0, "smooth_spatial": 0.0, "smooth_sigma": 0.05, "critic_warmup": 0, "n_steps": 1,
+        "use_sde": False,
         "net_arch": {"pi": [128, 128], "qf": [128, 128]}, "activation": "relu", "init_log_std": -1.0,
     },
     "td3": {
