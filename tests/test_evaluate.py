@@ -370,3 +370,26 @@ def test_evaluation_workers_load_numpy_with_one_blas_thread(monkeypatch):
     import os
 
     assert os.environ["OPENBLAS_NUM_THREADS"] == "7" and "MKL_NUM_THREADS" not in os.environ
+
+
+def test_error_by_window_pools_samples_and_matches_the_runners_window_rmse() -> None:
+    """Over ``[Tc, end)`` the windows' attitude and position RMS are the root of the episodes' mean of the runner's
+    per-episode mean squares after Tc; two windows split it by their sample counts; bad edges are refused."""
+    from evaluate.studies.error_windows import error_by_window, window_table
+    from rov_gym import get_scenario
+
+    seeds = list(get_scenario("suite-helix").validation_seeds[:2])
+    whole = error_by_window("M4", "suite-helix", seeds, [5.0])
+    ref = run(RunSpec(scenario="suite-helix", policy="M4", seeds=seeds))
+    for key, metric in (("attitude", "rmse_attitude"), ("position", "rmse_position")):
+        expected = np.sqrt(np.mean(ref.windowed(metric, "tc") ** 2))
+        assert whole[key][0] == pytest.approx(expected, rel=1e-6)  # the stored series are float32
+    split = error_by_window("M4", "suite-helix", seeds, [5.0, 10.0])
+    t = ref.series["t"]
+    n1, n2 = np.sum((t >= 5.0) & (t < 10.0)), np.sum(t >= 10.0)
+    pooled = np.sqrt((n1 * split["attitude"][0] ** 2 + n2 * split["attitude"][1] ** 2) / (n1 + n2))
+    assert pooled == pytest.approx(whole["attitude"][0], rel=1e-6)
+    assert split["attitude"][0] > split["attitude"][1]  # M4's attitude transient decays after Tc
+    assert "| M4 | " in window_table({"M4": split}, [5.0, 10.0])
+    with pytest.raises(ValueError, match="edges must be a non-empty increasing"):
+        error_by_window("M4", "suite-helix", seeds, [10.0, 5.0])
