@@ -117,3 +117,20 @@ def test_learned_rows_are_paired_against_the_fixes_and_ppo_but_not_against_thems
     assert rel["relative"] == pytest.approx(-0.2) and rel["low"] < -0.2 < rel["high"] < 0.0
     lines, _ = section_lines("`t`", rows, {})
     assert any(f"against `{FROM_SCRATCH}`" in line for line in lines)
+
+
+def test_each_training_seeds_mean_is_reported_beside_the_across_seed_statistics():
+    from evaluate.studies.learned import COLUMNS, section_lines, summarize
+
+    rng = np.random.default_rng(1)
+    base = {key: rng.uniform(1.0, 2.0, 20) for key, *_ in COLUMNS}
+    eps = {}
+    for label, scale in (("M4", 1.0), ("M4+RL", 0.5), ("M4+RL:seed=3", 0.4), ("M4+RL:seed=4", 0.6)):
+        eps[label] = {key: scale * v for key, v in base.items()}
+        eps[label]["diverged"] = np.zeros(20, dtype=bool)
+    rows, seeds = summarize(eps, ["M4", "M4+RL"], {"M4+RL": [3, 4]})
+    means = seeds["M4+RL"]["seed_means"]
+    assert means[3]["pos_ss"] == pytest.approx(0.4 * base["pos_ss"].mean())
+    assert means[4]["att_tc"] == pytest.approx(0.6 * base["att_tc"].mean())
+    text = "\n".join(section_lines("`t`", rows, seeds)[0])
+    assert f"| M4+RL:seed=4 | {0.6 * base['pos_whole'].mean():.4g} |" in text

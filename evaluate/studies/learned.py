@@ -268,6 +268,12 @@ def section_lines(title: str, rows: dict[str, dict[str, Any]], seeds_stats: dict
                              f"; P(better) {pi['value']:.2f} [{pi['low']:.2f}, {pi['high']:.2f}]")
             seed_rows.append(cells)
         lines.append(markdown_table(["policy", "training seeds", *(c[3] for c in COLUMNS)], seed_rows))
+        mean_rows = [[f"{label}:seed={k}", *(f"{m[c[0]]:.4g}" for c in COLUMNS)]
+                     for label, st in seeds_stats.items() for k, m in st.get("seed_means", {}).items()]
+        if mean_rows:
+            lines += ["", "Each training seed's policy: mean over the test episodes (the seeds' spread beside the "
+                      "differences between policies):", "",
+                      markdown_table(["policy", *(c[3] for c in COLUMNS)], mean_rows)]
     return lines + [""], csv_rows
 
 
@@ -303,6 +309,10 @@ def summarize(eps: dict[str, dict[str, np.ndarray]], policies: Sequence[str], se
                          if ref in eps and lab in LEARNED and lab != ref}}
             for lab in policies}
     seeds_stats = {n: across_seeds(base, [eps[f"{n}:seed={k}"] for k in ks]) for n, ks in seed_runs.items() if ks}
+    for n, ks in seed_runs.items():
+        if ks:
+            seeds_stats[n]["seed_means"] = {k: {c[0]: float(np.nanmean(eps[f"{n}:seed={k}"][c[0]])) for c in COLUMNS}
+                                            for k in ks}
     return rows, seeds_stats
 
 
