@@ -1,60 +1,88 @@
-"""The paper scenarios, ``field`` and the ocean tiers with navigation are bit-identical to a pinned rollout
+"""The paper scenarios, ``field`` and the ocean tiers with navigation match a stored rollout to 1e-9
 (models beyond them are off in the paper scenarios and ``field``; the ocean pins guard refactors of the compiled
 fluid, sensor and filter stages).
 
-Each case runs a short rollout with fixed actions and hashes every observation, reward and info array
-of it (SHA-256 of the raw float64 bytes). The pinned digests were computed on this machine's build
-(numpy, numba, libm): a digest change means a changed result, e.g. an ocean or navigation model that
-leaks into a scenario that must not have it, or a kernel refactor that is not bit-identical.
+Each case runs a short rollout with fixed actions and records its observations, rewards and info arrays; every
+tenth step of them and their sums over all steps are compared with ``tests/data/rollout_reference.npz``. The
+tolerance, not bit equality, is what holds across machines: the thruster allocation's pseudo-inverse and the
+batched matrix products go through the BLAS that numpy loads, whose kernels differ by CPU (with
+``OPENBLAS_CORETYPE`` set to another kernel the rollouts here move by up to 8e-13 in absolute value and 5e-11
+relative). A model change moves them by orders of magnitude more.
+
+    python tests/test_paper_regression.py   # rewrites the reference after a deliberate model change
 """
 
 from __future__ import annotations
 
-import hashlib
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from rov_gym import ROVTrackEnv, ROVTrackVectorEnv
 
-PINNED = {
-    "paper-example-1": "b50f82ea04939b45b54c427ae8646e7b4da64f47a8db0be49abfdcc6ea7dfaa2",
-    "paper-example-2": "e336d851a4f6bc38723d2d43a121bd3ca04c92ff9b038e36d170e4d3f9794ebf",
-    "field": "274d1d1363cc7c61fe1c532f86b2bf9a420f25c7b24dcf9ba82531bdb4b0cd43",
-    "field-vector": "fa815e619cda80b540cf9dd90ea6e11ae7fbc9afddbbdc95a7a98864a660bcf3",
-    "ocean-fault-vector": "cf70262fce17599575acfc821346d405336740bb25861eadc856bbcec44896db",
-    "ocean-nav": "208b5ff706d3c20733136f7cc3a5ff22337e16681e70f969b9ea04d878efe5e5",
-}
+REFERENCE = Path(__file__).parent / "data" / "rollout_reference.npz"
+CASES = ("paper-example-1", "paper-example-2", "field", "field-vector", "ocean-fault-vector", "ocean-nav")
+KEYS = ("obs", "reward", "eta", "nu", "tau_applied", "tau_request")
+#: |x - reference| <= ATOL + RTOL |reference|: 1000 x the largest cross-kernel difference measured.
+RTOL = ATOL = 1e-9
 
 
 def _actions(n_steps: int, n_envs: int) -> np.ndarray:
     return np.random.default_rng(1234).uniform(-0.6, 0.6, (n_steps, n_envs, 6))
 
 
-def rollout_digest(case: str, n_steps: int = 300) -> str:
-    """SHA-256 of a short rollout's observations, rewards and info arrays."""
-    h = hashlib.sha256()
+def rollout_record(case: str, n_steps: int = 300) -> dict[str, np.ndarray]:
+    """A short rollout's observations, rewards and info arrays, stacked over its steps."""
     if case.endswith("-vector"):
         env = ROVTrackVectorEnv(6, case.removesuffix("-vector"))
-        obs, info = env.reset(seed=11)
-        h.update(obs.tobytes())
-        for a in _actions(n_steps, 6):
-            obs, rew, term, trunc, info = env.step(a)
-            for arr in (obs, rew, term, info["eta"], info["nu"], info["tau_applied"], info["tau_request"]):
-                h.update(np.ascontiguousarray(arr).tobytes())
-        return h.hexdigest()
-    env = ROVTrackEnv(case)
-    obs, info = env.reset(seed=11)
-    h.update(obs.tobytes())
-    for a in _actions(n_steps, 1)[:, 0]:
-        obs, rew, term, trunc, info = env.step(a)
-        h.update(obs.tobytes())
-        h.update(np.float64(rew).tobytes())
-        for key in ("eta", "nu", "tau_applied", "tau_request"):
-            h.update(np.ascontiguousarray(info[key]).tobytes())
-    return h.hexdigest()
+        actions = _actions(n_steps, 6)
+    else:
+        env = ROVTrackEnv(case)
+        actions = _actions(n_steps, 1)[:, 0]
+    obs, _ = env.reset(seed=11)
+    rows: dict[str, list[np.ndarray]] = {key: [] for key in KEYS}
+    first_obs = np.array(obs, dtype=float)
+    for a in actions:
+        obs, reward, _, _, info = env.step(a)
+        rows["obs"].append(np.array(obs, dtype=float))
+        rows["reward"].append(np.array(reward, dtype=float))
+        for key in KEYS[2:]:
+            rows[key].append(np.array(info[key], dtype=float))
+    return {"obs0": first_obs, **{key: np.stack(v) for key, v in rows.items()}}
 
 
-@pytest.mark.parametrize("case", sorted(PINNED))
-def test_rollout_is_bit_identical(case):
-    assert rollout_digest(case) == PINNED[case]
+def fingerprint(record: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The first observation, every tenth step of each array and its sum over all steps."""
+    out = {"obs0": record["obs0"]}
+    for key in KEYS:
+        out[key] = record[key][::10]
+        out[key + "_sum"] = record[key].sum(axis=0)
+    return out
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_rollout_matches_the_stored_reference(case):
+    reference = np.load(REFERENCE)
+    for key, value in fingerprint(rollout_record(case)).items():
+        np.testing.assert_allclose(value, reference[f"{case}/{key}"], rtol=RTOL, atol=ATOL, err_msg=f"{case}/{key}")
+
+
+def test_the_tolerance_sees_a_change_of_the_model():
+    """A water current of 1 µm/s more moves the rollout far outside the tolerance."""
+    from rov_gym import get_scenario
+
+    base = rollout_record("field", n_steps=100)
+    scenario = get_scenario("field")
+    changed = ROVTrackEnv(scenario.replace(current_ned=tuple(np.add(scenario.current_ned, (1e-6, 0.0, 0.0)))))
+    changed.reset(seed=11)
+    eta = np.stack([np.array(changed.step(a)[4]["eta"], dtype=float) for a in _actions(100, 1)[:, 0]])
+    assert not np.allclose(eta, base["eta"], rtol=RTOL, atol=ATOL)
+    assert np.allclose(eta, base["eta"], rtol=1e-3, atol=1e-3)  # the same rollout otherwise
+
+
+if __name__ == "__main__":
+    REFERENCE.parent.mkdir(exist_ok=True)
+    np.savez_compressed(REFERENCE, **{f"{case}/{key}": value for case in CASES
+                                      for key, value in fingerprint(rollout_record(case)).items()})
+    print(f"wrote {REFERENCE}")

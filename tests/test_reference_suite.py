@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import hashlib
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -209,39 +209,34 @@ def test_runs_are_deterministic(task):
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
-def _rollout_hash(scenario: str, steps: int = 60, n: int = 3) -> str:
-    """A hash of a short single- and vector-env rollout: observations, rewards, reference and wrench."""
-    h = hashlib.sha256()
+def _rollout_values(scenario: str, steps: int = 60, n: int = 3) -> np.ndarray:
+    """A short single- and vector-env rollout's observations, rewards, reference and wrench, as one vector."""
+    parts: list[np.ndarray] = []
     acts = np.random.default_rng(7).uniform(-0.3, 0.3, (steps, n, 6))
     env = ROVTrackEnv(scenario)
     obs, info = env.reset(seed=11)
-    h.update(obs.tobytes())
+    parts.append(obs)
     for k in range(steps):
         obs, r, _, _, info = env.step(acts[k, 0])
-        for x in (obs, np.float64(r), info["eta_d"], info["tau_applied"]):
-            h.update(np.asarray(x).tobytes())
+        parts += [obs, np.float64(r), info["eta_d"], info["tau_applied"]]
     venv = ROVTrackVectorEnv(n, scenario)
     obs, _ = venv.reset(seed=11)
-    h.update(obs.tobytes())
+    parts.append(obs)
     for k in range(steps):
         obs, r, _, _, info = venv.step(acts[k])
-        for x in (obs, r, info["eta"]):
-            h.update(x.tobytes())
-    return h.hexdigest()
+        parts += [obs, r, info["eta"]]
+    return np.concatenate([np.ravel(np.asarray(x, dtype=float)) for x in parts])
 
 
-#: Computed on the code before the reference suite (commit 1316ffe) on the project machine (x86-64, numpy 2.4,
-#: numba 0.68): the suite must leave these scenarios bit-identical. Another platform's libm may differ.
-PINNED = {
-    "field": "fdb6e14a5555399ea8f60fac65e94f61bdf8e2a8d6c976691d91d11d258b2e95",
-    "paper-example-1": "5b3ddf0c139775b4fd542682b6cfe4e87879015f10e1d9cf7feffa6132a0ab5f",
-    "paper-example-2": "d953af867826b9b7b203417c84ebaea475b8561f363c3428341f2d01a8add40b",
-}
+#: The rollouts of the code before the reference suite (commit 1316ffe): written where their SHA-256 equalled the
+#: digests pinned on that code. The suite must leave these scenarios as they were; the tolerance, not bit
+#: equality, holds across machines (the BLAS kernels differ by CPU: tests/test_paper_regression.py).
+SUITE_REFERENCE = Path(__file__).parent / "data" / "suite_rollout_reference.npz"
 
 
-@pytest.mark.parametrize("scenario", sorted(PINNED))
-def test_paper_and_field_scenarios_stay_bit_identical(scenario):
-    assert _rollout_hash(scenario) == PINNED[scenario]
+@pytest.mark.parametrize("scenario", ["field", "paper-example-1", "paper-example-2"])
+def test_paper_and_field_scenarios_match_the_code_before_the_suite(scenario):
+    np.testing.assert_allclose(_rollout_values(scenario), np.load(SUITE_REFERENCE)[scenario], rtol=1e-9, atol=1e-9)
 
 
 # ---------------------------------------------------------------- tasks and ids
