@@ -4,10 +4,11 @@ fluid, sensor and filter stages).
 
 Each case runs a short rollout with fixed actions and records its observations, rewards and info arrays; every
 tenth step of them and their sums over all steps are compared with ``tests/data/rollout_reference.npz``. The
-tolerance, not bit equality, is what holds across machines: the thruster allocation's pseudo-inverse and the
-batched matrix products go through the BLAS that numpy loads, whose kernels differ by CPU (with
-``OPENBLAS_CORETYPE`` set to another kernel the rollouts here move by up to 8e-13 in absolute value and 5e-11
-relative). A model change moves them by orders of magnitude more.
+tolerance, not bit equality, is what holds across machines: the last bits differ by CPU (an AMD EPYC gave other
+SHA-256 digests for ``ocean-nav`` and ``ocean-fault`` than the machine that first pinned them). One measured
+source: the thruster allocation's pseudo-inverse and the batched matrix products go through the BLAS that numpy
+loads, and with ``OPENBLAS_CORETYPE`` set to another kernel the rollouts move by up to 8e-13 in absolute value
+(5e-11 relative). A model change moves them by orders of magnitude more (tested).
 
     python tests/test_paper_regression.py   # rewrites the reference after a deliberate model change
 """
