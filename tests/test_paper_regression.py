@@ -29,8 +29,13 @@ KEYS = ("obs", "reward", "eta", "nu", "tau_applied", "tau_request")
 RTOL = ATOL = 1e-9
 
 
-def _actions(n_steps: int, n_envs: int) -> np.ndarray:
-    return np.random.default_rng(1234).uniform(-0.6, 0.6, (n_steps, n_envs, 6))
+#: The paper scenarios' ideal actuator maps the action's bounds to ~1e5 N: their actions are scaled so that the
+#: vehicle moves without diverging (at full scale every episode ends on its first step).
+ACTION_SCALE = {"paper-example-1": 1e-3, "paper-example-2": 1e-3}
+
+
+def _actions(n_steps: int, n_envs: int, scale: float = 1.0) -> np.ndarray:
+    return scale * np.random.default_rng(1234).uniform(-0.6, 0.6, (n_steps, n_envs, 6))
 
 
 def rollout_record(case: str, n_steps: int = 300) -> dict[str, np.ndarray]:
@@ -40,12 +45,13 @@ def rollout_record(case: str, n_steps: int = 300) -> dict[str, np.ndarray]:
         actions = _actions(n_steps, 6)
     else:
         env = ROVTrackEnv(case)
-        actions = _actions(n_steps, 1)[:, 0]
+        actions = _actions(n_steps, 1, ACTION_SCALE.get(case, 1.0))[:, 0]
     obs, _ = env.reset(seed=11)
     rows: dict[str, list[np.ndarray]] = {key: [] for key in KEYS}
     first_obs = np.array(obs, dtype=float)
     for a in actions:
-        obs, reward, _, _, info = env.step(a)
+        obs, reward, terminated, _, info = env.step(a)
+        assert not np.any(terminated), f"{case}: the regression rollout must not end"
         rows["obs"].append(np.array(obs, dtype=float))
         rows["reward"].append(np.array(reward, dtype=float))
         for key in KEYS[2:]:
