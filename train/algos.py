@@ -25,8 +25,8 @@ Defaults, sized for the batched residual env with hundreds of environments (``py
   deterministic actor from scratch otherwise learns a gain so high that its action flips sign every other RL
   step (:class:`SmoothnessMixin`).
 * **Multi-step targets and coherent exploration (SAC and TQC)**: ``n_steps`` (default 1) is SB3's n-step
-  return for the critics' target (its ``NStepReplayBuffer``); ``use_sde`` (default off) is generalised
-  state-dependent exploration, noise drawn once per rollout step instead of per action.
+  return for the critics' target (its ``NStepReplayBuffer``); ``use_sde`` (default off) is SB3's generalised
+  state-dependent exploration (gSDE): the exploration noise a function of the features, not drawn per action.
 * **Critic warm-up (SAC and TQC)**: ``critic_warmup`` (default 0: off) RL steps during which only the critics
   learn; the actor and the entropy coefficient stay as they are (:class:`CriticWarmupMixin`). For a stage started
   ``--init-from`` with another hold or discount: the copied critics are calibrated to the old one, and an actor

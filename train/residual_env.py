@@ -151,11 +151,10 @@ class RewardShaping:
                 r = r - self.log_weight * (pos_loss + att_term)
             else:
                 r, att_loss = r - self.log_weight * pos_loss, self.log_weight * att_term
-        t = np.asarray(info["t"])
         if self.window_start > 0:
-            r = np.where(t >= self.window_start - 1e-9, r, 0.0)
+            r = np.where(np.asarray(info["t"]) >= self.window_start - 1e-9, r, 0.0)
         if att_loss is not None:
-            r = r - np.where(t >= self.att_window_start - 1e-9, att_loss, 0.0)
+            r = r - np.where(np.asarray(info["t"]) >= self.att_window_start - 1e-9, att_loss, 0.0)
         if self.divergence_penalty > 0:
             r = r - self.divergence_penalty * np.asarray(info["diverged"], dtype=float)
         return r
