@@ -174,22 +174,17 @@ SQUASHED_GAUSSIAN: tuple[type[BaseAlgorithm], ...] = (SAC, TQC)
 
 #: Default hyper-parameters per algorithm (JSON-friendly; see the module docstring). ``gradient_steps`` of
 #: ``None`` means ``max(1, n_envs // 4)``; ``net_arch`` and ``activation`` go to ``policy_kwargs``.
+_SAC_DEFAULTS: dict[str, Any] = {
+    "learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": 10_000, "batch_size": 1024, "tau": 0.005,
+    "gamma": 0.98, "train_freq": 1, "gradient_steps": None, "ent_coef": "auto_0.1", "target_entropy": "auto",
+    "smooth_temporal": 0.0, "smooth_spatial": 0.0, "smooth_sigma": 0.05, "critic_warmup": 0, "n_steps": 1,
+    "use_sde": False,
+    "net_arch": {"pi": [128, 128], "qf": [128, 128]}, "activation": "relu", "init_log_std": -1.0,
+}
 DEFAULTS: dict[str, dict[str, Any]] = {
-    "sac": {
-        "learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": 10_000, "batch_size": 1024, "tau": 0.005,
-        "gamma": 0.98, "train_freq": 1, "gradient_steps": None, "ent_coef": "auto_0.1", "target_entropy": "auto",
-        "smooth_temporal": 0.0, "smooth_spatial": 0.0, "smooth_sigma": 0.05, "critic_warmup": 0, "n_steps": 1,
-        "use_sde": False,
-        "net_arch": {"pi": [128, 128], "qf": [128, 128]}, "activation": "relu", "init_log_std": -1.0,
-    },
-    "tqc": {
-        "learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": 10_000, "batch_size": 1024, "tau": 0.005,
-        "gamma": 0.98, "train_freq": 1, "gradient_steps": None, "ent_coef": "auto_0.1", "target_entropy": "auto",
-        "top_quantiles_to_drop_per_net": 2, "n_quantiles": 25, "n_critics": 2,
-        "smooth_temporal": 0.0, "smooth_spatial": 0.0, "smooth_sigma": 0.05, "critic_warmup": 0, "n_steps": 1,
-        "use_sde": False,
-        "net_arch": {"pi": [128, 128], "qf": [128, 128]}, "activation": "relu", "init_log_std": -1.0,
-    },
+    "sac": _SAC_DEFAULTS,
+    # TQC is SAC with truncated quantile critics: SAC's defaults and sb3-contrib's quantile settings
+    "tqc": {**copy.deepcopy(_SAC_DEFAULTS), "top_quantiles_to_drop_per_net": 2, "n_quantiles": 25, "n_critics": 2},
     "td3": {
         "learning_rate": 3e-4, "buffer_size": 300_000, "learning_starts": 5_000, "batch_size": 512, "tau": 0.005,
         "gamma": 0.98, "train_freq": 1, "gradient_steps": None, "policy_delay": 2, "target_policy_noise": 0.1,

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from evaluate.cli_common import integer_type, real_type, scenario_type
+from evaluate.metrics.tracking import in_window
 
 DEFAULT_EDGES = (5.0, 6.0, 7.0, 8.0, 10.0, 20.0, 40.0)
 
@@ -37,7 +38,7 @@ def error_by_window(policy: str, scenario: str, seeds: Sequence[int], edges: Seq
     bounds = [*edges, np.inf]
     out = {"position": np.empty(len(edges)), "attitude": np.empty(len(edges))}
     for i, (start, end) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
-        inside = (t >= start) & (t < end)
+        inside = in_window(t, start) & ~in_window(t, end)  # the runner's "t >= start" windows, differenced
         out["position"][i] = np.sqrt(np.mean(position[:, inside])) if inside.any() else np.nan
         out["attitude"][i] = np.sqrt(np.mean(attitude[:, inside])) if inside.any() else np.nan
     return out

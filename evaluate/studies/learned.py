@@ -308,11 +308,13 @@ def summarize(eps: dict[str, dict[str, np.ndarray]], policies: Sequence[str], se
                   "vs": {ref: compare(eps[ref], eps[lab]) for ref in REFERENCES
                          if ref in eps and lab in LEARNED and lab != ref}}
             for lab in policies}
-    seeds_stats = {n: across_seeds(base, [eps[f"{n}:seed={k}"] for k in ks]) for n, ks in seed_runs.items() if ks}
+    seeds_stats = {}
     for n, ks in seed_runs.items():
         if ks:
-            seeds_stats[n]["seed_means"] = {k: {c[0]: float(np.nanmean(eps[f"{n}:seed={k}"][c[0]])) for c in COLUMNS}
-                                            for k in ks}
+            runs = {k: eps[f"{n}:seed={k}"] for k in ks}
+            seeds_stats[n] = {**across_seeds(base, list(runs.values())),
+                              "seed_means": {k: {c[0]: float(np.nanmean(r[c[0]])) for c in COLUMNS}
+                                             for k, r in runs.items()}}
     return rows, seeds_stats
 
 
