@@ -64,7 +64,7 @@ from gymnasium import spaces
 from gymnasium.vector.vector_env import AutoresetMode
 
 from agents.residual_features import ResidualConfig, ResidualStepper
-from evaluate.metrics.tracking import RunningTrackingMetrics, tracking_error
+from evaluate.metrics.tracking import RunningTrackingMetrics, in_window, tracking_error
 from rov_gym import validation
 from rov_gym.env import ScenarioAttributes
 from rov_gym.scenarios import Scenario
@@ -152,9 +152,9 @@ class RewardShaping:
             else:
                 r, att_loss = r - self.log_weight * pos_loss, self.log_weight * att_term
         if self.window_start > 0:
-            r = np.where(np.asarray(info["t"]) >= self.window_start - 1e-9, r, 0.0)
+            r = np.where(in_window(info["t"], self.window_start), r, 0.0)
         if att_loss is not None:
-            r = r - np.where(np.asarray(info["t"]) >= self.att_window_start - 1e-9, att_loss, 0.0)
+            r = r - np.where(in_window(info["t"], self.att_window_start), att_loss, 0.0)
         if self.divergence_penalty > 0:
             r = r - self.divergence_penalty * np.asarray(info["diverged"], dtype=float)
         return r
