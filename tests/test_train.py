@@ -185,6 +185,30 @@ def test_resume_continues_step_count(tmp_path):
     assert steps == sorted(steps) and steps[0] == 0 and steps[-1] > first["num_timesteps"]
 
 
+def test_conditions_put_training_and_validation_under_an_ocean_tier(tmp_path, monkeypatch):
+    """``--conditions TIER``: both environments are the scenario's references under the tier's conditions, and the
+    run's config and exported policy record it (a run without it has none)."""
+    import train.cli as train_cli
+
+    built = []
+    real = train_cli._environments
+
+    def spy(config):
+        train_env, eval_env = real(config)
+        built.extend([train_env.venv.scenario, eval_env.venv.scenario])
+        return train_env, eval_env
+
+    monkeypatch.setattr(train_cli, "_environments", spy)
+    out = tmp_path / "nav"
+    main(cli("ppo", out, 400, "--scenario", "suite-mixed", "--conditions", "ocean-nav"))
+    assert [(sc.name, sc.conditions.name) for sc in built] == [("suite-mixed", "ocean-nav")] * 2
+    assert json.loads((out / "config.json").read_text())["conditions"] == "ocean-nav"
+    assert json.loads((out / "policy_final.json").read_text())["conditions"] == "ocean-nav"
+    built.clear()
+    main(cli("ppo", tmp_path / "clean", 400))
+    assert [sc.conditions for sc in built] == [None, None]
+
+
 def test_init_from_starts_a_new_run_at_a_saved_policy(tmp_path, cli_error):
     """``--init-from``: a new run (step 0, its own objective) whose policy is the saved model's, recorded in its
     config; its shipped validation curve continues the first run's, through a chain of such runs; another network

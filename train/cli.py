@@ -53,6 +53,7 @@ import numpy as np
 from agents.residual_features import MODULATED_PARAMETERS, ResidualConfig, ZeroPolicy
 from agents.training_run import RUN_FORMAT, resume_command, training_run_state
 from evaluate.cli_common import integer_type, real_type, run_checked, scenario_type
+from rov_gym.ocean_tiers import TIERS
 from rov_gym.scenarios import get_scenario
 from train import ALGORITHM_NAMES
 from train.residual_env import RewardShaping
@@ -83,6 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-envs", type=integer_type(1), default=256,
                    help="environments of the batched training env (default 256)")
     p.add_argument("--scenario", type=scenario_type, default="field")
+    p.add_argument("--conditions", choices=sorted(TIERS), default=None, metavar="TIER",
+                   help="train and validate under an ocean tier's conditions on the scenario's references "
+                        f"(get_scenario(scenario, conditions=TIER); one of {', '.join(sorted(TIERS))})")
     p.add_argument("--train-duration", type=real_type(0.0, strict_minimum=True), default=None,
                    help="training episode length (s; default the scenario's full duration, as validation runs: "
                         "M4's wound-up state after 20 s is out of the distribution of shorter episodes)")
@@ -346,7 +350,7 @@ def _new_config(args: argparse.Namespace, replaces: Path | None) -> dict[str, An
         "hyperparameters": hyperparameters(args.algo, _parse_hp(args.hp), n_envs=args.n_envs),
         "residual": residual.as_dict(), "reward": reward.as_dict(),
         "base": args.base, "base_kwargs": dict(args.base_kwargs),
-        "scenario": args.scenario, "dt": sc.dt, "train_duration": args.train_duration,
+        "scenario": args.scenario, "conditions": args.conditions, "dt": sc.dt, "train_duration": args.train_duration,
         "eval_duration": args.eval_duration if args.eval_duration is not None else sc.duration,
         "n_envs": args.n_envs, "seed": args.seed,
         "train_seeds": f"scenario {args.scenario!r} train_seeds ({len(sc.train_seeds)} seeds, permuted by seed)",
@@ -459,12 +463,14 @@ def _environments(config: dict[str, Any]) -> tuple[Any, Any]:
     residual = ResidualConfig.from_dict(config["residual"])
     reward = RewardShaping.from_dict(config.get("reward"))
     base, base_kwargs = config.get("base", "M4"), config.get("base_kwargs", {})
+    conditions = config.get("conditions")
     train_env = make_train_env(int(config["n_envs"]), residual, reward=reward, scenario=config["scenario"],
-                               train_duration=config["train_duration"], base=base, base_kwargs=base_kwargs,
-                               seed=int(config["seed"]))
+                               conditions=conditions, train_duration=config["train_duration"], base=base,
+                               base_kwargs=base_kwargs, seed=int(config["seed"]))
     ev = config["eval"]
-    eval_env = (make_eval_env(ev["n_episodes"], residual, reward=reward, scenario=config["scenario"], base=base,
-                              base_kwargs=base_kwargs, duration=config["eval_duration"])
+    eval_env = (make_eval_env(ev["n_episodes"], residual, reward=reward, scenario=config["scenario"],
+                              conditions=conditions, base=base, base_kwargs=base_kwargs,
+                              duration=config["eval_duration"])
                 if ev["eval_freq"] > 0 else None)
     return train_env, eval_env
 
@@ -562,7 +568,8 @@ def _finish(model: Any, config: dict[str, Any], out: Path, saved: Any) -> None:
     provenance = {"training_command": config["segments"][-1]["command"],
                   "commands": [s["command"] for s in config["segments"]],
                   "seed": config["seed"], "steps": config["num_timesteps"], "wall_time_s": config["wall_time_s"],
-                  "scenario": config["scenario"], "dt": config["dt"], "train_duration": config["train_duration"],
+                  "scenario": config["scenario"], "conditions": config.get("conditions"), "dt": config["dt"],
+                  "train_duration": config["train_duration"],
                   "n_envs": config["n_envs"], "hyperparameters": config["hyperparameters"],
                   "versions": config["versions"]}
     export_actor(model, out / "policy_final", residual, base=base, base_kwargs=base_kwargs,

@@ -62,7 +62,8 @@ def rollout(checkpoint: Path, episodes: int, noise_off: bool = False, mask_previ
         raise SystemExit("train.diagnose: error: runs with VecNormalize are not supported")
     residual = ResidualConfig.from_dict(cfg["residual"])
     env = make_eval_env(episodes, residual, reward=RewardShaping.from_dict(cfg.get("reward")),
-                        scenario=cfg["scenario"], base=cfg.get("base", "M4"), base_kwargs=cfg.get("base_kwargs", {}),
+                        scenario=cfg["scenario"], conditions=cfg.get("conditions"), base=cfg.get("base", "M4"),
+                        base_kwargs=cfg.get("base_kwargs", {}),
                         duration=duration, randomization=NOISE_OFF if noise_off else None)
     batch = env.venv.batch
     model = ALGORITHMS[cfg["algo"]].load(str(checkpoint), device="cpu")

@@ -40,10 +40,12 @@ def base_factory(base: str = "M4", base_kwargs: dict[str, Any] | None = None):
 
 
 def make_train_env(n_envs: int, residual: ResidualConfig, *, reward: RewardShaping | None = None,
-                   scenario: str = "field", train_duration: float | None = None, base: str = "M4",
-                   base_kwargs: dict[str, Any] | None = None, seed: int = 0) -> VecMonitor:
+                   scenario: str = "field", conditions: str | None = None, train_duration: float | None = None,
+                   base: str = "M4", base_kwargs: dict[str, Any] | None = None, seed: int = 0) -> VecMonitor:
+    """The batched training env: the scenario's training seeds, permuted by ``seed``; ``conditions`` names an ocean
+    tier whose conditions replace the scenario's (``get_scenario(scenario, conditions=...)``)."""
     sc = get_scenario(scenario)
-    overrides: dict[str, Any] = {}
+    overrides: dict[str, Any] = {} if conditions is None else {"conditions": conditions}
     if train_duration is not None and train_duration < sc.duration:
         overrides["duration"] = float(train_duration)
     seeds = sc.train_seeds or None
@@ -54,16 +56,19 @@ def make_train_env(n_envs: int, residual: ResidualConfig, *, reward: RewardShapi
 
 
 def make_eval_env(n_eval: int, residual: ResidualConfig, *, reward: RewardShaping | None = None,
-                  scenario: str = "field", base: str = "M4", base_kwargs: dict[str, Any] | None = None,
-                  seed_offset: int = 0, duration: float | None = None,
+                  scenario: str = "field", conditions: str | None = None, base: str = "M4",
+                  base_kwargs: dict[str, Any] | None = None, seed_offset: int = 0, duration: float | None = None,
                   randomization: dict[str, Any] | None = None) -> VecMonitor:
-    """The validation env: the scenario's validation seeds from ``seed_offset`` on, in order; ``duration`` shortens
-    the episodes, ``randomization`` overrides fields of the scenario's :class:`~rov_gym.Randomization`."""
+    """The validation env: the scenario's validation seeds from ``seed_offset`` on, in order; ``conditions`` as in
+    :func:`make_train_env`, ``duration`` shortens the episodes, ``randomization`` overrides fields of the scenario's
+    :class:`~rov_gym.Randomization`."""
     sc = get_scenario(scenario)
     seeds = list(sc.validation_seeds[seed_offset:seed_offset + n_eval]) if sc.validation_seeds else None
     if seeds is not None and len(seeds) < n_eval:
         raise ValueError(f"scenario {scenario!r} has only {len(sc.validation_seeds)} validation seeds")
     overrides: dict[str, Any] = {} if duration is None or duration >= sc.duration else {"duration": float(duration)}
+    if conditions is not None:
+        overrides["conditions"] = conditions
     if randomization:
         overrides["randomization"] = dict(randomization)
     env = ResidualVecEnv(n_eval, base=base_factory(base, base_kwargs), config=residual, reward=reward, seeds=seeds,
