@@ -77,15 +77,16 @@ def test_validation_curve_is_shipped_sorted_and_drawn(tmp_path, monkeypatch):
     assert np.isnan(curve["effort"]).all()
     assert validation_curve(tmp_path / "missing") == {}
     arrays = {k: np.asarray(v) for k, v in curve.items()}
-    run_info = {"seed": 0, "scenario": "field", "validation_seeds": [100000, 100001]}
-    other = {"seed": 0, "scenario": "suite-mixed", "validation_seeds": [5100000]}
+    run_info = {"seed": 0, "scenario": "field", "conditions": None, "validation_seeds": [100000, 100001]}
+    other = {"seed": 0, "scenario": "suite-mixed", "conditions": None, "validation_seeds": [5100000]}
     monkeypatch.setattr(learned, "validation_curves", lambda name: [{**run_info, **arrays}] if name == "M4+RL"
                         else [{**other, **arrays}] if name == "SAC" else [])
     asked = []
-    monkeypatch.setattr(learned, "base_on_validation", lambda sc, seeds, workers=1: asked.append((sc, seeds)) or
+    monkeypatch.setattr(learned, "base_on_validation",
+                        lambda sc, seeds, workers=1, conditions=None: asked.append((sc, seeds, conditions)) or
                         {"pos_rmse_tc": 0.05, "pos_rmse_ss": 0.02, "att_rmse_tc": 0.01, "effort": 5e4})
     png = learned.plot_learning_curves(["M4+RL", "SAC", "PPO"], tmp_path / "figures" / "curves.png")
-    assert asked == [("field", [100000, 100001])]  # M4 on the first policy's validation episodes
+    assert asked == [("field", [100000, 100001], None)]  # M4 on the first policy's validation episodes
     assert png is not None and png.stat().st_size > 10_000
     assert learned.plot_learning_curves(["PPO"], tmp_path / "none.png") is None
 
@@ -134,3 +135,15 @@ def test_each_training_seeds_mean_is_reported_beside_the_across_seed_statistics(
     assert means[4]["att_tc"] == pytest.approx(0.6 * base["att_tc"].mean())
     text = "\n".join(section_lines("`t`", rows, seeds)[0])
     assert f"| M4+RL:seed=4 | {0.6 * base['pos_whole'].mean():.4g} |" in text
+
+
+def test_m4_line_of_a_run_trained_under_a_tier_is_measured_under_that_tier():
+    """``base_on_validation(..., conditions=TIER)``: M4 on the same validation episodes under the tier's conditions,
+    which differ from the scenario's own."""
+    from evaluate.studies.learned import base_on_validation
+    from rov_gym import get_scenario
+
+    seeds = list(get_scenario("suite-mixed").validation_seeds[:1])
+    clean = base_on_validation("suite-mixed", seeds, duration=6.0)
+    nav = base_on_validation("suite-mixed", seeds, duration=6.0, conditions="ocean-nav")
+    assert clean.keys() == nav.keys() and clean["pos_rmse_tc"] != nav["pos_rmse_tc"]

@@ -89,8 +89,8 @@ def shipped_learned() -> tuple[str, ...]:
 
 def validation_curves(name: str) -> list[dict[str, Any]]:
     """Each shipped training seed's validation record (``run.validation_curve`` of its ``.json``, written by
-    ``train.ship``), as arrays, with the run's ``scenario`` and validation ``seeds``; seeds shipped without one are
-    left out."""
+    ``train.ship``), as arrays, with the run's ``scenario``, ``conditions`` (``python -m train --conditions``, or
+    None) and validation ``seeds``; seeds shipped without one are left out."""
     from agents.residual import PRETRAINED_DIR, SHIPPED
 
     stem = SHIPPED[name].stem
@@ -99,7 +99,7 @@ def validation_curves(name: str) -> list[dict[str, Any]]:
         meta = json.loads((PRETRAINED_DIR / "seeds" / f"{stem}_seed{seed}.json").read_text())
         curve = meta.get("run", {}).get("validation_curve")
         if curve:
-            out.append({"seed": seed, "scenario": meta.get("scenario", "field"),
+            out.append({"seed": seed, "scenario": meta.get("scenario", "field"), "conditions": meta.get("conditions"),
                         "validation_seeds": list(meta.get("run", {}).get("eval", {}).get("validation_seeds", [])),
                         **{k: np.asarray(v, dtype=float) for k, v in curve.items()}})
     return out
@@ -111,11 +111,14 @@ CURVE_SOURCES = {"pos_rmse_tc": ("rmse_position", "tc"), "pos_rmse_ss": ("rmse_p
                  "att_rmse_tc": ("rmse_attitude", "tc"), "effort": ("effort_applied", None)}
 
 
-def base_on_validation(scenario: str, seeds: Sequence[int], workers: int = 1, duration: float | None = None
-                       ) -> dict[str, float]:
+def base_on_validation(scenario: str, seeds: Sequence[int], workers: int = 1, duration: float | None = None,
+                       conditions: str | None = None) -> dict[str, float]:
     """M4's mean of each :data:`CURVE_METRICS` on ``scenario``'s validation ``seeds`` (the episodes the training runs
-    validate on; ``duration`` shortens them), through the evaluation runner: the level a curve must get below."""
-    overrides = {} if duration is None else {"duration": float(duration)}
+    validate on; ``duration`` shortens them; ``conditions`` as the runs' ``--conditions``), through the evaluation
+    runner: the level a curve must get below."""
+    overrides: dict[str, Any] = {} if duration is None else {"duration": float(duration)}
+    if conditions is not None:
+        overrides["conditions"] = conditions
     (result,) = run_many([RunSpec(scenario, "M4", seeds=list(seeds), label="M4", decimate=100, overrides=overrides,
                                   experiment="learned-validation")], workers=workers, progress=False, desc="M4")
     out = {}
@@ -127,18 +130,19 @@ def base_on_validation(scenario: str, seeds: Sequence[int], workers: int = 1, du
 
 def plot_learning_curves(names: Sequence[str], out_png: Path, workers: int = 1) -> Path | None:
     """One figure, one panel per :data:`CURVE_METRICS`: every shipped training seed of ``names`` trained on the same
-    scenario as the first of them against RL steps (its validation seeds), M4's value on those seeds dashed
-    (:func:`base_on_validation`)."""
+    scenario and conditions as the first of them against RL steps (its validation seeds), M4's value on those seeds
+    dashed (:func:`base_on_validation`)."""
     curves = {name: validation_curves(name) for name in names}
     curves = {k: v for k, v in curves.items() if v}
     if not curves:
         return None
     first = next(iter(curves.values()))[0]
-    scenario, seeds = first["scenario"], first["validation_seeds"]
-    curves = {k: [r for r in v if r["scenario"] == scenario and r["validation_seeds"] == seeds]
+    scenario, conditions, seeds = first["scenario"], first["conditions"], first["validation_seeds"]
+    curves = {k: [r for r in v if (r["scenario"], r["conditions"], r["validation_seeds"]) == (scenario, conditions,
+                                                                                           seeds)]
               for k, v in curves.items()}
     curves = {k: v for k, v in curves.items() if v}
-    m4_value = base_on_validation(scenario, seeds, workers) if seeds else {}
+    m4_value = base_on_validation(scenario, seeds, workers, conditions=conditions) if seeds else {}
     import matplotlib
 
     matplotlib.use("Agg")
@@ -166,8 +170,9 @@ def plot_learning_curves(names: Sequence[str], out_png: Path, workers: int = 1) 
         ax.set_title(label, fontsize=9)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"Validation learning curves on `{scenario}` ({len(seeds)} validation seeds, every shipped training "
-                 "seed)", fontsize=10)
+    under = "" if conditions is None else f" under `{conditions}`"
+    fig.suptitle(f"Validation learning curves on `{scenario}`{under} ({len(seeds)} validation seeds, every shipped "
+                 "training seed)", fontsize=10)
     fig.tight_layout()
     out_png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out_png, dpi=110)
