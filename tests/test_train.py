@@ -162,6 +162,23 @@ def test_critic_warmup_trains_the_critics_only_then_the_actor(algo):
     assert not torch.equal(model.log_ent_coef.detach(), ent0)
 
 
+@pytest.mark.parametrize("algo", ["sac", "tqc"])
+def test_n_step_model_reloads_with_its_n_step_buffer_and_no_warning(algo, tmp_path):
+    """A saved n-step learner loads with its ``NStepReplayBuffer`` and ``n_steps``, and without SB3's warning that
+    ``n_steps`` is ignored (which it is not)."""
+    import warnings
+
+    from stable_baselines3.common.buffers import NStepReplayBuffer
+
+    model = _tiny_off_policy(algo, n_steps=3)
+    assert isinstance(model.replay_buffer, NStepReplayBuffer) and model.replay_buffer.n_steps == 3
+    model.save(tmp_path / "m.zip")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message="`n_steps=")
+        loaded = ALGORITHMS[algo].load(tmp_path / "m.zip", device="cpu")
+    assert isinstance(loaded.replay_buffer, NStepReplayBuffer) and loaded.replay_buffer.n_steps == 3
+
+
 def test_bad_smoothness_weight_is_refused():
     with pytest.raises(ValueError, match="smooth_temporal must be a finite number >= 0"):
         _tiny_off_policy("sac", smooth_temporal=-1.0)

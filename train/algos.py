@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 from typing import Any
 
 import numpy as np
@@ -51,6 +52,7 @@ import torch as th
 from sb3_contrib import TQC
 from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import NStepReplayBuffer
 from stable_baselines3.common.noise import NormalActionNoise
 
 
@@ -149,12 +151,29 @@ class CriticWarmupMixin:
                 self.log_ent_coef.copy_(log_ent_coef)
 
 
-class SmoothSAC(CriticWarmupMixin, SmoothnessMixin, SAC):
+class NStepReloadMixin:
+    """Silences SB3's n-step warning where it is wrong: a reloaded n-step model.
+
+    ``load`` restores ``replay_buffer_class`` (``NStepReplayBuffer``) and its ``replay_buffer_kwargs`` (``n_steps``,
+    ``gamma``) before ``_setup_model``, which then warns that ``n_steps`` is ignored, though the restored buffer
+    applies it. A buffer class chosen by the caller without ``n_steps`` in its kwargs still gets the warning.
+    """
+
+    def _setup_model(self) -> None:
+        reloaded = (self.replay_buffer_class is NStepReplayBuffer
+                    and (self.replay_buffer_kwargs or {}).get("n_steps") == self.n_steps)
+        with warnings.catch_warnings():
+            if reloaded:
+                warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored", category=UserWarning)
+            super()._setup_model()
+
+
+class SmoothSAC(NStepReloadMixin, CriticWarmupMixin, SmoothnessMixin, SAC):
     """SB3's SAC with the :class:`SmoothnessMixin` regularisers and :class:`CriticWarmupMixin` (both off by
     default: SAC exactly)."""
 
 
-class SmoothTQC(CriticWarmupMixin, SmoothnessMixin, TQC):
+class SmoothTQC(NStepReloadMixin, CriticWarmupMixin, SmoothnessMixin, TQC):
     """sb3-contrib's TQC with the :class:`SmoothnessMixin` regularisers and :class:`CriticWarmupMixin` (both off
     by default: TQC exactly)."""
 
