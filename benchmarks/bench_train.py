@@ -1,6 +1,7 @@
 """Training throughput in RL steps/s: env only, env + policy inference, env + training, per algorithm, in one run.
 
     python benchmarks/bench_train.py [--n-envs 256] [--seconds 20] [--sim-threads 1] [--e2e-steps 1024000]
+    python benchmarks/bench_train.py --only tqc-loss [--sim-threads 1]
 
 Every figure is measured in this run, on the ``field`` scenario with M4 inside (one RL step = ``hold`` = 5
 control steps of 10 ms). The baseline is the residual env before batching (``ResidualEnv``, one environment,
@@ -8,6 +9,8 @@ the N = 1 case of the batched core), and the old training default (16 environmen
 batch 800, 10 epochs) is measured beside the new default (256 environments, PPO n_steps 100, batch 6400,
 5 epochs; SAC with one gradient step of 1024 per 32 transitions). The last row runs the default
 ``python -m train`` command itself (PPO, validation on 50 validation episodes included) for ``--e2e-steps``.
+``--only tqc-loss`` times TQC's critic loss (forward and backward) and a whole TQC update at the default batch,
+sb3-contrib's loss against :mod:`train.quantile_loss`'s closed form, the same tensors in the same run.
 """
 
 from __future__ import annotations
@@ -106,6 +109,43 @@ def end_to_end(steps: int, out: str) -> tuple[float, float]:
     return done / wall, wall
 
 
+def _seconds_per_call(call: Any, seconds: float) -> float:
+    return 1.0 / _rate(call, 1, seconds)
+
+
+def tqc_loss(seconds: float) -> None:
+    """TQC's critic loss and update: sb3-contrib's loss (the baseline) against the closed form, in one run."""
+    import torch
+    from sb3_contrib import TQC
+    from sb3_contrib.common.utils import quantile_huber_loss as reference
+    from stable_baselines3.common.logger import configure
+
+    from agents.residual_features import ResidualConfig
+    from train.algos import build_model, hyperparameters
+    from train.envs import make_train_env
+    from train.quantile_loss import quantile_huber_loss
+
+    hp = hyperparameters("tqc", {"learning_starts": 0}, n_envs=256)
+    n_target = 2 * (hp["n_quantiles"] - hp["top_quantiles_to_drop_per_net"])
+    current = torch.randn(hp["batch_size"], 2, hp["n_quantiles"], requires_grad=True)
+    target = 3 * torch.randn(hp["batch_size"], 1, n_target)
+    times = {}
+    for name, loss in (("sb3-contrib", reference), ("closed form", quantile_huber_loss)):
+        times[f"loss, {name}"] = _seconds_per_call(
+            lambda loss=loss: torch.autograd.grad(loss(current, target, sum_over_quantiles=False), current), seconds)
+    env = make_train_env(256, ResidualConfig(), train_duration=1.0, base="none")
+    model = build_model("tqc", env, hp, seed=0)
+    model.set_logger(configure(None, []))
+    model.learn(4 * 256)  # fills the buffer (and trains: learning_starts 0)
+    times["update, sb3-contrib's TQC"] = _seconds_per_call(lambda: TQC.train(model, 1, hp["batch_size"]), seconds)
+    times["update, SmoothTQC (closed form)"] = _seconds_per_call(lambda: model.train(1, hp["batch_size"]), seconds)
+    print(f"\n| TQC, batch {hp['batch_size']}, {torch.get_num_threads()} torch threads | ms per call | "
+          "× sb3-contrib |\n|---|---:|---:|")
+    for label, t in times.items():
+        base = times["loss, sb3-contrib" if label.startswith("loss") else "update, sb3-contrib's TQC"]
+        print(f"| {label} | {1e3 * t:.1f} | {base / t:.2f} |")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--n-envs", type=int, default=256)
@@ -113,6 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train-steps", type=int, default=409_600, help="RL steps per env + training figure")
     p.add_argument("--e2e-steps", type=int, default=1_024_000, help="RL steps of the end-to-end train command")
     p.add_argument("--sim-threads", type=int, default=None, help="numba threads (default: numba's)")
+    p.add_argument("--only", choices=["tqc-loss"], default=None, help="one figure only: TQC's critic loss")
     args = p.parse_args(argv)
     import numba
     import torch
@@ -120,6 +161,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.sim_threads:
         numba.set_num_threads(args.sim_threads)
     torch.set_num_threads(numba.get_num_threads())  # python -m train's default: torch takes the simulator's cores
+    if args.only == "tqc-loss":
+        tqc_loss(args.seconds)
+        return 0
     n = args.n_envs
     print(f"# bench_train: {platform.node()} {os.cpu_count()} CPUs, numba threads {numba.get_num_threads()}, "
           f"torch threads {torch.get_num_threads()}, {n} envs, field + M4, hold 5 (one RL step = 50 ms)", flush=True)

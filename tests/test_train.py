@@ -104,7 +104,10 @@ def test_smoothness_regulariser_off_is_the_plain_learner_and_on_changes_only_the
     from sb3_contrib import TQC
     from stable_baselines3 import SAC
 
-    plain_cls = {"sac": SAC, "tqc": TQC}[algo]
+    from train.algos import ClosedFormQuantileLossMixin
+
+    # TQC with its critic loss in closed form and nothing else (that loss against sb3-contrib's: the test below)
+    plain_cls = {"sac": SAC, "tqc": type("ClosedFormTQC", (ClosedFormQuantileLossMixin, TQC), {})}[algo]
     runs = {}
     for name, overrides in (("off", {}), ("on", {"smooth_temporal": 1.0, "smooth_spatial": 1.0})):
         torch.manual_seed(0)
@@ -123,6 +126,59 @@ def test_smoothness_regulariser_off_is_the_plain_learner_and_on_changes_only_the
     for k, v in _actor_state(plain).items():
         assert torch.equal(v, runs["off"][k]), k
     assert any(not torch.equal(v, runs["on"][k]) for k, v in runs["off"].items())
+
+
+def test_closed_form_quantile_loss_is_sb3_contribs():
+    """TQC's critic loss in closed form has sb3-contrib's value and gradient, at Huber's kink and sign changes
+    included (ties and |delta| > 1); the calls outside TQC's case are sb3-contrib's own."""
+    from sb3_contrib.common.utils import quantile_huber_loss as reference
+
+    from train.quantile_loss import quantile_huber_loss
+
+    gen = torch.Generator().manual_seed(0)
+    current = (3 * torch.randn(64, 2, 5, generator=gen)).requires_grad_()
+    target = 3 * torch.randn(64, 1, 8, generator=gen)
+    target[:, 0, :5] = current.detach()[:, 0, :]  # ties: delta = 0
+    expected = reference(current, target, sum_over_quantiles=False)
+    (expected_grad,) = torch.autograd.grad(expected, current)
+    value = quantile_huber_loss(current, target, sum_over_quantiles=False)
+    (grad,) = torch.autograd.grad(value, current)
+    assert value.item() == pytest.approx(expected.item(), rel=1e-6)
+    assert torch.allclose(grad, expected_grad, rtol=1e-5, atol=1e-10)
+    summed = quantile_huber_loss(current, target, sum_over_quantiles=True)
+    assert torch.equal(summed, reference(current, target, sum_over_quantiles=True))
+
+
+def test_tqc_trains_as_sb3_contrib_with_the_closed_form_loss(monkeypatch):
+    """The same seed and steps give sb3-contrib's TQC to rounding, and TQC's module has its own loss again after
+    ``train``."""
+    import sb3_contrib.common.utils
+    import sb3_contrib.tqc.tqc
+    from sb3_contrib import TQC
+
+    import train.quantile_loss
+
+    closed_form, calls = train.quantile_loss.quantile_huber_loss, []
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return closed_form(*args, **kwargs)
+
+    monkeypatch.setattr(train.quantile_loss, "quantile_huber_loss", counted)
+    states = []
+    for cls in (ALGORITHMS["tqc"], TQC):
+        if cls is TQC:
+            def build_plain(*args, smooth_temporal, smooth_spatial, smooth_sigma, critic_warmup, **kwargs):
+                return TQC(*args, **kwargs)
+            monkeypatch.setitem(ALGORITHMS, "tqc", build_plain)
+        torch.manual_seed(0)
+        model = _tiny_off_policy("tqc")
+        model.learn(400)
+        states.append({**model.actor.state_dict(), **{f"q.{k}": v for k, v in model.critic.state_dict().items()}})
+        assert sb3_contrib.tqc.tqc.quantile_huber_loss is sb3_contrib.common.utils.quantile_huber_loss
+    assert type(model) is TQC and calls  # the first run's updates went through the closed form
+    for k, v in states[1].items():
+        assert torch.allclose(states[0][k], v, rtol=1e-4, atol=1e-5), k
 
 
 def test_spatial_smoothness_flattens_the_actor():

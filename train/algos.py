@@ -17,7 +17,8 @@ Defaults, sized for the batched residual env with hundreds of environments (``py
   starts at -1.
 * **TQC** (sb3-contrib's truncated quantile critics): SAC's defaults, with 2 critics of 25 quantiles each and the
   top 2 quantiles of each net dropped from the target (sb3-contrib's defaults), which curbs the critic's
-  overestimation.
+  overestimation. Its critic loss has its gradient in closed form (:mod:`train.quantile_loss`: sb3-contrib's
+  value and gradient at a third of the loss's cost).
 * **Smoothness (SAC and TQC)**: ``smooth_temporal`` and ``smooth_spatial`` (default 0: off) add Mysore et al.'s
   CAPS regularisers (ICRA 2021) to the actor's loss in every gradient step,
   ``smooth_temporal ||mu(s) - mu(s')||^2 + smooth_spatial ||mu(s) - mu(s + smooth_sigma n)||^2`` (batch means;
@@ -168,14 +169,32 @@ class NStepReloadMixin:
             super()._setup_model()
 
 
+class ClosedFormQuantileLossMixin:
+    """TQC's critic loss through :func:`train.quantile_loss.quantile_huber_loss`: sb3-contrib's value and gradient,
+    with the gradient in closed form. sb3-contrib's ``TQC.train`` calls its module's ``quantile_huber_loss``; this
+    mixin points that name at the closed form for the duration of :meth:`train` only."""
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        import sb3_contrib.tqc.tqc as tqc_module
+
+        from train.quantile_loss import quantile_huber_loss
+
+        reference = tqc_module.quantile_huber_loss
+        tqc_module.quantile_huber_loss = quantile_huber_loss
+        try:
+            super().train(gradient_steps, batch_size)
+        finally:
+            tqc_module.quantile_huber_loss = reference
+
+
 class SmoothSAC(NStepReloadMixin, CriticWarmupMixin, SmoothnessMixin, SAC):
     """SB3's SAC with the :class:`SmoothnessMixin` regularisers and :class:`CriticWarmupMixin` (both off by
     default: SAC exactly)."""
 
 
-class SmoothTQC(NStepReloadMixin, CriticWarmupMixin, SmoothnessMixin, TQC):
+class SmoothTQC(NStepReloadMixin, CriticWarmupMixin, SmoothnessMixin, ClosedFormQuantileLossMixin, TQC):
     """sb3-contrib's TQC with the :class:`SmoothnessMixin` regularisers and :class:`CriticWarmupMixin` (both off
-    by default: TQC exactly)."""
+    by default: TQC exactly) and its critic loss in closed form (:class:`ClosedFormQuantileLossMixin`)."""
 
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"sac": SmoothSAC, "td3": TD3, "ppo": PPO, "tqc": SmoothTQC}
