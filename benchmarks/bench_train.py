@@ -126,8 +126,8 @@ def tqc_loss(seconds: float) -> None:
     from train.quantile_loss import quantile_huber_loss
 
     hp = hyperparameters("tqc", {"learning_starts": 0}, n_envs=256)
-    n_target = 2 * (hp["n_quantiles"] - hp["top_quantiles_to_drop_per_net"])
-    current = torch.randn(hp["batch_size"], 2, hp["n_quantiles"], requires_grad=True)
+    n_target = hp["n_critics"] * (hp["n_quantiles"] - hp["top_quantiles_to_drop_per_net"])
+    current = torch.randn(hp["batch_size"], hp["n_critics"], hp["n_quantiles"], requires_grad=True)
     target = 3 * torch.randn(hp["batch_size"], 1, n_target)
     times = {}
     for name, loss in (("sb3-contrib", reference), ("closed form", quantile_huber_loss)):

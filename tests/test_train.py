@@ -93,6 +93,14 @@ def _tiny_off_policy(algo: str, n_envs: int = 4, **overrides):
     return build_model(algo, env, hyperparameters(algo, tiny, n_envs=n_envs), seed=0)
 
 
+def _build_with(monkeypatch, algo: str, cls) -> None:
+    """``build_model(algo, ...)`` builds ``cls`` (a plain SB3 / sb3-contrib class) without the mixins' options."""
+    def build(*args, smooth_temporal, smooth_spatial, smooth_sigma, critic_warmup, **kwargs):
+        return cls(*args, **kwargs)
+
+    monkeypatch.setitem(ALGORITHMS, algo, build)
+
+
 def _actor_state(model) -> dict:
     return {k: v.clone() for k, v in model.actor.state_dict().items()}
 
@@ -115,10 +123,7 @@ def test_smoothness_regulariser_off_is_the_plain_learner_and_on_changes_only_the
         model.learn(400)
         assert "sample" not in vars(model.replay_buffer) and "step" not in vars(model.actor.optimizer)
         runs[name] = _actor_state(model)
-    def build_plain(*args, smooth_temporal, smooth_spatial, smooth_sigma, critic_warmup, **kwargs):
-        return plain_cls(*args, **kwargs)  # build_model with the plain class
-
-    monkeypatch.setitem(ALGORITHMS, algo, build_plain)
+    _build_with(monkeypatch, algo, plain_cls)
     torch.manual_seed(0)
     plain = _tiny_off_policy(algo)
     assert type(plain) is plain_cls
@@ -165,20 +170,20 @@ def test_tqc_trains_as_sb3_contrib_with_the_closed_form_loss(monkeypatch):
         return closed_form(*args, **kwargs)
 
     monkeypatch.setattr(train.quantile_loss, "quantile_huber_loss", counted)
-    states = []
-    for cls in (ALGORITHMS["tqc"], TQC):
-        if cls is TQC:
-            def build_plain(*args, smooth_temporal, smooth_spatial, smooth_sigma, critic_warmup, **kwargs):
-                return TQC(*args, **kwargs)
-            monkeypatch.setitem(ALGORITHMS, "tqc", build_plain)
+    def trained() -> tuple[object, dict]:
         torch.manual_seed(0)
         model = _tiny_off_policy("tqc")
         model.learn(400)
-        states.append({**model.actor.state_dict(), **{f"q.{k}": v for k, v in model.critic.state_dict().items()}})
         assert sb3_contrib.tqc.tqc.quantile_huber_loss is sb3_contrib.common.utils.quantile_huber_loss
-    assert type(model) is TQC and calls  # the first run's updates went through the closed form
-    for k, v in states[1].items():
-        assert torch.allclose(states[0][k], v, rtol=1e-4, atol=1e-5), k
+        return model, {**model.actor.state_dict(), **{f"q.{k}": v for k, v in model.critic.state_dict().items()}}
+
+    _, closed_form_state = trained()
+    assert calls  # its updates went through the closed form
+    _build_with(monkeypatch, "tqc", TQC)
+    model, reference_state = trained()
+    assert type(model) is TQC
+    for k, v in reference_state.items():
+        assert torch.allclose(closed_form_state[k], v, rtol=1e-4, atol=1e-5), k
 
 
 def test_spatial_smoothness_flattens_the_actor():

@@ -18,6 +18,7 @@ from __future__ import annotations
 from typing import Any
 
 import torch as th
+from sb3_contrib.common.utils import quantile_huber_loss as reference
 
 
 class _QuantileHuberLoss(th.autograd.Function):
@@ -48,8 +49,6 @@ def quantile_huber_loss(current_quantiles: th.Tensor, target_quantiles: th.Tenso
     """sb3-contrib's ``quantile_huber_loss``, its TQC case (``current`` (B, C, Q), a ``target`` (B, 1, T) without
     gradient, the default ``cum_prob``, ``sum_over_quantiles=False``) in closed form; any other call goes to
     sb3-contrib's function."""
-    from sb3_contrib.common.utils import quantile_huber_loss as reference
-
     if (cum_prob is not None or sum_over_quantiles or current_quantiles.ndim != 3 or target_quantiles.ndim != 3
             or target_quantiles.shape[1] != 1 or target_quantiles.shape[0] != current_quantiles.shape[0]
             or target_quantiles.requires_grad):

@@ -136,11 +136,11 @@ def plot_learning_curves(names: Sequence[str], out_png: Path, workers: int = 1) 
     curves = {k: v for k, v in curves.items() if v}
     if not curves:
         return None
-    first = next(iter(curves.values()))[0]
-    scenario, conditions, seeds = first["scenario"], first["conditions"], first["validation_seeds"]
-    curves = {k: [r for r in v if (r["scenario"], r["conditions"], r["validation_seeds"]) == (scenario, conditions,
-                                                                                           seeds)]
-              for k, v in curves.items()}
+    def group(run: dict[str, Any]) -> tuple[Any, ...]:
+        return run["scenario"], run["conditions"], run["validation_seeds"]
+
+    scenario, conditions, seeds = group(next(iter(curves.values()))[0])
+    curves = {k: [r for r in v if group(r) == (scenario, conditions, seeds)] for k, v in curves.items()}
     curves = {k: v for k, v in curves.items() if v}
     m4_value = base_on_validation(scenario, seeds, workers, conditions=conditions) if seeds else {}
     import matplotlib
